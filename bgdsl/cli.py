@@ -1,0 +1,102 @@
+"""The `bgdsl` command line.
+
+Contract: the only place that prints diagnostics and chooses colour (only on a tty, never when
+NO_COLOR is set). Exit codes: 0 ok (warnings allowed), 1 model errors, 2 usage errors, 3 simulation
+failure, 70 internal error (a bgdsl bug: the traceback is shown, with a request to report it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+
+from bgdsl import __version__
+from bgdsl.diagnostics import Diagnostic, render_concise, render_full, render_json, summary_line
+
+EXIT_OK, EXIT_MODEL, EXIT_USAGE, EXIT_SIM, EXIT_INTERNAL = 0, 1, 2, 3, 70
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own exits with 2 too, but prints to stderr tersely
+        self.print_usage(sys.stderr)
+        print(f"bgdsl: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
+def _use_color(stream) -> bool:
+    return stream.isatty() and "NO_COLOR" not in os.environ and os.environ.get("TERM") != "dumb"
+
+
+def emit(diags: Sequence[Diagnostic], fmt: str, stream=None) -> None:
+    stream = stream or sys.stderr
+    color = _use_color(stream)
+    for d in diags:
+        if fmt == "json":
+            print(render_json(d), file=stream)
+        elif fmt == "concise":
+            print(render_concise(d), file=stream)
+        else:
+            print(render_full(d, color=color) + "\n", file=stream)
+
+
+def _add_format(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--format", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="bgdsl", description="Causal bond-graph models in text: check, compile, "
+                     "simulate and analyse where the energy goes.")
+    parser.add_argument("--version", action="version", version=f"bgdsl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    p = sub.add_parser("check", help="check models for errors (syntax, names, units, variants)",
+                       description="Check one or more .bg models. Exit 0 when clean (warnings allowed), "
+                       "1 when a model has errors, 2 for usage errors.")
+    p.add_argument("models", nargs="+", metavar="MODEL.bg")
+    p.add_argument("--variant", help="also check this variant")
+    _add_format(p)
+    p.set_defaults(func=cmd_check)
+    return parser
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from bgdsl.compiler.check import check_file
+
+    worst = EXIT_OK
+    all_diags: list[Diagnostic] = []
+    for model in args.models:
+        _program, diags = check_file(model, args.variant)
+        emit(diags, args.format)
+        all_diags.extend(diags)
+        if any(d.is_error for d in diags):
+            worst = EXIT_MODEL
+    if args.format == "full":
+        n = len(args.models)
+        status = "ok" if worst == EXIT_OK else "failed"
+        print(f"check {status}: {n} model{'s' if n != 1 else ''}, {summary_line(all_diags)}", file=sys.stderr)
+    return worst
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("bgdsl: interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        traceback.print_exc()
+        print("bgdsl: internal error — this is a bgdsl bug; please report it with the model that "
+              "triggered it", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The catalogue of diagnostic codes: stable, documented, one prefix per stage.
+
+Contract: a code, once published, keeps its meaning; new problems get new codes. Every code a
+stage emits must be listed here (a `Diagnostic` with an unknown code is a bug), and docs/language.md
+lists them all (a test compares the two).
+
+Prefixes: ES syntax and reading, ER names and structure (resolver), EU units, dimensions and
+expressions, EV variants and fidelity selection, EC causality and equations, EX simulation.
+W-codes are warnings.
+"""
+
+from __future__ import annotations
+
+CODES: dict[str, str] = {
+    # ---- ES: reading and syntax
+    "ES001": "unexpected token",
+    "ES002": "unexpected end of file",
+    "ES003": "unterminated string",
+    "ES004": "malformed number",
+    "ES005": "invalid character",
+    "ES006": "missing `model` or `library` header",
+    "ES007": "binary or non-UTF-8 file",
+    "ES008": "empty file",
+    "ES009": "file cannot be read",
+    "ES010": "keyword used as a name",
+    "ES011": "invalid junction (only `0` and `1` are junctions)",
+    "ES012": "invalid escape or string",
+    # ---- ER: names, imports, structure
+    "ER001": "undefined name",
+    "ER002": "duplicate name",
+    "ER003": "import not found",
+    "ER004": "import cycle",
+    "ER005": "bond or connection to an undefined port or signal",
+    "ER006": "wrong number of element arguments",
+    "ER007": "unknown or repeated argument",
+    "ER008": "unknown element kind or component type",
+    "ER009": "construct not allowed here",
+    "ER010": "a library cannot be run; a model cannot be imported",
+    "ER011": "missing required parameter",
+    "ER012": "invalid port declaration",
+    "ER013": "unknown built-in implementation",
+    "ER014": "invalid fidelity or default",
+    "ER015": "invalid connection (bond between signals, signal to a power port, strokes on a signal …)",
+    "ER016": "invalid simulate setting",
+    "ER017": "interface port not connected exactly once inside a fidelity",
+    "ER018": "invalid `via` loop-breaker",
+    # ---- EU: units, dimensions, expressions
+    "EU001": "unknown unit",
+    "EU002": "dimension mismatch",
+    "EU003": "invalid expression (unknown function, bad arguments, division by zero, non-finite value)",
+    "EU004": "parameter defined in terms of itself",
+    "EU005": "expression not allowed here (time or signals in a parameter, a string where a number is needed …)",
+    # ---- EV: variants and fidelity selection
+    "EV001": "variant extends an unknown variant",
+    "EV002": "variant inheritance cycle",
+    "EV003": "`use` of an undeclared fidelity",
+    "EV004": "`use` or `set` target matches nothing",
+    "EV005": "unknown variant",
+    # ---- EC: causality and equations
+    "EC001": "causal conflict",
+    "EC002": "derivative causality (dependent storage element)",
+    "EC003": "causal conflict: two effort sources on one 0-junction / two flow sources on one 1-junction",
+    "EC004": "algebraic loop that cannot be solved",
+    "EC005": "nonlinear law would need to be inverted",
+    "EC006": "fixed causality of a component port cannot be met",
+    "EC007": "element left unconnected or with the wrong number of bonds",
+    # ---- EX: simulation
+    "EX001": "simulation failed",
+    "EX002": "invalid solver setting",
+    # ---- warnings
+    "WR001": "unused parameter",
+    "WR002": "element not connected",
+    "WC001": "algebraic loop solved numerically",
+    "WC002": "arbitrary causality choice",
+}
+
+
+def title(code: str) -> str:
+    return CODES[code]

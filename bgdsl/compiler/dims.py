@@ -1,0 +1,200 @@
+"""Dimension inference over bonds: does each element's parameter fit the bond it sits on?
+
+Contract: `check_body_dims(body, scope, env)` returns diagnostics (EU002) and nothing else.
+
+Every bond b carries an unknown effort dimension E_b (its flow dimension is W/E_b, since effort ×
+flow is power). Junctions give all their bonds one E; TF(n) gives E_1 = [n]·E_2; GY(r) gives
+E_1 = [r]·W/E_2. So within a connected group every E_b = c_b·R^(s_b), s_b = ±1, for one unknown R.
+Observations fix E on a bond: a component port of known domain (rotational: N·m, …), and the
+linear parameter of an element when it has a unit:
+    Se: E = [e]    Sf: E = W/[f]    R: E = ([r]·W)^½    C: E = (W·T/[c])^½    I: E = ([m]·W/T)^½
+The first observation of a group (domain ports first) fixes R; every other observation must agree,
+else a dimension mismatch names the element, what its bond wants and what it was given. A number
+written without a unit is taken to be in the SI unit the bond needs (no information either way).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import defaultdict, deque
+from dataclasses import dataclass
+from fractions import Fraction
+
+from bgdsl.compiler.expr import ExprError, evaluate
+from bgdsl.compiler.primitives import PRIMITIVES
+from bgdsl.compiler.units import DOMAINS, POWER, TIME, Dim, Quantity, element_param_dims
+from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.source import Span
+from bgdsl.syntax import ast
+
+_HALF = Fraction(1, 2)
+
+
+class _Skip(Exception):
+    """An expression whose dimension cannot be known before run time (signals)."""
+
+
+@dataclass(frozen=True)
+class _Obs:
+    bond: int
+    effort: Dim
+    what: str  # "port `gear.a` (rotational)" / "`K`"
+    span: Span
+    element: ast.Element | None = None
+    given: Dim | None = None
+    arg: str | None = None  # which argument gave it ("param", "q0", "p0")
+
+
+def _const_dim(expr: ast.Expr, scope) -> Dim | None:
+    def lookup(ref: ast.Ref):
+        if ref.parts == ("t",):
+            return Quantity(math.nan, TIME)
+        if len(ref.parts) == 1 and scope.has(ref.parts[0]):
+            return scope.lookup(ref)
+        raise _Skip
+    try:
+        value = evaluate(expr, lookup)
+    except (_Skip, ExprError):
+        return None
+    if isinstance(value, str) or value.dim.is_dimensionless:
+        return None
+    return value.dim
+
+
+def _effort_from(kind: str, arg: str, d: Dim) -> Dim | None:
+    w = POWER
+    if arg == "param":
+        return {"Se": lambda: d, "MSe": lambda: d, "Sf": lambda: w / d, "MSf": lambda: w / d,
+                "R": lambda: (d * w) ** _HALF, "MR": lambda: (d * w) ** _HALF,
+                "C": lambda: (w * TIME / d) ** _HALF, "I": lambda: (d * w / TIME) ** _HALF
+                }.get(kind, lambda: None)()
+    if arg == "q0":
+        return w * TIME / d
+    if arg == "p0":
+        return d / TIME
+    return None
+
+
+def check_body_dims(body, scope, env) -> list[Diagnostic]:
+    bonds = body.bonds
+    at: dict[str, list[tuple[int, str]]] = defaultdict(list)  # element → [(bond, "in"|"out")]
+    obs: list[_Obs] = []
+    for i, (_conn, a, b) in enumerate(bonds):
+        for end, direction in ((a, "out"), (b, "in")):
+            if end.kind == "element":
+                at[end.name].append((i, direction))
+            elif end.domain in DOMAINS:
+                label = end.name if end.member is None else f"{end.name}.{end.member}"
+                obs.append(_Obs(i, DOMAINS[end.domain][0], f"port `{label}` ({end.domain})", end.span))
+    # relations: adjacency bond → [(other, c, s)] meaning E_other = c · E_this^s
+    adj: dict[int, list[tuple[int, Dim, int]]] = defaultdict(list)
+    one = Dim()
+
+    def relate(x: int, y: int, c: Dim, s: int) -> None:
+        # E_y = c·E_x^s  ⇔  E_x = (c^-s ... ) : for s=+1, E_x = E_y / c; for s=-1, E_x = c / E_y
+        adj[x].append((y, c, s))
+        adj[y].append((x, c ** -1 if s == 1 else c, s))
+
+    for name, el in body.elements.items():
+        spec = PRIMITIVES.get(el.kind)
+        ends = at.get(name, [])
+        if spec is None or not ends:
+            continue
+        if spec.n_ports == 0:
+            for (x, _), (y, _) in itertools.pairwise(ends):
+                relate(x, y, one, 1)
+            continue
+        args = el.args or ()
+        if spec.n_ports == 2:
+            ins = [i for i, d in ends if d == "in"]
+            outs = [i for i, d in ends if d == "out"]
+            positional = [a for a in args if a.name is None] or [a for a in args if a.name == spec.linear]
+            if len(ins) != 1 or len(outs) != 1 or len(positional) != 1:
+                continue
+            d = _const_dim(positional[0].value, scope) or one
+            if _const_dim(positional[0].value, scope) is None and _has_signals(positional[0].value):
+                continue
+            if el.kind in ("TF", "MTF"):
+                relate(outs[0], ins[0], d, 1)  # E_1 = n·E_2
+            else:
+                relate(outs[0], ins[0], d * POWER, -1)  # E_1 = r·W/E_2
+            continue
+        if len(ends) != 1:
+            continue
+        bond = ends[0][0]
+        for a in args:
+            key = "param" if a.name is None or a.name == spec.linear else a.name
+            if key not in ("param", "q0", "p0"):
+                continue
+            d = _const_dim(a.value, scope)
+            if d is None:
+                continue
+            effort = _effort_from(el.kind, key, d)
+            if effort is not None:
+                obs.append(_Obs(bond, effort, f"`{name}`", a.span, el, d, key))
+    return _solve(len(bonds), adj, obs)
+
+
+def _has_signals(expr: ast.Expr) -> bool:
+    from bgdsl.compiler.expr import references
+
+    return any(len(r.parts) > 1 for r in references(expr))
+
+
+def _solve(n: int, adj, obs: list[_Obs]) -> list[Diagnostic]:
+    by_bond: dict[int, list[_Obs]] = defaultdict(list)
+    for o in obs:
+        by_bond[o.bond].append(o)
+    group_of = [-1] * n
+    rel: list[tuple[Dim, int]] = [(Dim(), 1)] * n  # E_b = c·R^s
+    out: list[Diagnostic] = []
+    for start in range(n):
+        if group_of[start] != -1:
+            continue
+        members = [start]
+        group_of[start] = start
+        rel[start] = (Dim(), 1)
+        queue = deque([start])
+        while queue:
+            x = queue.popleft()
+            cx, sx = rel[x]
+            for y, c, s in adj[x]:
+                # E_y = c·E_x^s = c·(cx·R^sx)^s
+                cy, sy = c * (cx ** s), sx * s
+                if group_of[y] == -1:
+                    group_of[y] = start
+                    rel[y] = (cy, sy)
+                    members.append(y)
+                    queue.append(y)
+        group_obs = sorted((o for m in members for o in by_bond.get(m, ())),
+                           key=lambda o: (o.element is not None, o.span.start))
+        if not group_obs:
+            continue
+        first = group_obs[0]
+        c0, s0 = rel[first.bond]
+        root = (first.effort / c0) ** s0  # R^s0 = E/c0 → R = (E/c0)^s0 since s0 = ±1
+        for o in group_obs[1:]:
+            c, s = rel[o.bond]
+            expected = c * root ** s
+            if expected != o.effort:
+                out.append(_mismatch(o, expected, first))
+    return out
+
+
+def _mismatch(o: _Obs, effort: Dim, first: _Obs) -> Diagnostic:
+    flow = POWER / effort
+    note = Note(f"the bond's effort is {effort} and its flow {flow}, set by {first.what}", first.span)
+    if o.element is None:
+        return error("EU002", f"dimension mismatch: {o.what} has effort {o.effort}, but the bonds it "
+                     f"is joined to carry effort {effort}", o.span, notes=[note],
+                     help="join different domains through a TF or GY")
+    wanted = element_param_dims(o.element.kind.lstrip("M") if o.element.kind in ("MSe", "MSf", "MR")
+                                else o.element.kind, effort, flow)
+    want = wanted.get(o.arg or "param")
+    role = {"param": {"C": "compliance", "I": "inertance", "R": "resistance", "Se": "effort",
+                      "Sf": "flow"}.get(o.element.kind.lstrip("M"), "parameter"),
+            "q0": "initial displacement q0", "p0": "initial momentum p0"}[o.arg or "param"]
+    return error("EU002", f"dimension mismatch: the {role} of {o.what} should be in {want}, "
+                 f"but is in {o.given}", o.span, label=f"this is {o.given}", notes=[note],
+                 help=f"write it in {want}" + (" (a compliance is 1/stiffness)" if role == "compliance" else ""))

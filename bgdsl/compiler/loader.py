@@ -1,0 +1,119 @@
+"""Loading a model and its imports.
+
+Contract: `load(path)` reads and parses the root file and, depth first, every file it imports
+(paths relative to the importing file), each file once. It reports unreadable files, syntax
+errors, imports that are not found, import cycles and imports of a `model` (only libraries can
+be imported). It returns the modules that parsed, in dependency order (imports before importers),
+and never raises for bad input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bgdsl.constants import MAX_IMPORT_DEPTH
+from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.source import SourceFile, SourceReadError, Span, read_source
+from bgdsl.syntax import ast
+from bgdsl.syntax.parser import parse_source
+
+
+@dataclass
+class LoadResult:
+    root: ast.Module | None
+    modules: dict[str, ast.Module] = field(default_factory=dict)  # key: resolved path
+    imports: dict[str, list[str]] = field(default_factory=dict)  # importer → imported keys
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+
+
+def _key(path: Path) -> str:
+    return str(path.resolve())
+
+
+def _read_error(exc: SourceReadError, path: str, text: str = "") -> Diagnostic:
+    src = SourceFile(path, text)
+    return error(exc.code, exc.message, Span(src, exc.offset, exc.offset), help=exc.hint)
+
+
+def load(path: str | Path, source: SourceFile | None = None) -> LoadResult:
+    """Load `path` (or an already-read `source` standing for it) and its imports."""
+    path = Path(path)
+    result = LoadResult(root=None)
+    try:
+        root_source = source or read_source(path, shown_as=str(path))
+    except SourceReadError as exc:
+        result.diagnostics.append(_read_error(exc, str(path)))
+        return result
+    order: list[str] = []
+    stack: list[str] = []
+    sources: dict[str, SourceFile] = {_key(path): root_source}
+
+    def visit(key: str, file_path: Path, src: SourceFile) -> ast.Module | None:
+        module, diags = parse_source(src)
+        result.diagnostics.extend(diags)
+        if module is None:
+            return None
+        result.modules[key] = module
+        stack.append(key)
+        result.imports[key] = []
+        for stmt in module.body:
+            if isinstance(stmt, ast.Import):
+                _follow(stmt, key, file_path)
+        stack.pop()
+        order.append(key)
+        return module
+
+    def _follow(stmt: ast.Import, importer: str, importer_path: Path) -> None:
+        target = (importer_path.parent / stmt.path)
+        tkey = _key(target)
+        if tkey in stack:
+            cycle = [*stack[stack.index(tkey):], tkey]
+            shown = " → ".join(Path(k).name for k in cycle)
+            result.diagnostics.append(error(
+                "ER004", f"import cycle: {shown}", stmt.path_span,
+                label="this import closes the cycle",
+                help="move the shared components into a library that both files import"))
+            return
+        result.imports[importer].append(tkey)
+        if tkey in result.modules:
+            return
+        if len(stack) >= MAX_IMPORT_DEPTH:
+            result.diagnostics.append(error("ER004", f"imports nested deeper than {MAX_IMPORT_DEPTH}",
+                                            stmt.path_span))
+            return
+        if not target.is_file():
+            hint = None
+            if target.parent.is_dir():
+                from bgdsl.compiler.names import did_you_mean
+
+                hint = did_you_mean(target.name, [p.name for p in target.parent.glob("*.bg")])
+            result.diagnostics.append(error(
+                "ER003", f"import not found: `{stmt.path}`", stmt.path_span,
+                notes=[Note(f"looked for {target}")],
+                help=hint or "import paths are relative to the file that imports"))
+            return
+        try:
+            src = sources.get(tkey) or read_source(target, shown_as=_shown(target))
+        except SourceReadError as exc:
+            result.diagnostics.append(_read_error(exc, _shown(target)))
+            return
+        module = visit(tkey, target, src)
+        if module is not None and module.kind != "library":
+            result.diagnostics.append(error(
+                "ER010", f"`{stmt.path}` is a model; only a `library` can be imported", stmt.path_span,
+                notes=[Note("its header is here", module.name_span)],
+                help="change its header to `library NAME`, or move its components into a library"))
+
+    result.root = visit(_key(path), path, root_source)
+    # dependency order: a module after everything it imports
+    result.modules = {k: result.modules[k] for k in order if k in result.modules}
+    return result
+
+
+def _shown(path: Path) -> str:
+    """A path as short as possible for messages: relative to the working directory when inside it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)

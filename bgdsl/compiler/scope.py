@@ -1,0 +1,161 @@
+"""Parameter scopes and their evaluation.
+
+Contract: a `ParamScope` maps parameter names to their declarations (in any order: a parameter
+may use one declared below it) and evaluates them on demand, once each, detecting cycles (EU004).
+A scope may have a parent (component parameters → the parameters of the library that defines the
+component); lookups fall back to it. `overrides` replace a parameter's expression (a variant's
+`set`, or an instance's argument) while `base` keeps access to the declared value, so that
+`set wheel_J = 0.8 * wheel_J` means 0.8 times the declared value. Parameters are constants: they
+cannot use `t`, signals or element variables (EU005).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from bgdsl.compiler.expr import ExprError, Value, evaluate
+from bgdsl.compiler.names import did_you_mean
+from bgdsl.compiler.units import DimensionError, Quantity, UnitError, parse_unit
+from bgdsl.syntax import ast
+
+
+@dataclass(frozen=True)
+class Override:
+    """A replacement expression for a parameter, evaluated in `scope` (None: the overridden scope
+    itself, with the parameter's own name meaning its base value)."""
+
+    expr: ast.Expr
+    scope: ParamScope | None = None
+    values: Mapping[str, Value] | None = None  # precomputed value, when already known
+
+
+@dataclass
+class ParamScope:
+    params: Mapping[str, ast.Param]
+    parent: ParamScope | None = None
+    overrides: Mapping[str, Override] = field(default_factory=dict)
+    what: str = "parameter"
+    _values: dict[str, Value] = field(default_factory=dict, repr=False)
+    _base: dict[str, Value] = field(default_factory=dict, repr=False)
+    _active: list[str] = field(default_factory=list, repr=False)
+
+    def names(self) -> list[str]:
+        out = list(self.params)
+        if self.parent is not None:
+            out += [n for n in self.parent.names() if n not in self.params]
+        return out
+
+    def has(self, name: str) -> bool:
+        return name in self.params or (self.parent is not None and self.parent.has(name))
+
+    def lookup(self, ref: ast.Ref) -> Value:
+        """Resolve a reference for a constant expression (parameters only)."""
+        name = ref.parts[0]
+        if len(ref.parts) > 1:
+            raise ExprError("EU005", f"`{ref.dotted}` is not a parameter; parameters are constants",
+                            ref.span, help="element variables and signals can be used in `signal` "
+                                           "declarations and modulated elements")
+        if name == "t":
+            raise ExprError("EU005", "time `t` cannot be used in a parameter", ref.span,
+                            help="use `t` in a source (Se/Sf), a modulated element or a `signal`")
+        return self.value(name, ref)
+
+    def value(self, name: str, ref: ast.Ref | None = None) -> Value:
+        if name in self._values:
+            return self._values[name]
+        if name not in self.params:
+            if self.parent is not None and self.parent.has(name):
+                return self.parent.value(name, ref)
+            span = ref.span if ref is not None else None
+            raise ExprError("ER001", f"undefined name `{name}`", span,
+                            help=did_you_mean(name, self.names()) or f"declare it: `param {name} = …`")
+        if name in self._active:
+            decl = self.params[name]
+            cycle = " → ".join([*self._active[self._active.index(name):], name])
+            raise ExprError("EU004", f"parameter `{name}` is defined in terms of itself ({cycle})",
+                            decl.name_span, help="give one of them a value that does not depend on the others")
+        self._active.append(name)
+        try:
+            override = self.overrides.get(name)
+            result = self._evaluate_override(name, override) if override is not None else self.base_value(name)
+        finally:
+            self._active.pop()
+        self._values[name] = result
+        return result
+
+    def base_value(self, name: str) -> Value:
+        """The declared value of a parameter of this scope, ignoring overrides."""
+        if name in self._base:
+            return self._base[name]
+        decl = self.params[name]
+        if decl.value is None:
+            raise ExprError("ER011", f"parameter `{name}` has no value", decl.name_span,
+                            help=f"give it one: `param {name} = …`")
+        value = evaluate(decl.value, self._base_lookup(name))
+        check_annotation(decl, value)
+        self._base[name] = value
+        return value
+
+    def _base_lookup(self, own: str):
+        def lookup(ref: ast.Ref) -> Value:
+            return self.lookup(ref)
+        return lookup
+
+    def _evaluate_override(self, name: str, override: Override) -> Value:
+        if override.values is not None:
+            return override.values[name]
+        if override.scope is not None and override.scope is not self:
+            value = evaluate(override.expr, override.scope.lookup)
+        else:
+            def lookup(ref: ast.Ref) -> Value:
+                if ref.parts == (name,):
+                    return self.base_value(name) if name in self.params else self.lookup(ref)
+                return self.lookup(ref)
+            value = evaluate(override.expr, lookup)
+        decl = self.params.get(name)
+        if decl is not None:
+            check_annotation(decl, value, override.expr)
+            if decl.value is not None:
+                base = self.base_value(name)
+                _same_kind(name, base, value, override.expr)
+        return value
+
+    def evaluate(self, expr: ast.Expr) -> Value:
+        return evaluate(expr, self.lookup)
+
+
+def _same_kind(name: str, base: Value, value: Value, expr: ast.Expr) -> None:
+    if isinstance(base, str) != isinstance(value, str):
+        raise ExprError("EU005", f"`{name}` is a {'string' if isinstance(base, str) else 'number'}; "
+                        f"the new value is not", getattr(expr, "span", None))
+    if isinstance(base, Quantity) and isinstance(value, Quantity) and base.dim != value.dim:
+        raise ExprError("EU002", f"dimension mismatch: `{name}` is declared in {base.dim}, the new "
+                        f"value is in {value.dim}", getattr(expr, "span", None),
+                        help="a new value keeps the dimension of the declared one")
+
+
+def check_annotation(decl: ast.Param | ast.SignalDecl, value: Value, expr: ast.Expr | None = None) -> None:
+    """A value against its declared unit (`param eta : 1 = 0.99`)."""
+    if decl.unit is None:
+        return
+    want = annotation_dim(decl.unit)
+    span = getattr(expr if expr is not None else (decl.value if isinstance(decl, ast.Param) else
+                                                  decl.default), "span", None)
+    if isinstance(value, str):
+        raise ExprError("EU005", f"`{decl.name}` is declared in {decl.unit.text}; a string is not a quantity",
+                        span)
+    if value.dim != want:
+        raise ExprError("EU002", f"dimension mismatch: `{decl.name}` is declared in `{decl.unit.text}` "
+                        f"({want}), the value is in {value.dim}", span,
+                        help=f"write the value with a unit of {want}")
+
+
+def annotation_dim(unit: ast.UnitAnnotation):
+    """The dimension of a unit annotation (raises ExprError EU001 for an unknown unit)."""
+    try:
+        return parse_unit(unit.text)[1]
+    except UnitError as exc:
+        raise ExprError("EU001", exc.message, unit.span, exc.hint) from None
+    except DimensionError as exc:  # defensive: parse_unit reports through UnitError
+        raise ExprError("EU001", str(exc), unit.span) from None

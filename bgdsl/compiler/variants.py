@@ -1,0 +1,243 @@
+"""Variants, fidelity selection, `via` loop-breakers and `simulate` settings: their checks and the
+rules that later stages apply.
+
+Contract: `check_*` functions return diagnostics and change nothing. `fidelity_choice` is the one
+place that decides which fidelity an instance gets, with this precedence (highest first):
+  1. the command line (`--use PATTERN=FIDELITY`, last one wins),
+  2. the variant's own `use` lines, then those of the variants it extends (nearest first);
+     within one variant a later line wins over an earlier one,
+  3. the component type's `default`.
+A pattern matches an instance by its (qualified) name, by a glob over names (`B*`, `mech_?`,
+`gearbox.*`), or by its component type name (`Bearing`).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Iterable, Mapping, Sequence
+
+from bgdsl.compiler.expr import ExprError
+from bgdsl.compiler.names import did_you_mean
+from bgdsl.compiler.scope import ParamScope
+from bgdsl.compiler.units import DIMENSIONLESS, TIME, Quantity
+from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.ir.program import ComponentType, Program
+from bgdsl.syntax import ast
+
+#: Loop-breakers for signal connections (issue: implicit loops), with their arguments and dims.
+VIA_KINDS: dict[str, dict[str, object]] = {
+    "previous": {}, "extrapolate": {"order": DIMENSIONLESS}, "lowpass": {"fc": TIME ** -1},
+    "postprocess": {}, "solve": {},
+}
+
+#: simulate settings: key → ("time" | "number" | "method" | "name:a|b" | "block")
+SIMULATE_KEYS: dict[str, str] = {
+    "t_start": "time", "t_end": "time", "output_step": "time", "max_step": "time", "first_step": "time",
+    "method": "method", "rtol": "number", "atol": "number", "ledger": "name:exact|postprocess",
+    "balance_tol": "number", "cosim": "block",
+}
+COSIM_KEYS: dict[str, str] = {
+    "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
+    "name:constant|linear|quadratic", "order": "number", "master": "name", "iterations": "number",
+}
+METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def matches(pattern: str, instance: str, type_name: str) -> bool:
+    return pattern == type_name or fnmatch.fnmatchcase(instance, pattern)
+
+
+def fidelity_choice(instance: str, ctype: ComponentType, variant_uses: Sequence[ast.Use],
+                    cli_uses: Sequence[tuple[str, str]] = ()) -> str:
+    """The fidelity of `instance` (see the module docstring for the precedence).
+    `variant_uses` are the `use` lines of the variant chain, base first."""
+    for pattern, fid in reversed(cli_uses):
+        if matches(pattern, instance, ctype.name) and fid in ctype.fidelities:
+            return fid
+    for use in reversed(variant_uses):
+        if any(matches(p.text, instance, ctype.name) for p in use.targets) and use.fidelity in ctype.fidelities:
+            return use.fidelity
+    return ctype.default
+
+
+def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> list[Diagnostic]:
+    out: list[Diagnostic] = []
+    variants = program.variants
+    for v in variants.values():
+        if v.extends is not None and v.extends not in variants:
+            out.append(error("EV001", f"variant `{v.name}` extends an unknown variant `{v.extends}`",
+                             v.extends_span, help=did_you_mean(v.extends, variants)
+                             or (f"the variants are {', '.join(variants)}" if variants else None)))
+    for v in variants.values():  # cycles: follow extends from each variant
+        seen: list[str] = []
+        cur: str | None = v.name
+        while cur is not None and cur in variants and cur not in seen:
+            seen.append(cur)
+            cur = variants[cur].extends
+        if cur is not None and cur == v.name:
+            chain = " → ".join([*seen, v.name])
+            out.append(error("EV002", f"variant inheritance cycle: {chain}", v.extends_span,
+                             help="a variant cannot extend itself, directly or through others"))
+    types = {c.name: c for c in program.components.values()}
+    for v in variants.values():
+        for item in v.items:
+            if isinstance(item, ast.Use):
+                out.extend(_check_use(item, instances, types))
+            else:
+                out.extend(_check_set(item, program, instances))
+    return out
+
+
+def _check_use(use: ast.Use, instances: Mapping[str, ComponentType],
+               types: Mapping[str, ComponentType]) -> list[Diagnostic]:
+    out: list[Diagnostic] = []
+    for pattern in use.targets:
+        hit = {n: c for n, c in instances.items() if matches(pattern.text, n, c.name)}
+        if not hit:
+            if pattern.text in types:  # a type with no instance: the line is harmless but useless
+                hit = {}
+                ctype = types[pattern.text]
+                if use.fidelity not in ctype.fidelities:
+                    out.append(_undeclared(use, ctype))
+                continue
+            out.append(error("EV004", f"`use {pattern.text}` matches no component instance", pattern.span,
+                             help=did_you_mean(pattern.text, [*instances, *types])
+                             or "name an instance, a glob over instance names, or a component type"))
+            continue
+        for ctype in {c.name: c for c in hit.values()}.values():
+            if use.fidelity not in ctype.fidelities:
+                out.append(_undeclared(use, ctype))
+    return out
+
+
+def _undeclared(use: ast.Use, ctype: ComponentType) -> Diagnostic:
+    return error("EV003", f"`{ctype.name}` has no fidelity `{use.fidelity}`", use.fidelity_span,
+                 notes=[Note(f"`{ctype.name}` is declared here", ctype.decl.name_span)],
+                 help=did_you_mean(use.fidelity, ctype.fidelities)
+                 or f"its fidelities are {', '.join(ctype.fidelities)}")
+
+
+def _check_set(item: ast.Set, program: Program, instances: Mapping[str, ComponentType]) -> list[Diagnostic]:
+    parts = item.target.parts
+    scope = ParamScope(dict(program.params))
+    try:
+        if len(parts) == 1:
+            if parts[0] not in program.params:
+                return [error("EV004", f"`set {parts[0]}`: no model parameter `{parts[0]}`", item.target.span,
+                              help=did_you_mean(parts[0], program.params))]
+            from bgdsl.compiler.scope import Override
+
+            ParamScope(dict(program.params), overrides={parts[0]: Override(item.value)}).value(parts[0])
+            return []
+        inst, pname = ".".join(parts[:-1]), parts[-1]
+        ctype = instances.get(inst)
+        if ctype is None:
+            return [error("EV004", f"`set {item.target.dotted}`: no component instance `{inst}`",
+                          item.target.span, help=did_you_mean(inst, instances))]
+        if pname not in ctype.params:
+            return [error("EV004", f"`{ctype.name}` has no parameter `{pname}`", item.target.span,
+                          help=did_you_mean(pname, ctype.params))]
+        scope.evaluate(item.value)
+    except ExprError as exc:
+        return [error(exc.code, exc.message, exc.span, help=exc.help)]
+    return []
+
+
+def check_via(via: ast.Via, scope: ParamScope) -> list[Diagnostic]:
+    spec = VIA_KINDS.get(via.kind)
+    if spec is None:
+        return [error("ER018", f"unknown loop-breaker `via {via.kind}`", via.kind_span,
+                      help=did_you_mean(via.kind, VIA_KINDS) or f"use one of {', '.join(VIA_KINDS)}")]
+    out: list[Diagnostic] = []
+    for arg in via.args:
+        if arg.name is None or arg.name not in spec:
+            out.append(error("ER018", f"`via {via.kind}` takes "
+                             + (", ".join(f"`{k} = …`" for k in spec) or "no arguments"), arg.span))
+            continue
+        try:
+            value = scope.evaluate(arg.value)
+        except ExprError as exc:
+            out.append(error(exc.code, exc.message, exc.span, help=exc.help))
+            continue
+        want = spec[arg.name]
+        if not isinstance(value, Quantity) or value.dim != want:
+            out.append(error("EU002", f"`{arg.name}` of `via {via.kind}` should be in {want}", arg.span))
+    if via.kind == "lowpass" and not any(a.name == "fc" for a in via.args):
+        out.append(error("ER018", "`via lowpass` needs its cut-off: `via lowpass(fc = 50 Hz)`", via.span))
+    return out
+
+
+def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SIMULATE_KEYS,
+                   where: str = "simulate") -> list[Diagnostic]:
+    out: list[Diagnostic] = []
+    seen: dict[str, ast.Setting] = {}
+    scope = ParamScope({})
+    for s in settings:
+        if s.key in seen:
+            out.append(error("ER002", f"`{s.key}` is set twice in {where}", s.key_span,
+                             notes=[Note("first set here", seen[s.key].span)]))
+            continue
+        seen[s.key] = s
+        kind = keys.get(s.key)
+        if kind is None:
+            out.append(error("ER016", f"unknown {where} setting `{s.key}`", s.key_span,
+                             help=did_you_mean(s.key, keys) or f"the settings are {', '.join(keys)}"))
+            continue
+        if kind == "block":
+            if not isinstance(s.value, tuple):
+                out.append(error("ER016", f"`{s.key}` is a block: `{s.key} {{ key = value, … }}`", s.span))
+            else:
+                out.extend(check_simulate(s.value, COSIM_KEYS, where=s.key))
+            continue
+        if isinstance(s.value, tuple):
+            out.append(error("ER016", f"`{s.key}` takes a value, not a block", s.span))
+            continue
+        out.extend(_check_setting_value(s, kind, scope))
+    return out
+
+
+def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[Diagnostic]:
+    value = s.value
+    if kind.startswith("name") or kind == "method":
+        if kind == "method":
+            text = value.value if isinstance(value, ast.String) else (
+                value.dotted if isinstance(value, ast.Ref) else None)
+            if text is None or text.lower() not in {m.lower() for m in METHODS}:
+                return [error("ER016", f"unknown integration method {_show(value)}", value.span,
+                              help=did_you_mean(str(text), METHODS) or f"the methods are {', '.join(METHODS)}")]
+            return []
+        choices = kind.split(":", 1)[1].split("|") if ":" in kind else None
+        text = value.dotted if isinstance(value, ast.Ref) else (
+            value.value if isinstance(value, ast.String) else None)
+        if text is None or (choices and text not in choices):
+            return [error("ER016", f"`{s.key}` must be one of {', '.join(choices or ['a name'])}", value.span,
+                          help=did_you_mean(str(text), choices or []))]
+        return []
+    if kind == "macro":
+        if isinstance(value, ast.Call) and value.func == "adaptive":
+            bad = [a for a in value.args if a.name not in ("tol", "min", "max", "initial")]
+            if bad:
+                return [error("ER016", "`adaptive` takes tol, min, max and initial", bad[0].span)]
+            out = []
+            for a in value.args:
+                out.extend(_check_setting_value(ast.Setting(a.name, a.value, a.span, a.span),
+                                                "number" if a.name == "tol" else "time", scope))
+            return out
+        kind = "time"
+    try:
+        q = scope.evaluate(value)
+    except ExprError as exc:
+        return [error(exc.code, exc.message, exc.span, help=exc.help)]
+    want = TIME if kind == "time" else DIMENSIONLESS
+    if not isinstance(q, Quantity) or q.dim != want:
+        return [error("EU002" if isinstance(q, Quantity) else "ER016",
+                      f"`{s.key}` should be {'a time' if kind == 'time' else 'a plain number'}"
+                      + (f", this is in {q.dim}" if isinstance(q, Quantity) else ""), value.span,
+                      help="write it with a time unit, e.g. `1 ms`" if kind == "time" else None)]
+    if q.value < 0 or (kind == "time" and s.key in ("output_step", "max_step", "first_step") and q.value == 0):
+        return [error("ER016", f"`{s.key}` must be positive", value.span)]
+    return []
+
+
+def _show(value: ast.Expr) -> str:
+    return f"`{value.span.text}`"

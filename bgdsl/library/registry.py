@@ -1,0 +1,129 @@
+"""The registry of built-in component implementations (`fidelity skf : bearing.skf(…)`).
+
+Contract: maps dotted names to `Implementation` objects. Built-in ones are registered by bgdsl's
+own library modules; third-party packages add theirs through the entry-point group
+`bgdsl.implementations` (each entry point names a module or callable that returns an iterable of
+`Implementation`), loaded once, on first lookup, the same way as the built-ins. An implementation
+declares its interface — power ports with domain and causality, signal inputs and outputs,
+parameters — and `check_interface` proves that a component's fidelity that uses it keeps the
+component's interface, naming the port that differs.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from importlib import metadata
+
+from bgdsl.diagnostics import Diagnostic, Note, error
+
+ENTRY_POINT_GROUP = "bgdsl.implementations"
+
+
+@dataclass(frozen=True)
+class PortSpec:
+    domain: str
+    causality: str | None = None  # "effort_in" | "flow_in" | None (free)
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """The interface of a built-in implementation; the simulation code lives with it (issue-specific
+    modules subclass this and add the equations)."""
+
+    name: str
+    ports: Mapping[str, PortSpec]
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    params: tuple[str, ...] = ()
+    required: tuple[str, ...] = ()
+    doc: str = ""
+    extra: Mapping[str, object] = field(default_factory=dict)
+
+    def check_interface(self, ctype, fid) -> list[Diagnostic]:
+        """Compare with the component's declared interface: same ports, domains, causality, signals."""
+        out: list[Diagnostic] = []
+        decl = ctype.decl
+        where = f"fidelity `{fid.name}` ({self.name})"
+        for name, port in ctype.ports.items():
+            mine = self.ports.get(name)
+            if mine is None:
+                out.append(error("ER017", f"{where} has no port `{name}`", fid.span,
+                                 notes=[Note(f"`{decl.name}` declares port `{name}` here", port.span)],
+                                 help=f"{self.name} has ports {', '.join(self.ports) or 'none'}"))
+                continue
+            if mine.domain != port.domain:
+                out.append(error("ER017", f"port `{name}` is {mine.domain} in {where} but {port.domain} in "
+                                 f"the interface", fid.span, notes=[Note("declared here", port.span)]))
+            if mine.causality is not None and port.causality is not None and mine.causality != port.causality:
+                out.append(error("ER017", f"port `{name}` has causality {mine.causality} in {where} but "
+                                 f"{port.causality} in the interface", fid.span,
+                                 notes=[Note("declared here", port.span)]))
+            if mine.causality is not None and port.causality is None:
+                out.append(error("ER017", f"{where} fixes the causality of port `{name}` to "
+                                 f"{mine.causality}; declare it in the interface", fid.span,
+                                 notes=[Note("declared here", port.span)],
+                                 help=f"write `port {name} : {port.domain} {mine.causality}` so every "
+                                      "fidelity offers the same causality"))
+        for name in self.ports:
+            if name not in ctype.ports:
+                out.append(error("ER017", f"{where} has a port `{name}` that the interface of "
+                                 f"`{decl.name}` does not declare", fid.span))
+        for sig in self.outputs:
+            if sig not in ctype.outputs:
+                continue
+        for name in ctype.outputs:
+            if name not in self.outputs:
+                out.append(error("ER017", f"{where} does not provide output `{name}`", fid.span))
+        given = {a.name for a in fid.impl.args if a.name is not None}
+        for a in fid.impl.args:
+            if a.name is None:
+                out.append(error("ER007", f"arguments of `{self.name}` must be named", a.span))
+            elif a.name not in self.params:
+                from bgdsl.compiler.names import did_you_mean
+
+                out.append(error("ER007", f"`{self.name}` has no parameter `{a.name}`", a.name_span,
+                                 help=did_you_mean(a.name, self.params)
+                                 or f"its parameters are {', '.join(self.params) or 'none'}"))
+        for name in self.required:
+            if name not in given:
+                out.append(error("ER011", f"`{self.name}` needs parameter `{name}`", fid.impl.span))
+        return out
+
+
+_BUILTIN_MODULES: tuple[str, ...] = ()  # filled as the machinery library lands
+
+
+def register(impls: Iterable[Implementation], table: dict[str, Implementation]) -> None:
+    for impl in impls:
+        table[impl.name] = impl
+
+
+@functools.cache
+def registry() -> Mapping[str, Implementation]:
+    """All implementations: bgdsl's own, then those of installed plug-ins (a plug-in that fails to
+    load is skipped; `bgdsl components` reports it)."""
+    import importlib
+
+    table: dict[str, Implementation] = {}
+    for mod_name in _BUILTIN_MODULES:
+        register(importlib.import_module(mod_name).IMPLEMENTATIONS, table)
+    try:
+        eps = metadata.entry_points(group=ENTRY_POINT_GROUP)
+    except Exception:  # a broken plug-in environment must not stop the compiler
+        eps = ()
+    for ep in eps:
+        try:
+            loaded = ep.load()
+            impls = loaded() if callable(loaded) else loaded.IMPLEMENTATIONS
+            register(impls, table)
+        except Exception:
+            continue
+    return table
+
+
+def lookup_builtin(name: str) -> tuple[Implementation | None, list[str]]:
+    """(implementation or None, the names that exist — for did-you-mean)."""
+    table = registry()
+    return table.get(name), sorted(table)

@@ -1,0 +1,127 @@
+"""Source files and spans.
+
+Contract: a `SourceFile` holds the decoded text of one model file and maps character offsets to
+1-based line/column positions. A `Span` is a half-open character range in one file; every AST node,
+every flat-graph element and every diagnostic carries one, so that an error found late (causality,
+units, a solver failure) still points at the line that declared the culprit. Nothing here reads
+files lazily or raises on bad text: decoding problems are reported by `read_source` as data.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class SourceFile:
+    """One model file: its path as the user gave it (for messages) and its text."""
+
+    path: str
+    text: str
+    _line_starts: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        starts = [0]
+        find = self.text.find
+        pos = find("\n")
+        while pos != -1:
+            starts.append(pos + 1)
+            pos = find("\n", pos + 1)
+        object.__setattr__(self, "_line_starts", tuple(starts))
+
+    def line_col(self, offset: int) -> tuple[int, int]:
+        """1-based (line, column) of a character offset; clamps offsets past the end."""
+        offset = max(0, min(offset, len(self.text)))
+        line = bisect.bisect_right(self._line_starts, offset) - 1
+        return line + 1, offset - self._line_starts[line] + 1
+
+    def line_text(self, line: int) -> str:
+        """The text of a 1-based line without its newline ("" outside the file)."""
+        if line < 1 or line > len(self._line_starts):
+            return ""
+        start = self._line_starts[line - 1]
+        end = self._line_starts[line] - 1 if line < len(self._line_starts) else len(self.text)
+        return self.text[start:end].rstrip("\r")
+
+    def span(self, start: int, end: int) -> Span:
+        """The span of characters [start, end)."""
+        return Span(self, start, max(start, end))
+
+
+@dataclass(frozen=True)
+class Span:
+    """Characters [start, end) of `source`. Compared by position only."""
+
+    source: SourceFile = field(compare=False, repr=False)
+    start: int
+    end: int
+
+    @property
+    def path(self) -> str:
+        return self.source.path
+
+    @property
+    def line(self) -> int:
+        return self.source.line_col(self.start)[0]
+
+    @property
+    def column(self) -> int:
+        return self.source.line_col(self.start)[1]
+
+    @property
+    def end_line_col(self) -> tuple[int, int]:
+        return self.source.line_col(self.end)
+
+    @property
+    def text(self) -> str:
+        return self.source.text[self.start : self.end]
+
+    def to(self, other: Span) -> Span:
+        """The span from the start of this one to the end of `other` (same file)."""
+        return Span(self.source, min(self.start, other.start), max(self.end, other.end))
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}:{self.column}"
+
+
+class SourceReadError(Exception):
+    """A model file that cannot be turned into text; `code` is the diagnostic code to report."""
+
+    def __init__(self, code: str, message: str, offset: int = 0, hint: str | None = None):
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.offset = offset
+        self.hint = hint
+
+
+def decode_source(path: str, data: bytes) -> SourceFile:
+    """Decode model bytes as UTF-8 (a BOM is dropped); binary or non-UTF-8 data raises SourceReadError."""
+    if b"\x00" in data[:8192]:
+        raise SourceReadError(
+            "ES007",
+            "this is a binary file, not a .bg model",
+            offset=data.index(b"\x00"),
+            hint="a model is a UTF-8 text file that starts with `model NAME` or `library NAME`",
+        )
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise SourceReadError(
+            "ES007",
+            f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x} at offset {exc.start})",
+            offset=len(data[: exc.start].decode("utf-8", "replace")),
+            hint="save the model as UTF-8 text",
+        ) from None
+    return SourceFile(path, text.replace("\r\n", "\n"))
+
+
+def read_source(path: str | Path, shown_as: str | None = None) -> SourceFile:
+    """Read and decode a model file; OS errors become SourceReadError (code ES009)."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise SourceReadError("ES009", f"cannot read `{path}`: {exc.strerror or exc}") from None
+    return decode_source(shown_as or str(path), data)

@@ -1,0 +1,517 @@
+"""Adapter over scipy's step-by-step ODE solvers (the classes behind `scipy.integrate.solve_ivp`).
+
+Contract
+--------
+`integrate(rhs, y0, settings, state_names=None, jac=None)` integrates ``dy/dt = rhs(t, y)`` from
+``settings.t_start`` to ``settings.t_end`` and returns an `OdeResult`.
+
+Input
+    rhs : callable ``rhs(t, y) -> array_like, shape (n,)``
+        Called with a float ``t`` and a 1-D float array ``y`` (never vectorised). It must not keep or
+        modify ``y``: the solvers reuse their arrays. It may raise; that is reported, not propagated.
+    y0 : array_like, shape (n,)
+        Finite initial state. It is copied, never modified.
+    settings : SolverSettings
+        Method, tolerances, step limits, interval and output grid. Invalid values raise ``ValueError``
+        when the settings are built (they are usage errors, which the caller turns into diagnostics).
+    state_names : sequence of str, optional
+        One name per state, used only in failure messages (see `state_report`).
+    jac : callable ``jac(t, y) -> array_like or sparse matrix, shape (n, n)``, optional
+        Passed to methods whose constructor takes ``jac`` (Radau, BDF, LSODA); ignored otherwise.
+
+Output
+    An `OdeResult` which is always returned, whether the integration succeeded or not:
+    ``t`` (output times actually reached), ``y`` of shape ``(n, len(t))``, ``stats`` (`SolverStats`)
+    and ``failure`` (`SolverFailure`, or None when ``t_end`` was reached). On failure ``t``/``y`` hold
+    everything up to the last accepted, finite step and every value in them is finite.
+
+    With ``output_step`` set, ``t`` is the grid ``t_start, t_start + output_step, ...`` that always ends
+    exactly at ``t_end``; the values come from each accepted step's dense output. With ``output_step``
+    None, ``t`` is ``t_start`` followed by the solver's accepted step times.
+
+Failures (reported in ``OdeResult.failure``, never raised)
+    ``t_reached`` is the last accepted, finite step; ``reason`` is a short class for the caller to
+    branch on, ``message`` the readable detail (it also ends up in ``stats.message``).
+
+    - ``rhs`` or ``jac`` raises: reason ``"rhs raised <ExcType>: <message>"`` (or ``"jac raised ..."``).
+    - ``rhs`` returns non-finite values, at any evaluation including trial points: reason
+      ``"non-finite rhs"``, ``bad_states`` = the non-finite components.
+    - the state after a step (or its interpolant on the grid) is non-finite: ``"non-finite state"``.
+    - the solver reports status ``'failed'``, or stops advancing t (LSODA keeps "succeeding" with
+      ``t + h == t``): reason ``"step size too small"`` or ``"solver failed"``; ``bad_states`` = the
+      states changing fastest relative to their tolerance at the last good step (what drove the step
+      size down, e.g. a state in finite-time blow-up).
+    - ``KeyboardInterrupt``: reason ``"interrupted"``; the partial result is returned and the caller
+      decides whether to stop.
+
+    The first three are not final at once. A bad point beyond the last good step is treated like a
+    rejected step: the solver restarts from the last good point with ``max_step`` at half the distance
+    to the bad point, so a trial point that overshot (sqrt of a state pushed below zero, say) is
+    stepped around and the run continues with the caller's ``max_step``, while a real failure is
+    bracketed to 1e-6 of the interval. A restart loses the multistep history (BDF, LSODA), which
+    costs a few small steps, not accuracy.
+
+It must not
+    - import from ``bgdsl`` (``solvers`` is a stand-alone numerical back end);
+    - print, log or warn on its own behalf (scipy's own warnings, e.g. for a tiny ``rtol``, pass through);
+    - force the solver onto output grid points (that would shorten steps; only ``max_step`` limits them);
+    - raise for an integration that fails part-way; only usage errors raise (``ValueError``).
+
+Adding a method
+---------------
+A method is an `scipy.integrate.OdeSolver` subclass. Follow the guidelines in scipy's ``OdeSolver``
+docstring (``_step_impl`` returning ``(success, message)``, ``_dense_output_impl``, the ``nfev``,
+``njev`` and ``nlu`` counters), and in addition:
+
+    1. The constructor must accept ``fun, t0, y0, t_bound`` and the keywords ``rtol``, ``atol``,
+       ``max_step``, ``first_step`` and ``vectorized``; it may accept ``jac``, which is detected from
+       its signature and then passed through.
+    2. The constructor may evaluate ``fun``; exceptions from ``fun`` must propagate unchanged (they
+       carry the failure reason), and ``step()`` must keep ``t`` and ``y`` at the last accepted step
+       when ``fun`` raises part-way through a step.
+    3. ``dense_output()`` must interpolate over ``[t_old, t]`` of the last accepted step, accept an
+       array of times and return shape ``(n, k)``; the output grid is built from it.
+    4. Register the class in `METHODS` under a lower-case name, or pass the class itself as
+       ``SolverSettings.method``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
+
+__all__ = [
+    "METHODS",
+    "OdeResult",
+    "SolverFailure",
+    "SolverSettings",
+    "SolverStats",
+    "integrate",
+    "resolve_method",
+    "state_report",
+]
+
+# Keys are lower case so that the lookup is case-insensitive; the values are the solve_ivp classes.
+METHODS: dict[str, type[OdeSolver]] = {
+    "rk45": RK45,
+    "rk23": RK23,
+    "dop853": DOP853,
+    "radau": Radau,
+    "bdf": BDF,
+    "lsoda": LSODA,
+}
+
+# The output grid counts as dividing the interval when (t_end - t_start)/output_step is this close to
+# an integer: then np.linspace places the points, so round-off in k*output_step cannot add an extra
+# point a hair before t_end or push the last point past it.
+_GRID_INTEGER_TOL = 1e-9
+
+# For a "step size too small" failure, states whose tolerance-weighted rate is within this factor of
+# the largest one are reported as the culprits (the step-size controller is driven by the largest).
+_CULPRIT_FACTOR = 10.0
+
+# A bad point (rhs raised or went non-finite, or the state did) is bracketed down to this fraction of
+# the interval before it counts as a failure (see the restart in integrate()); each halving costs one
+# solver restart, so this is ~20 restarts per bad spot, and _MAX_RESTARTS bounds the total.
+_LOCALISE_REL = 1e-6
+_MAX_RESTARTS = 200
+
+
+def resolve_method(method: str | type[OdeSolver]) -> type[OdeSolver]:
+    """Return the solver class for a method name (case-insensitive) or an OdeSolver subclass."""
+    if isinstance(method, type):
+        if issubclass(method, OdeSolver):
+            return method
+        raise ValueError(f"method class {method.__name__} is not a scipy.integrate.OdeSolver subclass")
+    if isinstance(method, str):
+        cls = METHODS.get(method.strip().lower())
+        if cls is not None:
+            return cls
+    names = ", ".join(cls.__name__ for cls in METHODS.values())
+    raise ValueError(f"unknown ODE method {method!r}; valid methods: {names}")
+
+
+def _is_real(x: object) -> bool:
+    # bool is an int subclass but `rtol=True` is certainly a mistake.
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Method, tolerances and interval of one integration; validated when built."""
+
+    method: str | type[OdeSolver] = "LSODA"
+    rtol: float = 1e-6
+    atol: float | Sequence[float] = 1e-9
+    max_step: float = math.inf
+    first_step: float | None = None
+    t_start: float = 0.0
+    t_end: float = 1.0
+    output_step: float | None = None  # output grid spacing; None → the solver's own steps
+
+    def __post_init__(self) -> None:
+        resolve_method(self.method)  # raises ValueError listing the valid names
+        for name in ("rtol", "max_step", "t_start", "t_end"):
+            if not _is_real(getattr(self, name)):
+                raise ValueError(f"{name} must be a real number, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.t_start) and math.isfinite(self.t_end)):
+            raise ValueError(f"t_start and t_end must be finite, got {self.t_start}, {self.t_end}")
+        if not self.t_end > self.t_start:
+            raise ValueError(f"t_end ({self.t_end}) must be greater than t_start ({self.t_start})")
+        if not self.rtol > 0:
+            raise ValueError(f"rtol must be > 0, got {self.rtol}")
+        if isinstance(self.atol, str) or not (_is_real(self.atol) or isinstance(self.atol, Sequence)):
+            raise ValueError(f"atol must be a number or a sequence of numbers, got {self.atol!r}")
+        if not _is_real(self.atol):
+            # A tuple keeps the frozen settings hashable; a list or an array would not be.
+            atol = tuple(float(a) for a in self.atol)
+            object.__setattr__(self, "atol", atol)
+        atol_arr = np.asarray(self.atol, dtype=float)
+        if atol_arr.ndim == 1 and atol_arr.size == 0:
+            raise ValueError("atol must not be an empty sequence")
+        if not (np.all(atol_arr >= 0) and np.all(np.isfinite(atol_arr))):
+            raise ValueError(f"atol must be finite and >= 0, got {self.atol}")
+        if not self.max_step > 0:
+            raise ValueError(f"max_step must be > 0, got {self.max_step}")
+        if self.first_step is not None:
+            if not _is_real(self.first_step) or not self.first_step > 0:
+                raise ValueError(f"first_step must be > 0, got {self.first_step!r}")
+            if self.first_step > self.t_end - self.t_start:
+                raise ValueError(f"first_step ({self.first_step}) exceeds the interval length")
+        if self.output_step is not None and (
+            not _is_real(self.output_step) or not (self.output_step > 0 and math.isfinite(self.output_step))
+        ):
+            raise ValueError(f"output_step must be > 0, got {self.output_step!r}")
+
+    @property
+    def solver_class(self) -> type[OdeSolver]:
+        return resolve_method(self.method)
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    nfev: int  # rhs evaluations (finite-difference Jacobian evaluations excluded, as in scipy)
+    njev: int
+    nlu: int
+    n_steps: int  # accepted steps
+    status: int  # 0: reached t_end, -1: failure
+    message: str
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
+class SolverFailure:
+    """Why and where an integration stopped before t_end."""
+
+    t_reached: float  # time of the last accepted, finite step
+    message: str
+    bad_states: tuple[int, ...]  # indices of states that are non-finite or blew up
+    reason: str  # "non-finite rhs", "non-finite state", "step size too small", "rhs raised X: msg", ...
+
+
+@dataclass(frozen=True)
+class OdeResult:
+    t: np.ndarray
+    y: np.ndarray  # shape (n_states, len(t))
+    stats: SolverStats
+    failure: SolverFailure | None = field(default=None)
+
+    @property
+    def ok(self) -> bool:
+        return self.failure is None
+
+
+def output_grid(t_start: float, t_end: float, output_step: float) -> np.ndarray:
+    """Grid t_start, t_start + output_step, ... that always ends exactly at t_end."""
+    ratio = (t_end - t_start) / output_step
+    n_intervals = round(ratio)
+    if n_intervals >= 1 and abs(ratio - n_intervals) <= _GRID_INTEGER_TOL:
+        grid = np.linspace(t_start, t_end, n_intervals + 1)
+        grid[-1] = t_end  # linspace already does this; keep it explicit, it is the contract
+        return grid
+    grid = t_start + np.arange(math.floor(ratio) + 1) * output_step
+    # The step does not divide the interval: the last regular point is short of t_end, which is
+    # appended so that the output always covers the whole interval.
+    grid = grid[grid < t_end]
+    return np.append(grid, t_end)
+
+
+class _CallbackFailure(Exception):
+    """A bad point: raised from rhs/jac to unwind the solver (or by the step check); carries the report."""
+
+    def __init__(self, t: float, reason: str, message: str, bad_states: tuple[int, ...] = ()) -> None:
+        super().__init__(message)
+        self.t = t
+        self.reason = reason
+        self.message = message
+        self.bad_states = bad_states
+
+
+def _names(indices: Sequence[int], state_names: Sequence[str] | None) -> str:
+    return ", ".join(
+        state_names[i] if state_names is not None and 0 <= i < len(state_names) else f"y[{i}]"
+        for i in indices
+    )
+
+
+def state_report(failure: SolverFailure, state_names: Sequence[str] | None = None) -> str:
+    """One-line description of a failure naming the offending states.
+
+    e.g. ``"states went non-finite after t = 0.123 s: p[M2], q[K1]"``; ``t`` is `t_reached`, the last
+    time at which all states were still good.
+    """
+    t = f"{failure.t_reached:.9g}"  # enough digits not to round a time just before 0.5 up to 0.5
+    if not failure.bad_states:
+        return f"integration stopped at t = {t} s: {failure.reason}"
+    names = _names(failure.bad_states, state_names)
+    if failure.reason in ("non-finite state", "non-finite rhs"):
+        what = "states" if failure.reason == "non-finite state" else "derivatives of states"
+        return f"{what} went non-finite after t = {t} s: {names}"
+    return f"integration stopped at t = {t} s ({failure.reason}); fastest-changing states: {names}"
+
+
+def _fastest_states(
+    rhs: Callable[[float, np.ndarray], Any], t: float, y: np.ndarray, rtol: float, atol: np.ndarray
+) -> tuple[int, ...]:
+    """States whose rate of change, scaled by their tolerance, is largest at (t, y).
+
+    These are what drives the step-size controller down, so on a "step size too small" failure they
+    are the states that blew up or are too stiff for the method.
+    """
+    try:
+        f = np.asarray(rhs(t, y.copy()), dtype=float).reshape(y.shape)
+    except Exception:  # diagnostics only: the failure itself is already known
+        return ()
+    if not np.all(np.isfinite(f)):
+        return tuple(int(i) for i in np.flatnonzero(~np.isfinite(f)))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rate = np.abs(f) / (atol + rtol * np.abs(y))
+    rate = np.where(np.isnan(rate), 0.0, rate)
+    top = float(np.max(rate)) if rate.size else 0.0
+    if top <= 0.0:
+        return ()
+    return tuple(int(i) for i in np.flatnonzero(rate >= top / _CULPRIT_FACTOR))
+
+
+def integrate(
+    rhs: Callable[[float, np.ndarray], Any],
+    y0: np.ndarray | Sequence[float],
+    settings: SolverSettings,
+    state_names: Sequence[str] | None = None,
+    jac: Callable[[float, np.ndarray], Any] | None = None,
+) -> OdeResult:
+    """Integrate ``dy/dt = rhs(t, y)`` as described in the module docstring (the contract)."""
+    wall_start = time.perf_counter()
+    cls = settings.solver_class
+
+    y_init = np.array(y0, dtype=float)  # a copy: y0 is never touched
+    if y_init.ndim != 1:
+        raise ValueError(f"y0 must be one-dimensional, got shape {y_init.shape}")
+    n = y_init.size
+    if not np.all(np.isfinite(y_init)):
+        bad = np.flatnonzero(~np.isfinite(y_init))
+        raise ValueError(f"initial state is not finite: {_names(bad, state_names)}")
+    if state_names is not None and len(state_names) != n:
+        raise ValueError(f"{len(state_names)} state names for {n} states")
+    atol = np.asarray(settings.atol, dtype=float)
+    if atol.ndim == 1 and atol.shape != (n,):
+        raise ValueError(f"atol has {atol.size} entries for {n} states")
+    atol_vec = np.broadcast_to(atol, (n,))
+
+    n_calls = 0  # own count, for when the solver object could not even be built
+
+    def rhs_checked(t: float, y: np.ndarray) -> np.ndarray:
+        # Every evaluation is checked, trial points included: LSODA would otherwise carry NaNs
+        # silently to t_end, and the RK methods would shrink the step until it is "too small"
+        # instead of saying which state went bad.
+        nonlocal n_calls
+        n_calls += 1
+        try:
+            f = np.asarray(rhs(t, y), dtype=float)
+        except Exception as exc:
+            raise _CallbackFailure(
+                t, f"rhs raised {type(exc).__name__}: {exc}", f"rhs raised at t = {t:.9g}: {exc!r}"
+            ) from exc
+        if f.shape != (n,):
+            if f.size != n:
+                raise _CallbackFailure(
+                    t,
+                    "rhs returned wrong shape",
+                    f"rhs returned shape {f.shape} at t = {t:.9g}, expected ({n},)",
+                )
+            f = f.reshape(n)
+        finite = np.isfinite(f)
+        if not finite.all():
+            bad = tuple(int(i) for i in np.flatnonzero(~finite))
+            raise _CallbackFailure(
+                t,
+                "non-finite rhs",
+                f"rhs returned non-finite derivatives at t = {t:.9g} for {_names(bad, state_names)}",
+                bad,
+            )
+        return f
+
+    def jac_checked(t: float, y: np.ndarray) -> Any:
+        assert jac is not None
+        try:
+            J = jac(t, y)
+        except Exception as exc:
+            raise _CallbackFailure(
+                t, f"jac raised {type(exc).__name__}: {exc}", f"jac raised at t = {t:.9g}: {exc!r}"
+            ) from exc
+        values = J.data if sparse.issparse(J) else np.asarray(J, dtype=float)
+        if not np.all(np.isfinite(values)):
+            raise _CallbackFailure(
+                t, "non-finite jacobian", f"jac returned non-finite entries at t = {t:.9g}"
+            )
+        return J
+
+    base_kwargs: dict[str, Any] = {"rtol": settings.rtol, "atol": atol}
+    # Only methods that take a Jacobian get one; the explicit ones would warn about an extraneous arg.
+    if jac is not None and "jac" in inspect.signature(cls.__init__).parameters:
+        base_kwargs["jac"] = jac_checked if callable(jac) else jac
+
+    grid: np.ndarray | None = None
+    if settings.output_step is not None:
+        grid = output_grid(settings.t_start, settings.t_end, settings.output_step)
+        # Preallocated: a fine grid over a long run would otherwise mean many small arrays.
+        y_grid = np.empty((n, grid.size))
+        y_grid[:, 0] = y_init
+        n_out = 1
+    t_steps: list[float] = [settings.t_start]
+    y_steps: list[np.ndarray] = [y_init.copy()]
+
+    # The last accepted and checked point; failures report it and restarts begin there, never at the
+    # solver's internal state, which may be half-updated when an exception unwinds it.
+    t_good, y_good = settings.t_start, y_init.copy()
+    n_steps = 0
+    failure: SolverFailure | None = None
+    solver: OdeSolver | None = None
+    counts = np.zeros(3, dtype=np.int64)  # nfev, njev, nlu of solvers already discarded
+    n_restarts = 0
+    max_step = settings.max_step
+    first_step = settings.first_step
+    t_trouble: float | None = None  # a bad trial point that the current, restricted solver must pass
+    min_window = max(
+        _LOCALISE_REL * (settings.t_end - settings.t_start),
+        8 * float(np.spacing(max(abs(settings.t_start), abs(settings.t_end)))),
+    )
+
+    def discard(s: OdeSolver | None) -> None:
+        nonlocal counts
+        if s is not None:
+            counts += (s.nfev, s.njev, s.nlu)
+
+    try:
+        while failure is None:
+            try:
+                if solver is None:
+                    kwargs = dict(base_kwargs, max_step=max_step)
+                    if first_step is not None:
+                        kwargs["first_step"] = first_step
+                    calls_before = n_calls
+                    try:
+                        solver = cls(
+                            rhs_checked, t_good, y_good.copy(), settings.t_end, vectorized=False, **kwargs
+                        )
+                    except _CallbackFailure:
+                        counts[0] += n_calls - calls_before  # the half-built solver's evaluations
+                        raise
+                if solver.status != "running":
+                    break
+                message = solver.step()
+                if solver.status == "failed":
+                    msg = message or "solver failed"
+                    too_small = msg == OdeSolver.TOO_SMALL_STEP or "step size" in msg.lower()
+                    bad = _fastest_states(rhs, t_good, y_good, settings.rtol, atol_vec)
+                    failure = SolverFailure(
+                        t_good, msg, bad, "step size too small" if too_small else "solver failed"
+                    )
+                    break
+                if not solver.t > t_good:
+                    # LSODA keeps "succeeding" with steps below the resolution of t (ODEPACK only
+                    # warns that t + h == t), evolving y at a frozen t: that is a collapsed step.
+                    bad = _fastest_states(rhs, t_good, y_good, settings.rtol, atol_vec)
+                    msg = f"step size fell below the resolution of t (t + h == t) at t = {t_good:.9g}"
+                    failure = SolverFailure(t_good, msg, bad, "step size too small")
+                    break
+                y_new = np.asarray(solver.y, dtype=float)
+                values = None
+                if grid is not None:
+                    # Grid points inside the step just taken, (t_good, solver.t], from its interpolant.
+                    stop = int(np.searchsorted(grid, solver.t, side="right"))
+                    if stop > n_out:
+                        values = solver.dense_output()(grid[n_out:stop])
+                bad_mask = ~np.isfinite(y_new)
+                if values is not None:
+                    bad_mask |= ~np.all(np.isfinite(values), axis=1)
+                if bad_mask.any():
+                    bad = tuple(int(i) for i in np.flatnonzero(bad_mask))
+                    raise _CallbackFailure(
+                        float(solver.t),
+                        "non-finite state",
+                        f"state went non-finite after t = {t_good:.9g}: {_names(bad, state_names)}",
+                        bad,
+                    )
+                n_steps += 1
+                t_good, y_good = float(solver.t), y_new.copy()
+                if grid is not None:
+                    if values is not None:
+                        y_grid[:, n_out:stop] = values
+                        n_out = stop
+                else:
+                    t_steps.append(t_good)
+                    y_steps.append(y_good)
+                if t_trouble is not None and t_good > t_trouble and solver.status == "running":
+                    # Past the point that went bad: it was an overshooting trial point, not a real
+                    # singularity. Back to the caller's step limit (a fresh solver: scipy's cannot
+                    # change max_step in flight).
+                    # The last step size is a good first step, and giving one skips scipy's initial
+                    # step selection, whose probe point could land in the bad zone again.
+                    first_step = min(float(solver.step_size), settings.t_end - t_good)
+                    discard(solver)
+                    solver, t_trouble, max_step = None, None, settings.max_step
+            except _CallbackFailure as exc:
+                # Treat the bad point like a rejected step: restart from the last good point with the
+                # step limited to half the distance to it. A trial point that overshot (sqrt of a
+                # state pushed below zero, say) is then stepped around; a real failure is pinned down
+                # to min_window, so t_reached is close to where the trouble starts.
+                window = (exc.t - t_good) / 2
+                discard(solver)
+                solver = None
+                if window < min_window or n_restarts >= _MAX_RESTARTS:
+                    failure = SolverFailure(t_good, exc.message, exc.bad_states, exc.reason)
+                    break
+                n_restarts += 1
+                max_step, t_trouble = min(settings.max_step, window), exc.t
+                # An explicit first step: scipy's initial step selection probes a point that max_step
+                # does not bound, and would hit the bad point again.
+                first_step = min(max_step, settings.t_end - t_good)
+    except KeyboardInterrupt:
+        # The caller decides whether an interrupt ends the run; it gets everything computed so far.
+        failure = SolverFailure(t_good, "integration interrupted (KeyboardInterrupt)", (), "interrupted")
+    discard(solver)
+
+    if grid is not None:
+        t_out, y_out = grid[:n_out].copy(), y_grid[:, :n_out].copy()
+    else:
+        t_out, y_out = np.array(t_steps), np.stack(y_steps, axis=1)
+
+    stats = SolverStats(
+        nfev=int(counts[0]),
+        njev=int(counts[1]),
+        nlu=int(counts[2]),
+        n_steps=n_steps,
+        status=0 if failure is None else -1,
+        message="reached t_end" if failure is None else failure.message,
+        wall_time_s=time.perf_counter() - wall_start,
+    )
+    return OdeResult(t=t_out, y=y_out, stats=stats, failure=failure)
