@@ -10,3 +10,11 @@ MAX_DIAGNOSTICS = 200
 DID_YOU_MEAN_CUTOFF = 0.6
 #: Deepest import chain followed before reporting (protects against runaway generated imports).
 MAX_IMPORT_DEPTH = 64
+
+#: Algebraic loops: Newton iterations before giving up, relative residual tolerance, and the
+#: relative finite-difference step of its Jacobian (√eps ≈ 1.5e-8 balances truncation and round-off).
+LOOP_MAX_ITER = 50
+LOOP_RTOL = 1e-12
+LOOP_FD_STEP = 1.5e-8
+#: Where generated simulation code is cached (overridden by the BGDSL_CACHE environment variable).
+CACHE_DIR_NAME = "bgdsl"

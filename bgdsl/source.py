@@ -10,6 +10,7 @@ files lazily or raises on bad text: decoding problems are reported by `read_sour
 from __future__ import annotations
 
 import bisect
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -89,31 +90,50 @@ class Span:
 class SourceReadError(Exception):
     """A model file that cannot be turned into text; `code` is the diagnostic code to report."""
 
-    def __init__(self, code: str, message: str, offset: int = 0, hint: str | None = None):
+    def __init__(self, code: str, message: str, offset: int = 0, hint: str | None = None, text: str = ""):
         super().__init__(message)
         self.code = code
         self.message = message
-        self.offset = offset
+        self.offset = offset  # a character offset into `text`
         self.hint = hint
+        #: The file's text as far as it can be shown (undecodable bytes replaced), so that `offset`
+        #: maps to the line and column of the offending byte and the diagnostic can quote its line.
+        self.text = text
+
+
+def _shown_text(data: bytes, byte_offset: int) -> tuple[str, int]:
+    """The text of `data` up to the end of the line holding `byte_offset`, decoded as `decode_source`
+    would (BOM dropped, CRLF → LF) with bad bytes and control characters replaced by U+FFFD so that
+    the line can be quoted safely, and the character offset of that byte in it."""
+    offset = len(data[:byte_offset].decode("utf-8-sig", "replace").replace("\r\n", "\n"))
+    text = data.decode("utf-8-sig", "replace").replace("\r\n", "\n")
+    end = text.find("\n", offset)
+    text = text if end == -1 else text[:end]
+    # One character for one character: offsets stay valid.
+    return re.sub(r"[\x00-\x08\x0b-\x1f\x7f]", "\ufffd", text), offset
 
 
 def decode_source(path: str, data: bytes) -> SourceFile:
     """Decode model bytes as UTF-8 (a BOM is dropped); binary or non-UTF-8 data raises SourceReadError."""
     if b"\x00" in data[:8192]:
+        text, offset = _shown_text(data, data.index(b"\x00"))
         raise SourceReadError(
             "ES007",
             "this is a binary file, not a .bg model",
-            offset=data.index(b"\x00"),
+            offset=offset,
             hint="a model is a UTF-8 text file that starts with `model NAME` or `library NAME`",
+            text=text,
         )
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
+        shown, offset = _shown_text(data, exc.start)
         raise SourceReadError(
             "ES007",
             f"the file is not valid UTF-8 (byte 0x{data[exc.start]:02x} at offset {exc.start})",
-            offset=len(data[: exc.start].decode("utf-8", "replace")),
+            offset=offset,
             hint="save the model as UTF-8 text",
+            text=shown,
         ) from None
     return SourceFile(path, text.replace("\r\n", "\n"))
 

@@ -114,7 +114,9 @@ class Resolver:
                                                  if n not in scope.params}),
             elements=frozen(body.elements), connections=tuple(body.connections),
             signals=frozen(body.signals), variants=frozen(variants),
-            simulate=tuple(s for st in root.body if isinstance(st, ast.Simulate) for s in st.settings))
+            simulate=tuple(s for st in root.body if isinstance(st, ast.Simulate) for s in st.settings),
+            component_scopes=frozen({k: frozen(v) for k, v in self.visible_components.items()}),
+            module_params=frozen({k: frozen(v) for k, v in self.module_params.items()}))
         self.bag.extend(check_variants(program, self._instance_types(body, root_key)))
         self.bag.extend(check_simulate(program.simulate))
         return program
@@ -165,7 +167,7 @@ class Resolver:
         self.visible_components[key] = visible
         own: dict[str, ComponentType] = {}
         for name, decl in components.items():
-            ctype = self._component_type(decl, module)
+            ctype = self._component_type(decl, module, key)
             own[name] = ctype
             visible[name] = ctype
         self.module_components[key] = own
@@ -196,7 +198,7 @@ class Resolver:
             return None
 
     # ------------------------------------------------------------ components
-    def _component_type(self, decl: ast.Component, module: ast.Module) -> ComponentType:
+    def _component_type(self, decl: ast.Component, module: ast.Module, key: str) -> ComponentType:
         seen: dict[str, Span] = {}
         params, ports, inputs, outputs, fids = {}, {}, {}, {}, {}
         for group, target in ((decl.params, params), (decl.ports, ports)):
@@ -225,7 +227,7 @@ class Resolver:
             default = ""
         category = decl.category.name if decl.category is not None else "other"
         return ComponentType(decl, module, frozen(params), frozen(ports), frozen(inputs), frozen(outputs),
-                             frozen(fids), default, category)
+                             frozen(fids), default, category, key)
 
     def _check_component(self, ctype: ComponentType, module_scope: ParamScope,
                          visible: Mapping[str, ComponentType]) -> None:

@@ -9,7 +9,8 @@ evaluates them again for the variant at hand with `bgdsl.compiler.scope`.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from collections.abc import Mapping
 from types import MappingProxyType
 
 from bgdsl.syntax import ast
@@ -28,6 +29,7 @@ class ComponentType:
     fidelities: Mapping[str, ast.Fidelity]
     default: str
     category: str
+    module_key: str = ""  # the loaded file that declares it (its scope for nested components)
 
     @property
     def name(self) -> str:
@@ -45,6 +47,10 @@ class Program:
     signals: Mapping[str, ast.Signal]
     variants: Mapping[str, ast.Variant]
     simulate: tuple[ast.Setting, ...]
+    #: per loaded file: the component types visible there (for components nested in fragments)
+    component_scopes: Mapping[str, Mapping[str, ComponentType]] = field(default_factory=dict)
+    #: per loaded file: its own parameters (the scope of the components it declares)
+    module_params: Mapping[str, Mapping[str, ast.Param]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

@@ -1,0 +1,216 @@
+"""Code generation: an `EquationSystem` → straight-line Python, loaded as a module.
+
+Contract: `generate_source(system)` returns the text of a Python module with
+  `rhs(t, x) -> ndarray`        dx/dt for the states in `STATES` order,
+  `outputs(t, x) -> tuple`      every variable in `VARIABLES` order (bond efforts and flows,
+                                states, signals) — the same assignments as `rhs`,
+  `STATES`, `VARIABLES`, `X0`.
+The text is built from a closed set of tokens only — identifiers this module makes, float literals
+and the whitelisted math functions of `bgdsl.compiler.expr.FUNCTIONS` — never from model text, so
+loading it runs nothing a model author wrote. `load(source)` writes it to the cache directory
+(keyed by its hash, so an unchanged model is not written again) and imports it.
+No sympy, no numpy in the per-call arithmetic: scalar Python is fastest for bond graphs of this size.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
+from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.constants import CACHE_DIR_NAME
+from bgdsl.ir import bondgraph as bg
+
+_PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2, "^": 4}
+
+
+class Names:
+    """System variable names → unique Python identifiers."""
+
+    def __init__(self) -> None:
+        self.ids: dict[str, str] = {}
+        self.used: set[str] = {"t", "x", "math", "np", "rt"}
+
+    def __call__(self, var: str) -> str:
+        ident = self.ids.get(var)
+        if ident is None:
+            base = re.sub(r"\W", "_", var.replace(".", "__").replace("~", "_"))
+            if not base.isidentifier():
+                base = "_" + base
+            ident, n = base, 1
+            while ident in self.used:
+                n += 1
+                ident = f"{base}_{n}"
+            self.used.add(ident)
+            self.ids[var] = ident
+        return ident
+
+
+def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
+    """Python text for an expression (parenthesised only where precedence needs it)."""
+    if isinstance(expr, bg.FConst):
+        text = repr(float(expr.value))
+        return f"({text})" if expr.value < 0 or text in ("inf", "nan") else text
+    if isinstance(expr, bg.FTime):
+        return "t"
+    if isinstance(expr, bg.FSig):
+        return names(expr.name)
+    if isinstance(expr, bg.FNeg):
+        inner = emit_expr(expr.operand, names, 3)
+        return f"(-{inner})" if parent > 0 else f"-{inner}"
+    if isinstance(expr, bg.FBin):
+        prec = _PRECEDENCE[expr.op]
+        if expr.op == "^":
+            exp = expr.right
+            if isinstance(exp, bg.FConst) and float(exp.value).is_integer() and abs(exp.value) <= 16:
+                text = f"{emit_expr(expr.left, names, 5)} ** {int(exp.value)}"
+                return f"({text})" if parent >= prec else text
+            return f"rt._pow({emit_expr(expr.left, names)}, {emit_expr(expr.right, names)})"
+        left = emit_expr(expr.left, names, prec)
+        right = emit_expr(expr.right, names, prec + (1 if expr.op in "-/" else 0))
+        text = f"{left} {expr.op} {right}"
+        return f"({text})" if parent > prec else text
+    if isinstance(expr, bg.FCall):
+        spec = FUNCTIONS[expr.func]
+        func = "rt._sign" if spec.py == "_sign" else spec.py
+        return f"{func}({', '.join(emit_expr(a, names) for a in expr.args)})"
+    raise TypeError(f"cannot emit {expr!r}")
+
+
+def _assign_lines(a: Assignment, names: Names, indent: str, target: str | None = None) -> str:
+    return f"{indent}{target or names(a.target)} = {emit_expr(a.expr, names)}  # {a.element}"
+
+
+def _body(system: EquationSystem, names: Names) -> list[str]:
+    lines: list[str] = []
+    ind = "    "
+    if system.states:
+        # Python floats: scalar arithmetic on them is several times faster than on numpy.float64
+        lines.append(f"{ind}_x = x.tolist()")
+    for i, s in enumerate(system.states):
+        lines.append(f"{ind}{names(s.var)} = _x[{i}]")
+    for n_loop, block in enumerate(system.blocks):
+        if isinstance(block, Assignment):
+            lines.append(_assign_lines(block, names, ind))
+            continue
+        lines.extend(_loop_lines(block, n_loop, names, ind))
+    return lines
+
+
+def _loop_lines(loop: Loop, n: int, names: Names, ind: str) -> list[str]:
+    tears = [names(t) for t in loop.tears]
+    computed = [a for a in loop.body if a.target not in loop.tears]
+    tear_eqs = [a for a in loop.body if a.target in loop.tears]
+    where = ", ".join(loop.elements[:8])
+    kind = "affine: solved exactly" if loop.linear else "nonlinear: Newton"
+    out = [f"{ind}# algebraic loop {n} through {where} ({kind}); tears: {', '.join(loop.tears)}",
+           f"{ind}def _loop{n}(_g):",
+           f"{ind}    {', '.join(tears)}, = _g"]
+    for a in computed:
+        out.append(_assign_lines(a, names, ind + "    "))
+    new = []
+    for j, a in enumerate(tear_eqs):
+        out.append(_assign_lines(a, names, ind + "    ", target=f"_new{j}"))
+        new.append(f"_new{j} - {names(a.target)}")
+    vals = [names(a.target) for a in computed]
+    out.append(f"{ind}    return ({', '.join(new)},), ({', '.join(vals)}{',' if vals else ''})")
+    k = len(tears)
+    if loop.linear:
+        out.append(f"{ind}_sol = rt.solve_affine(_loop{n}, {k}, {where!r})")
+    else:
+        out.append(f"{ind}_sol = rt.solve_newton(_loop{n}, _GUESS[{n}], {where!r})")
+    lhs_vals = ", ".join(vals) + ("," if vals else "")
+    out.append(f"{ind}({', '.join(tears)},), ({lhs_vals}) = _sol" if vals else
+               f"{ind}({', '.join(tears)},), _ = _sol")
+    return out
+
+
+def variables(system: EquationSystem) -> list[str]:
+    """The variables `outputs` returns, in order: per bond e, f; then states; then signals."""
+    out = [v for pair in system.bond_vars for v in pair]
+    out += [s.var for s in system.states]
+    out += list(system.signal_vars.values())
+    return out
+
+
+def generate_source(system: EquationSystem) -> str:
+    names = Names()
+    body = _body(system, names)
+    derivs = [emit_expr(s.derivative, names) for s in system.states]
+    var_list = variables(system)
+    guesses = {i: len(b.tears) for i, b in enumerate(system.blocks) if isinstance(b, Loop) and not b.linear}
+    g = system.graph
+    head = [
+        f'"""Generated by bgdsl from model `{g.model}`, variant `{g.variant}`. Do not edit."""',
+        "import math",
+        "",
+        "import numpy as np",
+        "",
+        "from bgdsl import runtime as rt",
+        "",
+        f"STATES = {tuple(s.var for s in system.states)!r}",
+        f"X0 = {tuple(float(s.initial) for s in system.states)!r}",
+        f"VARIABLES = {tuple(var_list)!r}",
+        f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
+        "",
+        "",
+        "def rhs(t, x):",
+        *body,
+        f"    return np.array(({', '.join(derivs)}{',' if derivs else ''}), dtype=float)",
+        "",
+        "",
+        "def outputs(t, x):",
+        *body,
+        f"    return ({', '.join(names(v) for v in var_list)}{',' if var_list else ''})",
+        "",
+    ]
+    return "\n".join(head)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("BGDSL_CACHE")
+    if root:
+        return Path(root)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / CACHE_DIR_NAME / "codegen"
+
+
+@dataclass(frozen=True)
+class LoadedCode:
+    module: ModuleType
+    path: Path
+    source: str
+
+
+def load(source: str) -> LoadedCode:
+    """Write the generated source to the cache (atomically, once per content) and import it."""
+    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
+    directory = cache_dir()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        directory = Path(tempfile.gettempdir()) / CACHE_DIR_NAME / "codegen"
+        directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"bg_{digest}.py"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
+    name = f"bgdsl_generated_{digest}"
+    if name in sys.modules:
+        return LoadedCode(sys.modules[name], path, source)
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    sys.modules[name] = module
+    return LoadedCode(module, path, source)

@@ -1,0 +1,432 @@
+"""Elaboration: a checked `Program` + a variant → the flat `BondGraph` of that variant.
+
+Contract: input — a program the front end accepted, a variant name (None or "default": the model
+as written), optional command-line fidelity choices (`--use PATTERN=FIDELITY`) and parameter
+values (`--set NAME=value`, sweeps). Output — a `BondGraph` with every component instance
+expanded at its chosen fidelity (precedence in `bgdsl.compiler.variants`), qualified names,
+spans kept, all parameters evaluated to SI constants and folded into the run-time expressions.
+Raises `CompileError` for what only shows in a particular variant (a `set` that breaks a value,
+an unconnected component port, a fidelity the registry cannot expand yet).
+
+Variant `set` semantics: along the chain base → variant, each `set p = expr` is evaluated with
+`p` meaning its value so far (declared, or set by an ancestor), so `set J = 0.8 * J` scales.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, literal
+from bgdsl.compiler.primitives import PRIMITIVES
+from bgdsl.compiler.scope import Override, ParamScope
+from bgdsl.compiler.units import Quantity
+from bgdsl.compiler.variants import fidelity_choice
+from bgdsl.diagnostics import CompileError, Diagnostic, Note, error
+from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.program import ComponentType, Program
+from bgdsl.source import Span
+from bgdsl.syntax import ast
+
+
+def _fail(code: str, message: str, span: Span | None, help: str | None = None,
+          notes: Sequence[Note] = ()) -> CompileError:
+    return CompileError([error(code, message, span, help=help, notes=notes)])
+
+
+@dataclass
+class _Ctx:
+    """The namespace of one body being expanded (the model, or one instance's fragment)."""
+
+    prefix: str  # "" for the model, "gear." inside instance gear
+    scope: ParamScope
+    components: Mapping[str, ComponentType]
+    ports: dict[str, str] = field(default_factory=dict)  # interface port → port node name
+    inputs: dict[str, str] = field(default_factory=dict)  # interface input → qualified signal
+    outputs: dict[str, str] = field(default_factory=dict)
+    elements: dict[str, ast.Element] = field(default_factory=dict)  # local declarations
+    signals: set[str] = field(default_factory=set)
+    owner: str | None = None
+
+    def q(self, name: str) -> str:
+        return self.prefix + name
+
+
+class Elaborator:
+    def __init__(self, program: Program, variant: str | None, uses: Sequence[tuple[str, str]] = (),
+                 sets: Mapping[str, float | Quantity] | None = None):
+        self.program = program
+        self.variant = variant if variant not in (None, "default") else None
+        self.chain = program.variant_chain(self.variant) if self.variant else ()
+        self.variant_uses = [i for v in self.chain for i in v.items if isinstance(i, ast.Use)]
+        self.cli_uses = list(uses)
+        self.sets = dict(sets or {})
+        self.elements: dict[str, bg.FlatElement] = {}
+        self.bonds: list[bg.FlatBond] = []
+        self.signals: dict[str, bg.FlatSignal] = {}
+        self.filters: dict[str, bg.FlatFilter] = {}
+        self.instances: dict[str, bg.Instance] = {}
+        self.pending_inputs: dict[str, tuple[ast.SignalDecl, _Ctx]] = {}
+        self._module_scopes: dict[str, ParamScope] = {}
+        self.instance_sets: dict[str, dict[str, ast.Set]] = {}
+
+    # ------------------------------------------------------------ entry
+    def run(self) -> bg.BondGraph:
+        scope = self._root_scope()
+        ctx = _Ctx("", scope, self.program.components)
+        try:
+            self._expand(self.program.root.body, ctx)
+            self._finish_inputs()
+            settings = evaluate_settings(self.program.simulate, scope)
+        except ExprError as exc:
+            raise _fail(exc.code, exc.message, exc.span, exc.help) from None
+        self._check_ports()
+        return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
+                            self.signals, self.filters, self.instances, settings)
+
+    def _root_scope(self) -> ParamScope:
+        params = dict(self.program.params)
+        values: dict[str, Value] = {}
+        for variant in self.chain:
+            for item in variant.items:
+                if not isinstance(item, ast.Set):
+                    continue
+                if len(item.target.parts) > 1:
+                    inst = ".".join(item.target.parts[:-1])
+                    self.instance_sets.setdefault(inst, {})[item.target.parts[-1]] = item
+                    continue
+                name = item.target.parts[0]
+                current = ParamScope(params, overrides=_fixed(values, params))
+                before = current.value(name)
+
+                def lookup(ref: ast.Ref, _n=name, _b=before, _s=current) -> Value:
+                    return _b if ref.parts == (_n,) else _s.lookup(ref)
+
+                from bgdsl.compiler.expr import evaluate
+
+                value = evaluate(item.value, lookup)
+                _same_dim(name, before, value, item.value.span)
+                values[name] = value
+        for name, value in self.sets.items():
+            if name not in params:
+                raise _fail("EV004", f"`--set {name}`: the model has no parameter `{name}`", None)
+            before = ParamScope(params, overrides=_fixed(values, params)).value(name)
+            if not isinstance(value, Quantity):
+                value = Quantity(float(value), before.dim if isinstance(before, Quantity) else Quantity(0).dim)
+            _same_dim(name, before, value, None)
+            values[name] = value
+        return ParamScope(params, overrides=_fixed(values, params))
+
+    def _module_scope(self, ctype: ComponentType) -> ParamScope:
+        key = ctype.module_key
+        if key not in self._module_scopes:
+            own = dict(self.program.module_params.get(key, {}))
+            others: dict[str, ast.Param] = {}
+            for k, params in self.program.module_params.items():
+                if k != key:
+                    for n, p in params.items():
+                        others.setdefault(n, p)
+            self._module_scopes[key] = ParamScope(own, parent=ParamScope(others) if others else None)
+        return self._module_scopes[key]
+
+    # ------------------------------------------------------------ bodies
+    def _expand(self, stmts: Sequence[ast.Statement], ctx: _Ctx) -> None:
+        local_params = {s.name: s for s in stmts if isinstance(s, ast.Param)} if ctx.prefix else {}
+        if local_params:
+            ctx.scope = ParamScope(local_params, parent=ctx.scope)
+        for s in stmts:
+            if isinstance(s, ast.Element):
+                ctx.elements[s.name] = s
+            elif isinstance(s, ast.Signal):
+                ctx.signals.add(s.name)
+        for s in stmts:
+            if isinstance(s, ast.Element):
+                self._element(s, ctx)
+        for s in stmts:
+            if isinstance(s, ast.Connection):
+                self._connection(s, ctx)
+            elif isinstance(s, ast.Signal):
+                name = ctx.q(s.name)
+                kind = "output" if s.name in ctx.outputs else "signal"
+                self.signals[name] = bg.FlatSignal(name, self._flatten(s.value, ctx), s.span, ctx.owner, kind)
+
+    def _element(self, el: ast.Element, ctx: _Ctx) -> None:
+        name = ctx.q(el.name)
+        spec = PRIMITIVES.get(el.kind)
+        if spec is None:
+            self._instance(el, ctx)
+            return
+        if spec.n_ports == 0:
+            self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner)
+            return
+        value = law = None
+        initial = 0.0
+        laws = dict(spec.laws)
+        for arg in el.args or ():
+            if arg.name is None or arg.name == spec.linear:
+                value = self._flatten(arg.value, ctx)
+            elif arg.name == spec.initial:
+                q = ctx.scope.evaluate(arg.value)
+                initial = q.value if isinstance(q, Quantity) else 0.0
+            elif arg.name in laws:
+                law = (arg.name, laws[arg.name], self._flatten(arg.value, ctx, law_var=laws[arg.name]))
+        if spec.kind in ("C", "I", "R") and law is None and isinstance(value, bg.FConst) and value.value <= 0:
+            what = {"C": "compliance", "I": "inertance", "R": "resistance"}[spec.kind]
+            if not (spec.kind == "R" and value.value == 0):
+                raise _fail("EU003", f"the {what} of `{name}` must be positive, it is {value.value:g}",
+                            (el.args or (el,))[0].span,
+                            help="a zero or negative storage parameter has no physical meaning")
+        self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner, value, law, initial)
+
+    def _instance(self, el: ast.Element, ctx: _Ctx) -> None:
+        ctype = ctx.components[el.kind]
+        name = ctx.q(el.name)
+        fidelity = fidelity_choice(name, ctype, self.variant_uses, self.cli_uses)
+        impl = ctype.fidelities[fidelity].impl
+        self.instances[name] = bg.Instance(name, ctype.name, fidelity, ctype.category,
+                                           {p: (d.domain, d.causality) for p, d in ctype.ports.items()},
+                                           el.span, ctx.owner)
+        values: dict[str, Value] = {}
+        for arg in el.args or ():
+            values[arg.name] = ctx.scope.evaluate(arg.value)
+        for pname, item in self.instance_sets.get(name, {}).items():
+            before = values.get(pname)
+            inner = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
+                               overrides=_fixed(values, ctype.params))
+            if before is None:
+                before = inner.value(pname)
+
+            def lookup(ref: ast.Ref, _n=pname, _b=before) -> Value:
+                return _b if ref.parts == (_n,) else ctx.scope.lookup(ref)
+
+            from bgdsl.compiler.expr import evaluate
+
+            value = evaluate(item.value, lookup)
+            _same_dim(pname, before, value, item.value.span)
+            values[pname] = value
+        scope = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
+                           overrides=_fixed(values, ctype.params))
+        for pname in ctype.params:
+            scope.value(pname)  # every parameter evaluates for this instance (or the error shows here)
+        inner = _Ctx(name + ".", scope, self.program.component_scopes.get(ctype.module_key, ctx.components),
+                     owner=name)
+        for port in ctype.ports:
+            pn = f"{name}.{port}"
+            self.elements[pn] = bg.FlatElement(pn, "port", ctype.ports[port].span, name)
+            inner.ports[port] = pn
+        for inp, decl in ctype.inputs.items():
+            inner.inputs[inp] = f"{name}.{inp}"
+            self.pending_inputs[f"{name}.{inp}"] = (decl, inner)
+        for out in ctype.outputs:
+            inner.outputs[out] = f"{name}.{out}"
+        if isinstance(impl, ast.BuiltinRef):
+            raise _fail("ER013", f"fidelity `{fidelity}` of `{name}` uses built-in `{impl.dotted}`, which "
+                        "cannot be expanded", impl.span)
+        self._expand(impl.body, inner)
+
+    # ------------------------------------------------------------ connections
+    def _power_end(self, ref: ast.PortRef, ctx: _Ctx) -> str | None:
+        head = ref.parts[0]
+        if len(ref.parts) == 1:
+            if head in ctx.ports:
+                return ctx.ports[head]
+            el = ctx.elements.get(head)
+            if el is None:
+                return None
+            if el.kind in PRIMITIVES:
+                return ctx.q(head)
+            ctype = ctx.components[el.kind]
+            if len(ctype.ports) == 1:
+                return f"{ctx.q(head)}.{next(iter(ctype.ports))}"
+            return None
+        el = ctx.elements.get(head)
+        if el is not None and el.kind not in PRIMITIVES:
+            ctype = ctx.components[el.kind]
+            member = ".".join(ref.parts[1:])
+            if member in ctype.ports:
+                return f"{ctx.q(head)}.{member}"
+        return None
+
+    def _signal_name(self, ref: ast.PortRef, ctx: _Ctx) -> str | None:
+        head = ref.parts[0]
+        if len(ref.parts) == 1:
+            if head in ctx.inputs:
+                return ctx.inputs[head]
+            if head in ctx.outputs:
+                return ctx.outputs[head]
+            if head in ctx.signals:
+                return ctx.q(head)
+            return None
+        return ctx.q(ref.dotted)
+
+    def _connection(self, conn: ast.Connection, ctx: _Ctx) -> None:
+        a = self._power_end(conn.src, ctx)
+        b = self._power_end(conn.dst, ctx)
+        if a is not None and b is not None:
+            self.bonds.append(bg.FlatBond(len(self.bonds), a, b, conn.stroke, conn.span))
+            return
+        src = self._signal_name(conn.src, ctx)
+        dst = self._signal_name(conn.dst, ctx)
+        if src is None or dst is None or dst not in self.pending_inputs:
+            raise _fail("ER015", f"cannot connect `{conn.src.dotted}` to `{conn.dst.dotted}`", conn.span)
+        expr: bg.FExpr = bg.FSig(src)
+        if conn.via is not None:
+            expr = self._via(conn, expr, dst, ctx)
+        decl, _inner = self.pending_inputs.pop(dst)
+        self.signals[dst] = bg.FlatSignal(dst, expr, conn.span, dst.rsplit(".", 1)[0], "input")
+
+    def _via(self, conn: ast.Connection, expr: bg.FExpr, dst: str, ctx: _Ctx) -> bg.FExpr:
+        via = conn.via
+        assert via is not None
+        if via.kind == "solve":
+            return expr
+        if via.kind == "lowpass":
+            fc = next(ctx.scope.evaluate(a.value) for a in via.args if a.name == "fc")
+            name = f"{dst}~lowpass"
+            self.filters[name] = bg.FlatFilter(name, expr, fc.value, via.span)
+            return bg.FSig(name)
+        raise _fail("ER018", f"`via {via.kind}` needs a co-simulated connection; in a model that is one "
+                    "ODE the signal is exact, so this loop-breaker has nothing to break", via.span,
+                    help="use `via lowpass(fc = …)` to filter, `via solve` (or nothing) for the exact "
+                         "signal, or co-simulate the mechanism")
+
+    def _finish_inputs(self) -> None:
+        for name, (decl, inner) in self.pending_inputs.items():
+            expr = self._flatten(decl.default, inner) if decl.default is not None else bg.FConst(0.0)
+            self.signals[name] = bg.FlatSignal(name, expr, decl.span, inner.owner, "input")
+        self.pending_inputs = {}
+
+    def _check_ports(self) -> None:
+        count: dict[str, int] = {}
+        for b in self.bonds:
+            for end in (b.src, b.dst):
+                count[end] = count.get(end, 0) + 1
+        diags: list[Diagnostic] = []
+        for name, el in self.elements.items():
+            if el.kind == "port" and count.get(name, 0) != 2:
+                inst = self.instances[el.owner]
+                diags.append(error(
+                    "EC007", f"port `{name}` of `{inst.type_name}` instance `{inst.name}` is not bonded",
+                    inst.span, notes=[Note("the port is declared here", el.span)],
+                    help=f"bond it: `… -> {name}` (an unused port needs an explicit source, e.g. "
+                         "`Sf(0)` for a free shaft end held still)"))
+        if diags:
+            raise CompileError(diags)
+
+    # ------------------------------------------------------------ expressions
+    def _flatten(self, expr: ast.Expr, ctx: _Ctx, law_var: str | None = None) -> bg.FExpr:
+        """An AST expression → FExpr with names resolved in `ctx` and constants folded."""
+        if isinstance(expr, ast.Number):
+            return bg.FConst(literal(expr).value)
+        if isinstance(expr, ast.String):
+            raise _fail("EU005", "a string cannot be used in a run-time expression", expr.span)
+        if isinstance(expr, ast.Ref):
+            return self._ref(expr, ctx, law_var)
+        if isinstance(expr, ast.Neg):
+            inner = self._flatten(expr.operand, ctx, law_var)
+            return bg.FConst(-inner.value) if isinstance(inner, bg.FConst) else bg.FNeg(inner)
+        if isinstance(expr, ast.BinOp):
+            left = self._flatten(expr.left, ctx, law_var)
+            right = self._flatten(expr.right, ctx, law_var)
+            if isinstance(left, bg.FConst) and isinstance(right, bg.FConst):
+                return bg.FConst(_fold(expr.op, left.value, right.value, expr.span))
+            return bg.FBin(expr.op, left, right)
+        if isinstance(expr, ast.Call):
+            args = tuple(self._flatten(a.value, ctx, law_var) for a in expr.args)
+            if all(isinstance(a, bg.FConst) for a in args):
+                try:
+                    return bg.FConst(float(FUNCTIONS[expr.func].impl(*(a.value for a in args))))
+                except (ValueError, OverflowError, ZeroDivisionError) as exc:
+                    raise _fail("EU003", f"`{expr.func}` is not defined here ({exc})", expr.span) from None
+            return bg.FCall(expr.func, args)
+        raise _fail("EU003", "cannot compile this expression", getattr(expr, "span", None))
+
+    def _ref(self, ref: ast.Ref, ctx: _Ctx, law_var: str | None) -> bg.FExpr:
+        head = ref.parts[0]
+        if len(ref.parts) == 1:
+            if head == law_var:
+                return bg.FLaw(head)
+            if head == "t":
+                return bg.FTime()
+            if head in CONSTANTS:
+                return bg.FConst(CONSTANTS[head])
+            if head in ctx.inputs:
+                return bg.FSig(ctx.inputs[head])
+            if head in ctx.signals:
+                return bg.FSig(ctx.q(head))
+            value = ctx.scope.lookup(ref)
+            if isinstance(value, str):
+                raise _fail("EU005", f"`{head}` is a string; a number is needed here", ref.span)
+            return bg.FConst(value.value)
+        el = ctx.elements.get(head)
+        if el is None:
+            raise _fail("ER001", f"undefined name `{head}`", ref.span)
+        if el.kind in PRIMITIVES:
+            var = ref.parts[1]
+            if el.kind == "1" and var == "e" or el.kind == "0" and var == "f":
+                raise _fail("ER001", f"a {el.kind}-junction has no single {'effort' if var == 'e' else 'flow'}",
+                            ref.span, help=f"read the {'flow' if var == 'e' else 'effort'} of `{head}`, or "
+                            "the variable of one of its elements")
+            return bg.FVar(ctx.q(head), var)
+        ctype = ctx.components[el.kind]
+        member = ".".join(ref.parts[1:])
+        if len(ref.parts) == 3 and ref.parts[1] in ctype.ports:
+            return bg.FVar(f"{ctx.q(head)}.{ref.parts[1]}", ref.parts[2])
+        if member in ctype.outputs or member in ctype.inputs:
+            return bg.FSig(f"{ctx.q(head)}.{member}")
+        raise _fail("ER005", f"`{ctype.name}` instance `{head}` has no signal `{member}`", ref.span)
+
+
+def _fold(op: str, a: float, b: float, span: Span) -> float:
+    try:
+        if op == "+":
+            return a + b
+        if op == "-":
+            return a - b
+        if op == "*":
+            return a * b
+        if op == "/":
+            return a / b
+        return a ** b
+    except (ZeroDivisionError, OverflowError) as exc:
+        raise _fail("EU003", f"invalid arithmetic: {exc}", span) from None
+
+
+def _fixed(values: Mapping[str, Value], params: Mapping[str, ast.Param]) -> dict[str, Override]:
+    return {n: Override(ast.Number(0.0, None, params[n].span), values=values) for n in values if n in params}
+
+
+def _same_dim(name: str, before: Value, value: Value, span: Span | None) -> None:
+    if isinstance(before, Quantity) and isinstance(value, Quantity) and before.dim != value.dim:
+        raise _fail("EU002", f"dimension mismatch: `{name}` is in {before.dim}, the new value in {value.dim}",
+                    span, help="a variant keeps the dimension of the value it changes")
+    if isinstance(before, str) != isinstance(value, str):
+        raise _fail("EU005", f"`{name}` changes between string and number", span)
+
+
+def evaluate_settings(settings: Sequence[ast.Setting], scope: ParamScope) -> dict[str, object]:
+    """simulate settings → SI floats, names as str, blocks as dicts, `adaptive(…)` as a dict."""
+    out: dict[str, object] = {}
+    for s in settings:
+        if isinstance(s.value, tuple):
+            out[s.key] = evaluate_settings(s.value, scope)
+        elif isinstance(s.value, ast.Ref) and len(s.value.parts) == 1 and not scope.has(s.value.parts[0]):
+            out[s.key] = s.value.parts[0]
+        elif isinstance(s.value, ast.Call) and s.value.func == "adaptive":
+            out[s.key] = {"adaptive": True, **{a.name: scope.evaluate(a.value).value for a in s.value.args}}
+        else:
+            v = scope.evaluate(s.value)
+            out[s.key] = v if isinstance(v, str) else v.value
+    return out
+
+
+def elaborate(program: Program, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
+              sets: Mapping[str, float | Quantity] | None = None) -> bg.BondGraph:
+    """Flatten `program` for `variant` (see the module docstring). Raises CompileError."""
+    if variant not in (None, "default") and variant not in program.variants:
+        raise _fail("EV005", f"model `{program.name}` has no variant `{variant}`", program.root.name_span)
+    return Elaborator(program, variant, uses, sets).run()
+
+
+__all__ = ["elaborate", "evaluate_settings", "math"]

@@ -1,0 +1,80 @@
+"""The whole compiler as one call: model file → loaded simulation code.
+
+Contract: `compile_model(path, variant, …)` runs check → elaborate → causality → equations →
+codegen and returns a `CompiledModel`, or raises `CompileError` with every diagnostic found (the
+front end's included). Each stage's output is kept on the result, so `bgdsl equations` can show
+the causality table and the equations, and `--emit py` the generated code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bgdsl.compiler.causality import CausalGraph, assign_causality
+from bgdsl.compiler.check import check_file
+from bgdsl.compiler.codegen import LoadedCode, generate_source, load, variables
+from bgdsl.compiler.elaborate import elaborate
+from bgdsl.compiler.equations import EquationSystem, generate_equations
+from bgdsl.compiler.units import Quantity
+from bgdsl.diagnostics import CompileError, Diagnostic
+from bgdsl.ir.bondgraph import BondGraph
+from bgdsl.ir.program import Program
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    program: Program
+    graph: BondGraph
+    causal: CausalGraph
+    system: EquationSystem
+    code: LoadedCode
+    warnings: tuple[Diagnostic, ...] = field(default=())
+
+    @property
+    def rhs(self):
+        return self.code.module.rhs
+
+    @property
+    def outputs(self):
+        return self.code.module.outputs
+
+    @property
+    def x0(self) -> np.ndarray:
+        return np.array(self.code.module.X0, dtype=float)
+
+    @property
+    def state_names(self) -> list[str]:
+        """Readable state names: `K.q`, `M.p`, `ctrl.u~lowpass.y`."""
+        return [f"{s.element}.{s.kind}" for s in self.system.states]
+
+    @property
+    def variables(self) -> list[str]:
+        return variables(self.system)
+
+
+def front_end(path: str | Path, variant: str | None = None) -> tuple[Program, list[Diagnostic]]:
+    """Check a model; raise CompileError on errors, else return the program and the warnings."""
+    program, diags = check_file(path, variant)
+    if program is None or any(d.is_error for d in diags):
+        raise CompileError(diags)
+    return program, diags
+
+
+def compile_program(program: Program, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
+                    sets: Mapping[str, float | Quantity] | None = None,
+                    warnings: Sequence[Diagnostic] = ()) -> CompiledModel:
+    graph = elaborate(program, variant, uses, sets)
+    causal = assign_causality(graph)
+    system = generate_equations(causal)
+    code = load(generate_source(system))
+    return CompiledModel(program, graph, causal, system, code, tuple(warnings) + system.warnings)
+
+
+def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
+                  sets: Mapping[str, float | Quantity] | None = None) -> CompiledModel:
+    program, warns = front_end(path, variant)
+    return compile_program(program, variant, uses, sets, warns)

@@ -1,0 +1,177 @@
+"""The flat bond graph: one model variant with every component expanded at its chosen fidelity.
+
+Contract: plain data, produced by `bgdsl.compiler.elaborate` and consumed by causality and equation
+generation. Names are qualified (`gearbox.B3`); every element, bond and signal keeps the span of
+the line that declared it. Values are in SI. Run-time expressions are `FExpr` trees in which every
+name is already resolved: parameters are constants, element variables point at qualified elements,
+signals at qualified signal names — so later stages never look at scopes again.
+
+Interface ports of expanded components become elements of kind "port": a node with two bonds
+(outside, inside) that passes effort and flow through unchanged — a two-bond 1-junction — so that
+the power across every component port stays visible (`gear.a.e`, `gear.a.f`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from bgdsl.source import Span
+
+# ---------------------------------------------------------------- resolved expressions
+
+
+@dataclass(frozen=True, slots=True)
+class FConst:
+    value: float
+
+
+@dataclass(frozen=True, slots=True)
+class FTime:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class FVar:
+    """A variable of a flat element: "e", "f" (its bond's), "p" / "q" (its state)."""
+
+    element: str
+    var: str
+
+
+@dataclass(frozen=True, slots=True)
+class FSig:
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class FLaw:
+    """The own variable of a constitutive law (`f` in `R(e = b*f)`)."""
+
+    var: str
+
+
+@dataclass(frozen=True, slots=True)
+class FBin:
+    op: str
+    left: FExpr
+    right: FExpr
+
+
+@dataclass(frozen=True, slots=True)
+class FNeg:
+    operand: FExpr
+
+
+@dataclass(frozen=True, slots=True)
+class FCall:
+    func: str
+    args: tuple[FExpr, ...]
+
+
+FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall
+
+
+def fexpr_refs(expr: FExpr) -> list[FExpr]:
+    """The leaves of an expression that depend on run-time values (FVar, FSig, FTime, FLaw)."""
+    out: list[FExpr] = []
+    stack = [expr]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, FVar | FSig | FTime | FLaw):
+            out.append(node)
+        elif isinstance(node, FBin):
+            stack.extend((node.left, node.right))
+        elif isinstance(node, FNeg):
+            stack.append(node.operand)
+        elif isinstance(node, FCall):
+            stack.extend(node.args)
+    return out
+
+
+# ---------------------------------------------------------------- graph
+
+
+@dataclass(frozen=True)
+class FlatElement:
+    """A primitive element, junction or component port node.
+
+    `value`: the linear parameter (R: r, C: compliance, I: inertance, TF: n, GY: r) or the source
+    value / modulus; `law`: (law keyword, law variable, expression), e.g. ("e", "f", b·f + …);
+    `initial`: q0 / p0 of a storage element."""
+
+    name: str
+    kind: str
+    span: Span
+    owner: str | None = None  # qualified component instance that contains it
+    value: FExpr | None = None
+    law: tuple[str, str, FExpr] | None = None
+    initial: float = 0.0
+
+    @property
+    def is_junction(self) -> bool:
+        return self.kind in ("0", "1", "port")
+
+
+@dataclass(frozen=True)
+class FlatBond:
+    """A bond; the half-arrow points from `src` to `dst` (positive power direction).
+    `stroke`: a causal stroke fixed by the user: "head" (at dst), "tail" (at src) or "none"."""
+
+    index: int
+    src: str
+    dst: str
+    stroke: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class FlatSignal:
+    name: str
+    expr: FExpr
+    span: Span
+    owner: str | None = None
+    kind: str = "signal"  # "signal" | "input" | "output"
+
+
+@dataclass(frozen=True)
+class FlatFilter:
+    """A first-order low-pass on a signal connection (`via lowpass(fc = …)`): a state y with
+    y' = 2π·fc·(u − y), y(0) = 0."""
+
+    name: str
+    input: FExpr
+    fc: float
+    span: Span
+
+
+@dataclass(frozen=True)
+class Instance:
+    """An expanded component instance (for reports and fixed-causality checks)."""
+
+    name: str
+    type_name: str
+    fidelity: str
+    category: str
+    ports: Mapping[str, tuple[str, str | None]]  # port → (domain, fixed causality)
+    span: Span
+    owner: str | None = None
+
+
+@dataclass(frozen=True)
+class BondGraph:
+    model: str
+    variant: str
+    elements: Mapping[str, FlatElement]
+    bonds: tuple[FlatBond, ...]
+    signals: Mapping[str, FlatSignal]
+    filters: Mapping[str, FlatFilter] = field(default_factory=dict)
+    instances: Mapping[str, Instance] = field(default_factory=dict)
+    settings: Mapping[str, object] = field(default_factory=dict)  # evaluated simulate settings
+
+    def bonds_of(self) -> dict[str, list[FlatBond]]:
+        out: dict[str, list[FlatBond]] = {name: [] for name in self.elements}
+        for b in self.bonds:
+            out[b.src].append(b)
+            out[b.dst].append(b)
+        return out

@@ -1,0 +1,82 @@
+"""Run-time support for generated simulation code (imported by every generated module).
+
+Contract: small, dependency-light helpers with no knowledge of the compiler: the sign function,
+a power that refuses complex results, and the two algebraic-loop solvers. A loop function `fn`
+maps tear guesses g (a tuple) to (residual tuple, values tuple), residual = new(g) − g.
+  affine loops: r(g) = A·g + c exactly, so c = r(0), A[:, j] = r(e_j) − c, and g = A⁻¹(−c);
+  nonlinear loops: Newton on r(g) = 0 with a forward-difference Jacobian and step halving,
+  at most LOOP_MAX_ITER iterations, converged when |r| ≤ LOOP_RTOL·(1 + |g|) component-wise.
+Failures raise `LoopError` (the ODE adapter reports it with the time reached).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bgdsl.constants import LOOP_FD_STEP, LOOP_MAX_ITER, LOOP_RTOL
+
+
+class LoopError(ArithmeticError):
+    """An algebraic loop could not be solved at this point (singular, or Newton did not converge)."""
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0 * x)  # 0.0 * x keeps NaN a NaN
+
+
+def _pow(a: float, b: float) -> float:
+    return math.pow(a, b)
+
+
+def solve_affine(fn, k: int, where: str):
+    """Solve an affine loop exactly: k + 2 evaluations of fn."""
+    zero = (0.0,) * k
+    c = np.array(fn(zero)[0], dtype=float)
+    if k == 1:
+        a = fn((1.0,))[0][0] - c[0]
+        if a == 0.0:
+            raise LoopError(f"singular algebraic loop through {where}")
+        g = (-c[0] / a,)
+    else:
+        cols = []
+        for j in range(k):
+            e = [0.0] * k
+            e[j] = 1.0
+            cols.append(np.array(fn(tuple(e))[0], dtype=float) - c)
+        try:
+            g = tuple(np.linalg.solve(np.column_stack(cols), -c))
+        except np.linalg.LinAlgError:
+            raise LoopError(f"singular algebraic loop through {where}") from None
+    return g, fn(g)[1]
+
+
+def solve_newton(fn, guess: list[float], where: str):
+    """Newton iteration from `guess` (updated in place with the solution for the next call)."""
+    g = np.array(guess, dtype=float)
+    k = len(g)
+    r = np.array(fn(tuple(g))[0], dtype=float)
+    for _ in range(LOOP_MAX_ITER):
+        if np.all(np.abs(r) <= LOOP_RTOL * (1.0 + np.abs(g))):
+            guess[:] = g.tolist()
+            return tuple(g), fn(tuple(g))[1]
+        jac = np.empty((k, k))
+        for j in range(k):
+            h = LOOP_FD_STEP * max(1.0, abs(g[j]))
+            gj = g.copy()
+            gj[j] += h
+            jac[:, j] = (np.array(fn(tuple(gj))[0], dtype=float) - r) / h
+        try:
+            step = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            raise LoopError(f"singular Jacobian in the algebraic loop through {where}") from None
+        lam, norm = 1.0, float(np.max(np.abs(r)))
+        for _ in range(8):  # step halving keeps Newton from diverging on steep laws (tanh, sqrt)
+            trial = g + lam * step
+            r_trial = np.array(fn(tuple(trial))[0], dtype=float)
+            if np.all(np.isfinite(r_trial)) and float(np.max(np.abs(r_trial))) < norm:
+                break
+            lam *= 0.5
+        g, r = trial, r_trial
+    raise LoopError(f"algebraic loop through {where} did not converge in {LOOP_MAX_ITER} iterations")

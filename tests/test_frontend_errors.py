@@ -1,0 +1,191 @@
+"""Front-end diagnostics: one bad input per case, checked for its code and the exact `line:col`.
+
+The cases live in `tests/cases/frontend/`: a `NAME.bg` file is a one-file case, a `NAME/` folder a
+multi-file case whose root is `NAME/main.bg` (imports). Expectations are comments in the case files:
+
+    # E: ES004 @ 3:11                      an error with this code whose primary span starts at 3:11
+    # E: ER004 @ b.bg:3:8 | msg: a → b     ... in another file of the case, with a message substring
+    # W: WR001 @ 4:7 | help: did you mean   a warning; `msg:`, `help:` and `label:` check substrings
+    # VARIANT: heavy                        check the model with `--variant heavy`
+
+The diagnostics reported must be exactly the expected ones (no more, no fewer), so a case also
+catches cascading or duplicated diagnostics. Files that cannot carry a comment (the empty file)
+have their expectations in `UNCOMMENTABLE` below.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from bgdsl.codes import CODES
+from bgdsl.compiler.check import check_file
+from bgdsl.diagnostics import Diagnostic, render_concise
+from bgdsl.source import SourceFile
+
+CASES_DIR = Path(__file__).parent / "cases" / "frontend"
+
+_EXPECT = re.compile(r"#\s*(?P<sev>[EW]):\s*(?P<code>[A-Z]{2}\d{3})\s*@\s*(?:(?P<file>[^:\s|]+):)?"
+                     r"(?P<line>\d+):(?P<col>\d+)(?P<rest>[^\r\n]*)")
+_VARIANT = re.compile(r"#\s*VARIANT:\s*(\S+)")
+
+
+@dataclass(frozen=True)
+class Expect:
+    severity: str  # "error" | "warning"
+    code: str
+    file: str  # relative to the case folder
+    line: int
+    column: int
+    checks: tuple[tuple[str, str], ...] = ()  # ("msg" | "help" | "label", substring)
+
+    def key(self) -> tuple[str, str, str, int, int]:
+        return (self.severity, self.code, self.file, self.line, self.column)
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}: {self.severity}[{self.code}]"
+
+
+#: Cases whose file cannot hold an expectation comment.
+UNCOMMENTABLE: dict[str, list[Expect]] = {
+    "empty.bg": [Expect("error", "ES008", "empty.bg", 1, 1, (("help", "model NAME"),))],
+}
+
+#: Every problem the brief lists must have at least one case (keeps the table complete).
+REQUIRED_CODES = {
+    "ES001", "ES002", "ES003", "ES004", "ES006", "ES007", "ES008", "ES010",
+    "EU001", "EU002", "ER001", "ER002", "ER003", "ER004", "ER005", "ER006",
+    "EV001", "EV002", "EV003", "EV005",
+}
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    path: Path  # the case file or folder in the repository
+    root: str  # the file to check, relative to the case folder
+    expected: tuple[Expect, ...]
+    variant: str | None
+
+
+def _parse_expectations(text: str, file: str) -> tuple[list[Expect], str | None]:
+    expects: list[Expect] = []
+    variant = None
+    for line in text.splitlines():
+        m = _EXPECT.search(line)
+        if m:
+            checks = []
+            for part in m.group("rest").split("|")[1:]:
+                key, _, value = part.partition(":")
+                assert key.strip() in ("msg", "help", "label"), f"bad expectation check {part!r} in {file}"
+                checks.append((key.strip(), value.strip()))
+            expects.append(Expect("error" if m.group("sev") == "E" else "warning", m.group("code"),
+                                  m.group("file") or file, int(m.group("line")), int(m.group("col")),
+                                  tuple(checks)))
+        v = _VARIANT.search(line)
+        if v:
+            variant = v.group(1)
+    return expects, variant
+
+
+def _collect() -> list[Case]:
+    cases = []
+    for path in sorted(CASES_DIR.iterdir()):
+        if path.is_dir():
+            files, root = sorted(path.rglob("*.bg")), "main.bg"
+            assert (path / root).is_file(), f"multi-file case {path.name} needs a main.bg"
+        elif path.suffix == ".bg":
+            files, root = [path], path.name
+        else:
+            continue
+        expected: list[Expect] = []
+        variant = None
+        for f in files:
+            # Expectations are ASCII comments; the undecodable bytes of the binary and latin-1 cases
+            # do not matter for reading them.
+            exp, var = _parse_expectations(f.read_bytes().decode("utf-8", "replace"),
+                                           f.relative_to(path).as_posix() if path.is_dir() else f.name)
+            expected += exp
+            variant = variant or var
+        expected += UNCOMMENTABLE.get(path.name, [])
+        cases.append(Case(path.stem if path.is_file() else path.name, path, root, tuple(expected), variant))
+    return cases
+
+
+CASES = _collect()
+
+
+def _where(diag: Diagnostic, case_dir: Path) -> tuple[str, int, int]:
+    assert diag.span is not None, f"diagnostic without a location: {render_concise(diag)}"
+    file = Path(diag.span.path).resolve()
+    try:
+        shown = file.relative_to(case_dir.resolve()).as_posix()
+    except ValueError:
+        shown = str(file)
+    return shown, diag.span.line, diag.span.column
+
+
+def _run(case: Case, tmp_path: Path) -> tuple[Path, list[Diagnostic]]:
+    """Copy the case into tmp_path (so that nothing outside it can be imported) and check it."""
+    work = tmp_path / case.path.name
+    if case.path.is_dir():
+        shutil.copytree(case.path, work)
+        case_dir = work
+    else:
+        shutil.copyfile(case.path, work)
+        case_dir = tmp_path
+    _program, diags = check_file(case_dir / case.root, case.variant)
+    return case_dir, diags
+
+
+def test_cases_are_found():
+    assert len(CASES) >= 25, [c.name for c in CASES]
+    for case in CASES:
+        assert case.expected, f"case {case.name} has no `# E:` expectation"
+        for e in case.expected:
+            assert e.code in CODES, f"case {case.name}: unknown code {e.code}"
+
+
+def test_every_required_problem_has_a_case():
+    covered = {e.code for c in CASES for e in c.expected}
+    assert REQUIRED_CODES <= covered, f"no case for {sorted(REQUIRED_CODES - covered)}"
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_frontend_error(case: Case, tmp_path: Path):
+    case_dir, diags = _run(case, tmp_path)
+    shown = "\n".join(render_concise(d) for d in diags) or "(no diagnostics)"
+    got = sorted((d.severity.value, d.code, *_where(d, case_dir)) for d in diags)
+    want = sorted(e.key() for e in case.expected)
+    assert got == want, f"reported:\n{shown}\nexpected:\n" + "\n".join(map(str, case.expected))
+    for e in case.expected:
+        diag = next(d for d in diags if (d.severity.value, d.code, *_where(d, case_dir)) == e.key())
+        for what, needle in e.checks:
+            text = {"msg": diag.message, "help": diag.help, "label": diag.label}[what] or ""
+            assert needle in text, f"{e}: {what} {text!r} does not contain {needle!r}"
+
+
+def test_source_argument_gives_the_same_diagnostics(tmp_path: Path):
+    """`check_file(path, source=...)` (text already in memory) reports what reading the file does."""
+    text = (CASES_DIR / "three_errors.bg").read_text(encoding="utf-8")
+    path = tmp_path / "three_errors.bg"
+    path.write_text(text, encoding="utf-8")
+    _, from_disk = check_file(path)
+    _, from_memory = check_file(path, source=SourceFile(str(path), text))
+    assert [render_concise(d) for d in from_memory] == [render_concise(d) for d in from_disk]
+    assert len(from_disk) == 3
+
+
+def test_syntax_errors_are_capped(tmp_path: Path):
+    """Many broken lines: recovery reports several, but stops at MAX_SYNTAX_ERRORS."""
+    from bgdsl.constants import MAX_SYNTAX_ERRORS
+
+    path = tmp_path / "many.bg"
+    path.write_text("model many\n" + "".join(f"param p{i} = = 1\n" for i in range(30)), encoding="utf-8")
+    _, diags = check_file(path)
+    assert [d.code for d in diags] == ["ES001"] * MAX_SYNTAX_ERRORS
+    assert [d.span.line for d in diags] == list(range(2, 2 + MAX_SYNTAX_ERRORS))
