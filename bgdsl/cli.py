@@ -59,7 +59,93 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", help="also check this variant")
     _add_format(p)
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("equations", help="show the causality table and the equations (or the generated code)",
+                       description="Compile a model variant and print its causality assignment and its "
+                       "sorted equations in readable math; `--emit py` prints the generated Python instead.")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("--emit", choices=("math", "py"), default="math", help="what to print")
+    _add_format(p)
+    p.set_defaults(func=cmd_equations)
+
+    p = sub.add_parser("run", help="simulate a model variant and write its results",
+                       description="Compile and simulate; writes DIR/<model>/<variant>/timeseries.csv "
+                       "(see docs/outputs.md). Exit 0 ok, 1 model errors, 2 usage, 3 simulation failure.")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to run (default: the model as written, named `default`)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
+    _add_format(p)
+    p.set_defaults(func=cmd_run)
     return parser
+
+
+def _parse_uses(items: Sequence[str]) -> list[tuple[str, str]]:
+    out = []
+    for item in items:
+        pattern, sep, fidelity = item.partition("=")
+        if not sep or not pattern.strip() or not fidelity.strip():
+            raise UsageError(f"--use takes PATTERN=FIDELITY, got {item!r}")
+        out.append((pattern.strip(), fidelity.strip()))
+    return out
+
+
+class UsageError(Exception):
+    pass
+
+
+def _compile(args: argparse.Namespace):
+    """Compile or print diagnostics; returns (compiled or None, exit code)."""
+    from bgdsl.compiler.pipeline import compile_model
+    from bgdsl.diagnostics import CompileError
+
+    try:
+        cm = compile_model(args.model, args.variant, _parse_uses(args.use))
+    except CompileError as exc:
+        emit(exc.diagnostics, args.format)
+        return None, EXIT_MODEL
+    emit(cm.warnings, args.format)
+    return cm, EXIT_OK
+
+
+def cmd_equations(args: argparse.Namespace) -> int:
+    cm, code = _compile(args)
+    if cm is None:
+        return code
+    if args.emit == "py":
+        print(cm.code.source)
+        return EXIT_OK
+    from bgdsl.compiler.show import causality_table, equations_text
+
+    print("## causality\n")
+    print(causality_table(cm))
+    print()
+    print(equations_text(cm))
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    cm, code = _compile(args)
+    if cm is None:
+        return code
+    from bgdsl.runner.simulate import run_variant
+
+    run = run_variant(cm, args.output)
+    stats = run.ode.stats
+    where = run.directory / "timeseries.csv" if run.directory else "(not written)"
+    if not run.ok:
+        print(f"bgdsl: simulation of {cm.graph.model}/{cm.graph.variant} failed: {run.failure_text()}",
+              file=sys.stderr)
+        print(f"partial results up to t = {run.ode.failure.t_reached:g} s in {where}", file=sys.stderr)
+        return EXIT_SIM
+    print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
+          f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "
+          f"{stats.wall_time_s:.3f} s → {where}")
+    return EXIT_OK
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -88,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         return args.func(args)
+    except UsageError as exc:
+        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("bgdsl: interrupted", file=sys.stderr)
         return 130

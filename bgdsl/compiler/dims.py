@@ -15,6 +15,7 @@ written without a unit is taken to be in the SI unit the bond needs (no informat
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections import defaultdict, deque
@@ -29,6 +30,10 @@ from bgdsl.source import Span
 from bgdsl.syntax import ast
 
 _HALF = Fraction(1, 2)
+#: The dimensionless Dim that junctions relate their bonds with. `_scaled` compares it by
+#: identity: Dim arithmetic on Fraction exponents costs ~15 µs an operation, and a model of 10,000
+#: elements would otherwise spend most of its checking time multiplying by one.
+_ONE = Dim()
 
 
 class _Skip(Exception):
@@ -46,7 +51,9 @@ class _Obs:
     arg: str | None = None  # which argument gave it ("param", "q0", "p0")
 
 
-def _const_dim(expr: ast.Expr, scope) -> Dim | None:
+def const_dim(expr: ast.Expr, scope, dimensionless_too: bool = False) -> Dim | None:
+    """The dimension of an expression known before run time (parameters, `t`), else None.
+    Dimensionless results count as "no information" unless `dimensionless_too`."""
     def lookup(ref: ast.Ref):
         if ref.parts == ("t",):
             return Quantity(math.nan, TIME)
@@ -57,12 +64,14 @@ def _const_dim(expr: ast.Expr, scope) -> Dim | None:
         value = evaluate(expr, lookup)
     except (_Skip, ExprError):
         return None
-    if isinstance(value, str) or value.dim.is_dimensionless:
+    if isinstance(value, str) or (value.dim.is_dimensionless and not dimensionless_too):
         return None
     return value.dim
 
 
+@functools.lru_cache(maxsize=1024)
 def _effort_from(kind: str, arg: str, d: Dim) -> Dim | None:
+    # Cached: a model has few distinct (kind, dimension) pairs but one call per element.
     w = POWER
     if arg == "param":
         return {"Se": lambda: d, "MSe": lambda: d, "Sf": lambda: w / d, "MSf": lambda: w / d,
@@ -89,12 +98,12 @@ def check_body_dims(body, scope, env) -> list[Diagnostic]:
                 obs.append(_Obs(i, DOMAINS[end.domain][0], f"port `{label}` ({end.domain})", end.span))
     # relations: adjacency bond → [(other, c, s)] meaning E_other = c · E_this^s
     adj: dict[int, list[tuple[int, Dim, int]]] = defaultdict(list)
-    one = Dim()
+    one = _ONE
 
     def relate(x: int, y: int, c: Dim, s: int) -> None:
         # E_y = c·E_x^s  ⇔  E_x = (c^-s ... ) : for s=+1, E_x = E_y / c; for s=-1, E_x = c / E_y
         adj[x].append((y, c, s))
-        adj[y].append((x, c ** -1 if s == 1 else c, s))
+        adj[y].append((x, (c if c is _ONE else c ** -1) if s == 1 else c, s))
 
     for name, el in body.elements.items():
         spec = PRIMITIVES.get(el.kind)
@@ -112,8 +121,8 @@ def check_body_dims(body, scope, env) -> list[Diagnostic]:
             positional = [a for a in args if a.name is None] or [a for a in args if a.name == spec.linear]
             if len(ins) != 1 or len(outs) != 1 or len(positional) != 1:
                 continue
-            d = _const_dim(positional[0].value, scope) or one
-            if _const_dim(positional[0].value, scope) is None and _has_signals(positional[0].value):
+            d = const_dim(positional[0].value, scope) or one
+            if const_dim(positional[0].value, scope) is None and _has_signals(positional[0].value):
                 continue
             if el.kind in ("TF", "MTF"):
                 relate(outs[0], ins[0], d, 1)  # E_1 = n·E_2
@@ -127,13 +136,13 @@ def check_body_dims(body, scope, env) -> list[Diagnostic]:
             key = "param" if a.name is None or a.name == spec.linear else a.name
             if key not in ("param", "q0", "p0"):
                 continue
-            d = _const_dim(a.value, scope)
+            d = const_dim(a.value, scope)
             if d is None:
                 continue
             effort = _effort_from(el.kind, key, d)
             if effort is not None:
                 obs.append(_Obs(bond, effort, f"`{name}`", a.span, el, d, key))
-    return _solve(len(bonds), adj, obs)
+    return solve(len(bonds), adj, obs)[0]
 
 
 def _has_signals(expr: ast.Expr) -> bool:
@@ -142,26 +151,29 @@ def _has_signals(expr: ast.Expr) -> bool:
     return any(len(r.parts) > 1 for r in references(expr))
 
 
-def _solve(n: int, adj, obs: list[_Obs]) -> list[Diagnostic]:
+def solve(n: int, adj, obs: list[_Obs]) -> tuple[list[Diagnostic], list[Dim | None]]:
+    """Propagate the observations over the groups of related bonds. Returns the mismatches and,
+    per bond, its effort dimension (None where no observation reaches it)."""
     by_bond: dict[int, list[_Obs]] = defaultdict(list)
     for o in obs:
         by_bond[o.bond].append(o)
     group_of = [-1] * n
-    rel: list[tuple[Dim, int]] = [(Dim(), 1)] * n  # E_b = c·R^s
+    rel: list[tuple[Dim, int]] = [(_ONE, 1)] * n  # E_b = c·R^s
     out: list[Diagnostic] = []
+    efforts: list[Dim | None] = [None] * n
     for start in range(n):
         if group_of[start] != -1:
             continue
         members = [start]
         group_of[start] = start
-        rel[start] = (Dim(), 1)
+        rel[start] = (_ONE, 1)
         queue = deque([start])
         while queue:
             x = queue.popleft()
             cx, sx = rel[x]
             for y, c, s in adj[x]:
                 # E_y = c·E_x^s = c·(cx·R^sx)^s
-                cy, sy = c * (cx ** s), sx * s
+                cy, sy = _scaled(c, cx, s), sx * s
                 if group_of[y] == -1:
                     group_of[y] = start
                     rel[y] = (cy, sy)
@@ -174,12 +186,28 @@ def _solve(n: int, adj, obs: list[_Obs]) -> list[Diagnostic]:
         first = group_obs[0]
         c0, s0 = rel[first.bond]
         root = (first.effort / c0) ** s0  # R^s0 = E/c0 → R = (E/c0)^s0 since s0 = ±1
+        for m in members:
+            c, s = rel[m]
+            efforts[m] = _scaled(c, root, s)
         for o in group_obs[1:]:
             c, s = rel[o.bond]
-            expected = c * root ** s
+            expected = _scaled(c, root, s)
             if expected != o.effort:
                 out.append(_mismatch(o, expected, first))
-    return out
+    return out, efforts
+
+
+def _scaled(c: Dim, base: Dim, s: int) -> Dim:
+    """c·base^s. Junction bonds (c = `_ONE`, s = 1) need no arithmetic; the rest is cached, since
+    a body has few distinct dimensions but many bonds."""
+    if s == 1 and c is _ONE:
+        return base
+    return _scaled_cached(c, base, s)
+
+
+@functools.lru_cache(maxsize=4096)
+def _scaled_cached(c: Dim, base: Dim, s: int) -> Dim:
+    return c * base ** s
 
 
 def _mismatch(o: _Obs, effort: Dim, first: _Obs) -> Diagnostic:

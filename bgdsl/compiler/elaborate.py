@@ -18,6 +18,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from bgdsl.compiler.dims import const_dim
 from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, literal
 from bgdsl.compiler.primitives import PRIMITIVES
 from bgdsl.compiler.scope import Override, ParamScope
@@ -160,12 +161,13 @@ class Elaborator:
         if spec.n_ports == 0:
             self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner)
             return
-        value = law = None
+        value = law = dim = None
         initial = 0.0
         laws = dict(spec.laws)
         for arg in el.args or ():
             if arg.name is None or arg.name == spec.linear:
                 value = self._flatten(arg.value, ctx)
+                dim = const_dim(arg.value, ctx.scope, dimensionless_too=True)
             elif arg.name == spec.initial:
                 q = ctx.scope.evaluate(arg.value)
                 initial = q.value if isinstance(q, Quantity) else 0.0
@@ -177,7 +179,7 @@ class Elaborator:
                 raise _fail("EU003", f"the {what} of `{name}` must be positive, it is {value.value:g}",
                             (el.args or (el,))[0].span,
                             help="a zero or negative storage parameter has no physical meaning")
-        self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner, value, law, initial)
+        self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner, value, law, initial, dim)
 
     def _instance(self, el: ast.Element, ctx: _Ctx) -> None:
         ctype = ctx.components[el.kind]
@@ -364,7 +366,7 @@ class Elaborator:
             raise _fail("ER001", f"undefined name `{head}`", ref.span)
         if el.kind in PRIMITIVES:
             var = ref.parts[1]
-            if el.kind == "1" and var == "e" or el.kind == "0" and var == "f":
+            if (el.kind == "1" and var == "e") or (el.kind == "0" and var == "f"):
                 raise _fail("ER001", f"a {el.kind}-junction has no single {'effort' if var == 'e' else 'flow'}",
                             ref.span, help=f"read the {'flow' if var == 'e' else 'effort'} of `{head}`, or "
                             "the variable of one of its elements")

@@ -82,8 +82,17 @@ def literal(node: ast.Number) -> Quantity:
     try:
         factor, dim, offset = parse_unit(node.unit)
     except UnitError as exc:
-        raise ExprError("EU001", exc.message, node.span, exc.hint) from None
+        raise ExprError("EU001", exc.message, _unit_span(node), exc.hint) from None
     return Quantity(node.value * factor + offset, dim)
+
+
+def _unit_span(node: ast.Number) -> Span:
+    """The unit part of a literal (`kgg` in `2 kgg`): a unit error points there, not at the number.
+    The unit is the tail of the literal's token (see `AstBuilder._number`)."""
+    span = node.span
+    if node.unit and span.text.endswith(node.unit):
+        return Span(span.source, span.end - len(node.unit), span.end)
+    return span
 
 
 def _number(v: Value, span: Span, what: str) -> Quantity:

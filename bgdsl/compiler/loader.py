@@ -32,8 +32,11 @@ def _key(path: Path) -> str:
 
 
 def _read_error(exc: SourceReadError, path: str, text: str = "") -> Diagnostic:
-    src = SourceFile(path, text)
-    return error(exc.code, exc.message, Span(src, exc.offset, exc.offset), help=exc.hint)
+    # The error carries the text up to the offending byte: without it the offset would be clamped
+    # to 1:1 and the diagnostic could not quote the line.
+    src = SourceFile(path, text or exc.text)
+    end = exc.offset + 1 if exc.offset < len(src.text) else exc.offset
+    return error(exc.code, exc.message, Span(src, exc.offset, end), help=exc.hint)
 
 
 def load(path: str | Path, source: SourceFile | None = None) -> LoadResult:

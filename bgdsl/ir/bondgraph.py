@@ -107,6 +107,7 @@ class FlatElement:
     value: FExpr | None = None
     law: tuple[str, str, FExpr] | None = None
     initial: float = 0.0
+    dim: object = None  # Dim of `value` when it is known before run time (units of the report)
 
     @property
     def is_junction(self) -> bool:

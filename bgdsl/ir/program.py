@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from collections.abc import Mapping
 from types import MappingProxyType
 
 from bgdsl.syntax import ast

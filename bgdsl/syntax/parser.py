@@ -173,15 +173,20 @@ def _recovery_range(text: str, pos: int) -> tuple[int, int]:
     return start, end
 
 
+def _without_comments(text: str) -> str:
+    """The text with comments blanked, not removed, so that offsets found in it are offsets in `text`."""
+    return re.sub(r"#[^\n]*", lambda m: " " * len(m.group()), text)
+
+
 def _header_problem(source: SourceFile) -> Diagnostic | None:
-    stripped = re.sub(r"#[^\n]*", "", source.text)
+    stripped = _without_comments(source.text)
     if not stripped.strip():
         return error("ES008", "empty file: a model needs at least a header", Span(source, 0, 0),
                      help="start the file with `model NAME` (or `library NAME` for a component library)")
     first = re.search(r"\S+", stripped)
     if first and first.group(0) not in ("model", "library"):
         span = Span(source, first.start(), first.end())
-        looks_yaml = bool(re.match(r"^\s*(version|root|models)\s*:", source.text, re.M))
+        looks_yaml = bool(re.match(r"\s*(version|root|models)\s*:", stripped))
         return error("ES006", "a .bg model must start with `model NAME` or `library NAME`", span,
                      label="expected `model` or `library` here",
                      help="this looks like a BondGraphTools YAML netlist, which bgdsl does not read"
@@ -197,6 +202,7 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
     parser = lark_parser()
     diags: list[Diagnostic] = []
     text = source.text
+    header_at = re.search(r"\S", _without_comments(text)).start()  # `model`/`library`: checked above
     for _ in range(MAX_SYNTAX_ERRORS + 1):
         try:
             tree = parser.parse(text)
@@ -206,7 +212,8 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
             if diag.code == "ES002" or len(diags) >= MAX_SYNTAX_ERRORS or diag.span is None:
                 return None, diags
             start, end = _recovery_range(text, diag.span.start)
-            if not text[start:end].strip():
+            # Blanking the header would only add errors about its absence at the next statement.
+            if not text[start:end].strip() or start <= header_at:
                 return None, diags
             text = _blank(text, start, end)
             continue

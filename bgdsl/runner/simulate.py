@@ -1,0 +1,109 @@
+"""Simulating one compiled model variant and writing its time series.
+
+Contract: `run_variant(compiled, out_root)` integrates the model with the settings of its
+`simulate` block (overridable), evaluates every recorded quantity on the output grid and writes
+`<out_root>/<model>/<variant>/timeseries.csv` and `columns.csv` (name, unit, quantity, element,
+component) atomically (temporary file + rename: a reader never sees half a file). A solver failure
+keeps the partial results (written too) and is returned as data, never raised.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bgdsl.runner.columns import Column, columns
+from solvers.ode import OdeResult, SolverSettings, integrate, state_report
+
+DEFAULTS = {"t_start": 0.0, "t_end": 1.0, "method": "LSODA", "rtol": 1e-6, "atol": 1e-9}
+
+
+def solver_settings(settings: dict, overrides: dict | None = None) -> SolverSettings:
+    """SolverSettings from a model's evaluated `simulate` settings (SI) and overrides."""
+    s = {**DEFAULTS, **{k: v for k, v in settings.items() if k in SolverSettings.__dataclass_fields__},
+         **(overrides or {})}
+    if s.get("output_step") is None:
+        s["output_step"] = (s["t_end"] - s["t_start"]) / 1000
+    return SolverSettings(method=str(s["method"]), rtol=float(s["rtol"]), atol=float(s["atol"]),
+                          max_step=float(s.get("max_step", np.inf)), first_step=s.get("first_step"),
+                          t_start=float(s["t_start"]), t_end=float(s["t_end"]),
+                          output_step=float(s["output_step"]))
+
+
+@dataclass(frozen=True)
+class VariantRun:
+    compiled: object
+    settings: SolverSettings
+    ode: OdeResult
+    table: pd.DataFrame
+    columns: tuple[Column, ...]
+    directory: Path | None
+
+    @property
+    def ok(self) -> bool:
+        return self.ode.ok
+
+    def failure_text(self) -> str:
+        if self.ode.failure is None:
+            return ""
+        return state_report(self.ode.failure, self.compiled.state_names)
+
+
+def evaluate_outputs(compiled, ode: OdeResult) -> dict[str, np.ndarray]:
+    """Every variable of the generated `outputs()` on the output grid."""
+    names = compiled.variables
+    outputs = compiled.outputs
+    rows = [outputs(float(t), ode.y[:, i]) for i, t in enumerate(ode.t)]
+    data = np.array(rows, dtype=float).reshape(len(ode.t), len(names))
+    return {n: data[:, j] for j, n in enumerate(names)}
+
+
+def table(compiled, ode: OdeResult) -> tuple[pd.DataFrame, list[Column]]:
+    cols = columns(compiled)
+    values = evaluate_outputs(compiled, ode)
+    data: dict[str, np.ndarray] = {}
+    for c in cols:
+        if c.name == "time":
+            data["time"] = ode.t
+        elif c.is_power:
+            data[c.name] = c.sign * values[c.source[0]] * values[c.source[1]]
+        else:
+            data[c.name] = values[c.source[0]]
+    return pd.DataFrame(data), cols
+
+
+def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, OdeResult]:
+    settings = solver_settings(dict(compiled.graph.settings), overrides)
+    return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names)
+
+
+def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = None) -> VariantRun:
+    settings, ode = simulate(compiled, overrides)
+    df, cols = table(compiled, ode)
+    directory = None
+    if out_root is not None:
+        directory = Path(out_root) / compiled.graph.model / compiled.graph.variant
+        directory.mkdir(parents=True, exist_ok=True)
+        write_csv(df, directory / "timeseries.csv")
+        meta = pd.DataFrame([{"column": c.name, "unit": c.unit, "quantity": c.quantity, "element": c.element,
+                              "component": c.component} for c in cols])
+        write_csv(meta, directory / "columns.csv")
+    return VariantRun(compiled, settings, ode, df, tuple(cols), directory)
+
+
+def write_csv(df: pd.DataFrame, path: Path) -> None:
+    """Write atomically: a temporary file in the same directory, then rename over the target."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            df.to_csv(fh, index=False, float_format="%.12g")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
