@@ -153,8 +153,16 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     worst = EXIT_OK
     all_diags: list[Diagnostic] = []
+    from bgdsl.compiler.pipeline import check_variants
+    from bgdsl.diagnostics import DiagnosticBag
+
     for model in args.models:
-        _program, diags = check_file(model, args.variant)
+        program, diags = check_file(model, args.variant)
+        if program is not None and not any(d.is_error for d in diags):
+            bag = DiagnosticBag()
+            bag.extend(diags)
+            bag.extend(check_variants(program, None if args.variant is None else [args.variant]))
+            diags = bag.items
         emit(diags, args.format)
         all_diags.extend(diags)
         if any(d.is_error for d in diags):

@@ -18,3 +18,10 @@ LOOP_RTOL = 1e-12
 LOOP_FD_STEP = 1.5e-8
 #: Where generated simulation code is cached (overridden by the BGDSL_CACHE environment variable).
 CACHE_DIR_NAME = "bgdsl"
+#: Below this many states the straight-line RHS beats a matrix product (measured with
+#: benchmarks/compiler.py: at 38 states straight-line 3.9 µs against ~5 µs for numpy overhead).
+LTI_MIN_STATES = 48
+#: A linear system's matrix is stored sparse when it has more than this many states and at most
+#: this fraction of non-zeros.
+SPARSE_MIN_STATES = 200
+SPARSE_MAX_DENSITY = 0.05

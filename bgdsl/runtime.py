@@ -80,3 +80,21 @@ def solve_newton(fn, guess: list[float], where: str):
             lam *= 0.5
         g, r = trial, r_trial
     raise LoopError(f"algebraic loop through {where} did not converge in {LOOP_MAX_ITER} iterations")
+
+
+def matrix(n_rows: int, n_cols: int, triples):
+    """A constant matrix from (row, col, value) triples: CSR when large and sparse, else dense."""
+    from bgdsl.constants import SPARSE_MAX_DENSITY, SPARSE_MIN_STATES
+
+    triples = list(triples)
+    if n_rows >= SPARSE_MIN_STATES and len(triples) <= SPARSE_MAX_DENSITY * n_rows * max(n_cols, 1):
+        from scipy.sparse import csr_array
+
+        if not triples:
+            return csr_array((n_rows, n_cols))
+        r, c, v = zip(*triples)
+        return csr_array((v, (r, c)), shape=(n_rows, n_cols))
+    m = np.zeros((n_rows, n_cols))
+    for r, c, v in triples:
+        m[r, c] += v
+    return m

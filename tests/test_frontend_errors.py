@@ -152,7 +152,7 @@ def test_cases_are_found():
 
 def test_every_required_problem_has_a_case():
     covered = {e.code for c in CASES for e in c.expected}
-    assert REQUIRED_CODES <= covered, f"no case for {sorted(REQUIRED_CODES - covered)}"
+    assert covered >= REQUIRED_CODES, f"no case for {sorted(REQUIRED_CODES - covered)}"
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])

@@ -56,6 +56,9 @@ class _State:
     origin: list[str | None]
     diags: list[Diagnostic] = field(default_factory=list)
     failed: set[str] = field(default_factory=set)
+    # origins (sources, strokes, ports …) already reported in a conflict: what they propagated is
+    # unreliable, so a storage or law forced the other way by them is a cascade, not a new problem
+    tainted: set[str] = field(default_factory=set)
 
     def other(self, b: FlatBond, name: str) -> str:
         return b.dst if b.src == name else b.src
@@ -98,7 +101,7 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
         want = state.other(b, name) if el.kind == "C" else name
         if state.recv[b.index] is None:
             _set(state, b, want, name)
-        elif state.recv[b.index] != want:
+        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
             derivative.append(name)
             state.diags.append(_derivative(state, name, b))
     # 3. nonlinear resistor laws
@@ -109,7 +112,7 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
         want = state.other(b, name) if el.law[0] == "e" else name
         if state.recv[b.index] is None:
             _set(state, b, want, name)
-        elif state.recv[b.index] != want:
+        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
             state.diags.append(_inverted(state, name, b))
     # 4. arbitrary choices: free resistors first, then any free bond
     arbitrary: list[int] = []
@@ -235,6 +238,7 @@ def _apply_rule(state: _State, name: str, origin: str | None) -> list[FlatBond]:
                 assign(y, receiver_y)
             elif ay != receiver_y:
                 state.failed.add(name)
+                state.tainted.update(o for o in (state.origin[b1.index], state.origin[b2.index]) if o)
                 state.diags.append(error(
                     "EC001", f"causal conflict at {el.kind} `{name}`: "
                     + ("a gyrator takes effort in on both bonds or on neither" if same else
@@ -258,6 +262,7 @@ def _junction_conflict(state: _State, name: str, culprits: list[FlatBond], what:
     state.failed.add(name)
     el = state.g.elements[name]
     origins = [state.origin[b.index] for b in culprits]
+    state.tainted.update(o for o in origins if o)
     kinds = [state.g.elements[o].kind if o in state.g.elements else None for o in origins]
     j = "0-junction" if el.kind == "0" else ("port" if el.kind == "port" else "1-junction")
     if not culprits:

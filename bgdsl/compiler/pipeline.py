@@ -20,7 +20,7 @@ from bgdsl.compiler.codegen import LoadedCode, generate_source, load, variables
 from bgdsl.compiler.elaborate import elaborate
 from bgdsl.compiler.equations import EquationSystem, generate_equations
 from bgdsl.compiler.units import Quantity
-from bgdsl.diagnostics import CompileError, Diagnostic
+from bgdsl.diagnostics import CompileError, Diagnostic, Note
 from bgdsl.ir.bondgraph import BondGraph
 from bgdsl.ir.program import Program
 
@@ -62,6 +62,25 @@ def front_end(path: str | Path, variant: str | None = None) -> tuple[Program, li
     if program is None or any(d.is_error for d in diags):
         raise CompileError(diags)
     return program, diags
+
+
+def check_variants(program: Program, variants: Sequence[str | None] | None = None) -> list[Diagnostic]:
+    """Elaborate, assign causality and generate equations (no code) for each variant: what `bgdsl
+    check` adds to the front end, so that a fidelity swap that breaks causality shows at check time.
+    `variants` None means the model as written and every declared variant."""
+    names: list[str | None] = list(variants) if variants is not None else [None, *program.variants]
+    out: list[Diagnostic] = []
+    for name in names:
+        try:
+            system = generate_equations(assign_causality(elaborate(program, name)))
+            out.extend(system.warnings)
+        except CompileError as exc:
+            for d in exc.diagnostics:
+                if name is not None and d.is_error:
+                    d = Diagnostic(d.code, d.message, d.span, d.label,
+                                   (*d.notes, Note(f"in variant `{name}`")), d.help, d.severity)
+                out.append(d)
+    return out
 
 
 def compile_program(program: Program, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),

@@ -1,0 +1,135 @@
+"""The linear time-invariant fast path: dx/dt = A·x + B·u(t) + c, extracted exactly.
+
+Contract: `extract_lti(system)` returns an `LtiForm` when every assignment and derivative of the
+system is affine in the states with constant coefficients (time may enter only through source
+expressions that depend on nothing but `t`), else None. The matrices are exact — coefficients are
+multiplied out from the sorted assignments, not estimated by differences — so the generated code
+can evaluate the RHS as one sparse (or dense) matrix product instead of one Python statement per
+bond variable, and hand `A` to implicit integrators as the exact Jacobian. Systems with algebraic
+loops, modulated elements or nonlinear laws keep the straight-line code.
+
+Each variable's value is kept as an affine form {state or input index: coefficient} + constant; in a
+bond graph with integral causality each variable depends on a few neighbouring states, so forms stay
+small and the pass is linear in the model size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from bgdsl.compiler.equations import Assignment, EquationSystem
+from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.ir import bondgraph as bg
+
+Form = tuple[dict[tuple[str, int], float], float]
+
+
+class _NotLinear(Exception):
+    pass
+
+
+@dataclass(frozen=True)
+class LtiForm:
+    n: int
+    a: tuple[tuple[int, int, float], ...]  # (row, col, value) of A (states × states)
+    b: tuple[tuple[int, int, float], ...]  # of B (states × inputs)
+    c: tuple[float, ...]
+    inputs: tuple[bg.FExpr, ...]  # u_k(t): expressions of t and constants only
+
+
+def _time_only(expr: bg.FExpr) -> bool:
+    return all(isinstance(r, bg.FTime) for r in bg.fexpr_refs(expr))
+
+
+class _Extractor:
+    def __init__(self, system: EquationSystem):
+        self.state_index = {s.var: i for i, s in enumerate(system.states)}
+        self.forms: dict[str, Form] = {}
+        self.inputs: dict[bg.FExpr, int] = {}
+
+    def _input(self, expr: bg.FExpr) -> Form:
+        k = self.inputs.setdefault(expr, len(self.inputs))
+        return ({("u", k): 1.0}, 0.0)
+
+    def form(self, e: bg.FExpr) -> Form:
+        if isinstance(e, bg.FConst):
+            return ({}, float(e.value))
+        if isinstance(e, bg.FTime):
+            return self._input(e)
+        if isinstance(e, bg.FSig):
+            i = self.state_index.get(e.name)
+            if i is not None:
+                return ({("x", i): 1.0}, 0.0)
+            return self.forms[e.name]
+        if isinstance(e, bg.FNeg):
+            coefs, c = self.form(e.operand)
+            return ({k: -v for k, v in coefs.items()}, -c)
+        if isinstance(e, bg.FBin):
+            if e.op in "+-":
+                (ca, a0), (cb, b0) = self.form(e.left), self.form(e.right)
+                sign = 1.0 if e.op == "+" else -1.0
+                out = dict(ca)
+                for k, v in cb.items():
+                    out[k] = out.get(k, 0.0) + sign * v
+                return (out, a0 + sign * b0)
+            if e.op in "*/" or e.op == "^":
+                if _time_only(e) and not isinstance(e, bg.FConst):
+                    return self._input(e) if bg.fexpr_refs(e) else ({}, _fold(e))
+                fa, fb = self.form(e.left), self.form(e.right)
+                if e.op == "*":
+                    if not fa[0]:
+                        return _scale(fb, fa[1])
+                    if not fb[0]:
+                        return _scale(fa, fb[1])
+                elif e.op == "/" and not fb[0]:
+                    if fb[1] == 0.0:
+                        raise _NotLinear
+                    return _scale(fa, 1.0 / fb[1])
+                elif e.op == "^" and not fa[0] and not fb[0]:
+                    return ({}, fa[1] ** fb[1])
+                raise _NotLinear
+        if isinstance(e, bg.FCall):
+            if _time_only(e):
+                return self._input(e) if bg.fexpr_refs(e) else ({}, _fold(e))
+            forms = [self.form(a) for a in e.args]
+            if all(not f[0] for f in forms):
+                return ({}, float(FUNCTIONS[e.func].impl(*(f[1] for f in forms))))
+        raise _NotLinear
+
+
+def _scale(f: Form, s: float) -> Form:
+    return ({k: v * s for k, v in f[0].items()}, f[1] * s)
+
+
+def _fold(e: bg.FExpr) -> float:
+    if isinstance(e, bg.FConst):
+        return float(e.value)
+    if isinstance(e, bg.FNeg):
+        return -_fold(e.operand)
+    if isinstance(e, bg.FBin):
+        a, b = _fold(e.left), _fold(e.right)
+        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else math.nan, "^": a ** b}[e.op]
+    if isinstance(e, bg.FCall):
+        return float(FUNCTIONS[e.func].impl(*(_fold(a) for a in e.args)))
+    raise _NotLinear
+
+
+def extract_lti(system: EquationSystem) -> LtiForm | None:
+    if not all(isinstance(b, Assignment) for b in system.blocks) or not system.states:
+        return None
+    ex = _Extractor(system)
+    try:
+        for a in system.blocks:
+            ex.forms[a.target] = ex.form(a.expr)
+        rows_a, rows_b, c = [], [], []
+        for i, s in enumerate(system.states):
+            coefs, const = ex.form(s.derivative)
+            for (kind, j), v in sorted(coefs.items()):
+                if v != 0.0:
+                    (rows_a if kind == "x" else rows_b).append((i, j, v))
+            c.append(const)
+    except (_NotLinear, KeyError, ZeroDivisionError, OverflowError, ValueError):
+        return None
+    inputs = tuple(sorted(ex.inputs, key=ex.inputs.get))
+    return LtiForm(len(system.states), tuple(rows_a), tuple(rows_b), tuple(c), inputs)
