@@ -228,7 +228,7 @@ def _apply_rule(state: _State, name: str, origin: str | None) -> list[FlatBond]:
         b1, b2 = bonds
         a1, a2 = recv[b1.index], recv[b2.index]
         same = el.kind in ("GY", "MGY")
-        for x, ax, y, ay in ((b1, a1, b2, a2), (b2, a2, b1, a1)):
+        for _x, ax, y, ay in ((b1, a1, b2, a2), (b2, a2, b1, a1)):
             if ax is None:
                 continue
             x_recv = ax == name
@@ -280,8 +280,8 @@ def _junction_conflict(state: _State, name: str, culprits: list[FlatBond], what:
             "EC003", f"causal conflict: two {what} sources drive {j} `{name}`: "
             + ", ".join(f"`{o}`" for o in names), state.g.elements[names[1]].span,
             label=f"second {what} source", notes=notes,
-            help="connect one source through a resistance, or make one of them a "
-                 + ("flow" if what == "effort" else "effort") + " source"))
+            help="connect one source through a resistance, or make one of them "
+                 + ("a flow" if what == "effort" else "an effort") + " source"))
         return
     port_fix = [o for o in names if state.g.elements.get(o) is not None and state.g.elements[o].kind == "port"]
     code = "EC006" if port_fix else "EC001"
@@ -294,13 +294,44 @@ def _junction_conflict(state: _State, name: str, culprits: list[FlatBond], what:
               "or put a storage element between them")))
 
 
+def _port_causality(state: _State, port: str) -> str | None:
+    el = state.g.elements[port]
+    inst = state.g.instances.get(el.owner or "")
+    return inst.ports.get(port[len(inst.name) + 1:], (None, None))[1] if inst is not None else None
+
+
 def _conflict_on_bond(state: _State, b: FlatBond, receiver: str, origin: str) -> Diagnostic:
     prev = state.origin[b.index]
-    code = "EC006" if (prev in state.g.elements and state.g.elements[prev].kind == "port") or \
-        (origin in state.g.elements and state.g.elements[origin].kind == "port") else "EC001"
-    notes = [Note(f"`{prev}` already fixed it the other way", state.g.elements[prev].span)] \
-        if prev in state.g.elements else []
-    return error(code, f"causal conflict on the bond {b.src} → {b.dst}: `{origin}` wants effort into "
+    state.tainted.update(o for o in (prev, origin) if o)
+    els = state.g.elements
+    kind_of = {o: els[o].kind for o in (prev, origin) if o in els}
+    notes = [Note(f"`{prev}` already fixed it the other way", els[prev].span)] if prev in els else []
+    # two sources of the same kind meeting through a junction of the kind that shares their variable
+    for sources, junction, what in ((EFFORT_SOURCES, "0", "effort"), (FLOW_SOURCES, "1", "flow")):
+        if kind_of.get(prev) in sources and kind_of.get(origin) in sources:
+            j = state.other(b, origin)
+            if els[j].kind == junction:
+                return error(
+                    "EC003", f"causal conflict: two {what} sources drive {junction}-junction `{j}`: "
+                    f"`{prev}` and `{origin}`", els[origin].span, label=f"second {what} source",
+                    notes=[Note(f"`{prev}` sets the {what} of `{j}` here", els[prev].span)],
+                    help="connect one source through a resistance, or make one of them "
+                         + ("a flow" if what == "effort" else "an effort") + " source")
+    port = next((o for o in (origin, prev) if kind_of.get(o) == "port"), None)
+    if port is not None:
+        other = prev if port == origin else origin
+        fixed = _port_causality(state, port) or "fixed"
+        by = f"`{other}` ({kind_of[other]})" if other in kind_of else (other or "its neighbour")
+        wants = "receive" if fixed == "effort_in" else "impose"
+        return error("EC006", f"port `{port}` is declared `{fixed}`, but {by} makes it "
+                     f"{'impose' if wants == 'receive' else 'receive'} effort on the bond {b.src} → {b.dst}",
+                     b.span, notes=[Note(f"`{port}` is declared `{fixed}` here", els[port].span)]
+                     + ([Note(f"`{other}` is declared here", els[other].span)] if other in els else []),
+                     help="a component port with fixed causality must " + wants + " effort; change what "
+                          "drives it (e.g. " + ("an effort source or a compliance" if fixed == "effort_in"
+                                               else "a flow source or an inertia") + "), or choose a fidelity "
+                          "with free port causality")
+    return error("EC001", f"causal conflict on the bond {b.src} → {b.dst}: `{origin}` wants effort into "
                  f"`{receiver}`", b.span, notes=notes,
                  help="two fixed causalities meet on one bond; remove a stroke or change a source")
 
@@ -310,19 +341,31 @@ def _derivative(state: _State, name: str, b: FlatBond) -> Diagnostic:
     origin = state.origin[b.index]
     other = state.g.elements.get(origin) if origin else None
     kind = "inertia" if el.kind == "I" else "compliance"
+    if other is not None and other.kind == "port":
+        # not a dependent storage of the model: the component's declared port causality forces it
+        fixed = _port_causality(state, origin) or "fixed"
+        sets = "effort" if el.kind == "C" else "flow"
+        between = "a resistance or inertia" if el.kind == "C" else "a resistance or compliance"
+        return error(
+            "EC006", f"port `{origin}` is declared `{fixed}`, but {kind} `{name}` behind it sets its {sets}",
+            el.span, notes=[Note(f"`{origin}` is declared `{fixed}` here", other.span)],
+            help=f"declare the port `{'flow_in' if fixed == 'effort_in' else 'effort_in'}` (or leave its "
+                 f"causality free), or put {between} between the port and `{name}` in this fidelity")
     notes = []
     if other is not None:
         notes.append(Note(f"`{origin}` ({other.kind}) already determines its "
                           + ("flow" if el.kind == "I" else "effort"), other.span))
     if other is not None and other.kind == el.kind:
         help = (f"`{name}` and `{origin}` are rigidly coupled: merge them into one {kind} (add the "
-                + ("inertias" if el.kind == "I" else "compliances in series") + "), or insert a "
+                + ("inertias, each referred through the ratio of any transformer between them"
+                   if el.kind == "I" else "compliances, referred likewise") + "), or insert a "
                 + ("compliance (a shaft stiffness) between them" if el.kind == "I" else
                    "an inertia or a resistance between them"))
     else:
+        by = f"`{origin}`" if other is not None else ("the flow source" if el.kind == "I" else "the effort source")
         help = ("its state is not independent: " + ("insert a compliance (e.g. shaft stiffness) between it "
-                "and the flow source" if el.kind == "I" else "insert an inertia or resistance between it "
-                "and the effort source") + ", or merge it with its neighbour")
+                f"and {by}" if el.kind == "I" else f"insert an inertia or resistance between it and {by}")
+                + ", or merge it with its neighbour")
     return error("EC002", f"derivative causality: {kind} `{name}` is a dependent storage element", el.span,
                  notes=notes, help=help)
 

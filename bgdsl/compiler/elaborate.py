@@ -275,7 +275,7 @@ class Elaborator:
         expr: bg.FExpr = bg.FSig(src)
         if conn.via is not None:
             expr = self._via(conn, expr, dst, ctx)
-        decl, _inner = self.pending_inputs.pop(dst)
+        _decl, _inner = self.pending_inputs.pop(dst)
         self.signals[dst] = bg.FlatSignal(dst, expr, conn.span, dst.rsplit(".", 1)[0], "input")
 
     def _via(self, conn: ast.Connection, expr: bg.FExpr, dst: str, ctx: _Ctx) -> bg.FExpr:

@@ -348,6 +348,10 @@ def _tear(comp: list[str], deps: Mapping[str, set[str]]) -> tuple[list[str], lis
         rest.remove(pick)
 
 
+def _span_key(span) -> tuple[str, int]:
+    return ("", 0) if span is None else (span.path, span.start)
+
+
 def generate_equations(cg: CausalGraph) -> EquationSystem:
     b = _Builder(cg)
     b.build()
@@ -366,6 +370,8 @@ def generate_equations(cg: CausalGraph) -> EquationSystem:
             continue
         elements = sorted({b.assigns[v].element for v in comp})
         if all(v.startswith("s_") for v in comp):
+            # report in source order, at the signal declared first (the SCC order is arbitrary)
+            comp = sorted(comp, key=lambda v: _span_key(b.assigns[v].span))
             raise CompileError([error(
                 "EC004", "algebraic loop through signals only: " + ", ".join(f"`{v[2:]}`" for v in comp),
                 b.assigns[comp[0]].span,
@@ -376,9 +382,11 @@ def generate_equations(cg: CausalGraph) -> EquationSystem:
         linear = all(is_affine(a.expr, set(comp)) for a in body)
         blocks.append(Loop(tuple(tears), body, linear, tuple(elements)))
         if not linear:
+            # point at the element whose law makes the loop nonlinear, not at an arbitrary member
+            culprit = next(a for a in body if not is_affine(a.expr, set(comp)))
             warns.append(warning(
                 "WC001", "nonlinear algebraic loop through " + ", ".join(f"`{e}`" for e in elements[:8])
-                + " is solved by Newton iteration at every evaluation", b.assigns[comp[0]].span,
+                + " is solved by Newton iteration at every evaluation", culprit.span,
                 help="a small storage element (inertia or compliance) in the loop makes it explicit and faster"))
     bond_vars = tuple((f"e{x.index}", f"f{x.index}") for x in cg.graph.bonds)
     return EquationSystem(cg.graph, cg, tuple(b.states), tuple(blocks), bond_vars,

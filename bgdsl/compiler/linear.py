@@ -36,6 +36,10 @@ class LtiForm:
     b: tuple[tuple[int, int, float], ...]  # of B (states × inputs)
     c: tuple[float, ...]
     inputs: tuple[bg.FExpr, ...]  # u_k(t): expressions of t and constants only
+    # requested output variables v = M·x + N·u + d (for the energy ledger's efforts and flows)
+    m: tuple[tuple[int, int, float], ...] = ()
+    nm: tuple[tuple[int, int, float], ...] = ()
+    d: tuple[float, ...] = ()
 
 
 def _time_only(expr: bg.FExpr) -> bool:
@@ -115,7 +119,8 @@ def _fold(e: bg.FExpr) -> float:
     raise _NotLinear
 
 
-def extract_lti(system: EquationSystem) -> LtiForm | None:
+def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = ()) -> LtiForm | None:
+    """The LTI form of `system` (None when it is not LTI), with rows for the variables `outputs`."""
     if not all(isinstance(b, Assignment) for b in system.blocks) or not system.states:
         return None
     ex = _Extractor(system)
@@ -129,7 +134,15 @@ def extract_lti(system: EquationSystem) -> LtiForm | None:
                 if v != 0.0:
                     (rows_a if kind == "x" else rows_b).append((i, j, v))
             c.append(const)
+        rows_m, rows_n, d = [], [], []
+        for i, var in enumerate(outputs):
+            coefs, const = ex.form(bg.FSig(var))
+            for (kind, j), v in sorted(coefs.items()):
+                if v != 0.0:
+                    (rows_m if kind == "x" else rows_n).append((i, j, v))
+            d.append(const)
     except (_NotLinear, KeyError, ZeroDivisionError, OverflowError, ValueError):
         return None
     inputs = tuple(sorted(ex.inputs, key=ex.inputs.get))
-    return LtiForm(len(system.states), tuple(rows_a), tuple(rows_b), tuple(c), inputs)
+    return LtiForm(len(system.states), tuple(rows_a), tuple(rows_b), tuple(c), inputs,
+                   tuple(rows_m), tuple(rows_n), tuple(d))

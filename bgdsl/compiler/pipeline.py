@@ -48,8 +48,14 @@ class CompiledModel:
 
     @property
     def state_names(self) -> list[str]:
-        """Readable state names: `K.q`, `M.p`, `ctrl.u~lowpass.y`."""
-        return [f"{s.element}.{s.kind}" for s in self.system.states]
+        """Readable names of the whole state vector: physical states (`K.q`, `M.p`, `u~lowpass.y`),
+        then the ledger's energy states (`Rs.E` = ∫P dt) and activity states (`Rs.A` = ∫|P| dt)."""
+        names = [f"{s.element}.{s.kind}" for s in self.system.states]
+        return names + [f"{key}.{kind}" for _i, kind, key in self.code.module.LEDGER]
+
+    @property
+    def n_physical(self) -> int:
+        return self.system.n_states
 
     @property
     def variables(self) -> list[str]:
@@ -85,15 +91,19 @@ def check_variants(program: Program, variants: Sequence[str | None] | None = Non
 
 def compile_program(program: Program, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
                     sets: Mapping[str, float | Quantity] | None = None,
-                    warnings: Sequence[Diagnostic] = ()) -> CompiledModel:
+                    warnings: Sequence[Diagnostic] = (), ledger: bool | None = None) -> CompiledModel:
+    """`ledger` None: as the model's `simulate { ledger = … }` says (exact unless postprocess);
+    False: no energy states (the state vector is the physical one only)."""
     graph = elaborate(program, variant, uses, sets)
     causal = assign_causality(graph)
     system = generate_equations(causal)
-    code = load(generate_source(system))
+    if ledger is None:
+        ledger = str(graph.settings.get("ledger", "exact")) != "postprocess"
+    code = load(generate_source(system, ledger=ledger))
     return CompiledModel(program, graph, causal, system, code, tuple(warnings) + system.warnings)
 
 
 def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
-                  sets: Mapping[str, float | Quantity] | None = None) -> CompiledModel:
+                  sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None) -> CompiledModel:
     program, warns = front_end(path, variant)
-    return compile_program(program, variant, uses, sets, warns)
+    return compile_program(program, variant, uses, sets, warns, ledger)

@@ -1,16 +1,27 @@
-"""Lark parse tree → frozen AST (`bgdsl.syntax.ast`).
+"""Grammar rules → frozen AST (`bgdsl.syntax.ast`), built while the LALR parser runs.
 
-Contract: a pure transformation of one file's tree; every node gets the span lark propagated for
-it. Lexically valid but malformed pieces that the grammar lets through on purpose (a loose number
-like `1.2.3`, a junction other than 0/1, a bad string escape) are not fatal here: they become
-diagnostics in `self.diagnostics` and a placeholder node, so that one run reports them all.
+Contract: a pure function of one file's text; every node gets the span of the text its rule
+matched (lark's propagate_positions extent: keywords and brackets included). Lexically valid but
+malformed pieces that the grammar lets through on purpose (a loose number like `1.2.3`, a
+junction other than 0/1, a bad string escape) are not fatal here: they become diagnostics in
+`self.diagnostics` and a placeholder node, so that one run reports them all.
+
+Why inline: building a lark parse tree with propagated positions and then walking it with a
+`Transformer` cost three times the parse itself (about 1 s for a model of 10,000 elements).
+`install_callbacks` gives the parser one callback per grammar rule instead, which filters the
+rule's children, computes its extent and calls the `AstBuilder` method of the rule directly; the
+methods see exactly the children and positions the tree used to give them.
 """
 
 from __future__ import annotations
 
+import contextvars
 import re
+import sys
+from collections.abc import Callable
 
-from lark import Token, Transformer, v_args
+from lark import Lark, Token
+from lark.grammar import Rule
 
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import SourceFile, Span
@@ -29,13 +40,31 @@ KEYWORDS = frozenset({
 })
 
 
-class AstBuilder(Transformer):
-    """Builds `ast.Module` from the tree of `grammar/bgdsl.lark`."""
+class AstBuilder:
+    """Builds `ast.Module` from the rules of `grammar/bgdsl.lark` as the parser reduces them.
+
+    Each rule method takes `meta` (where the rule matched: `start_pos`, `end_pos`, `empty`) and
+    the rule's children with anonymous tokens dropped and `None` for each optional part left out."""
 
     def __init__(self, source: SourceFile):
-        super().__init__(visit_tokens=False)
         self.source = source
         self.diagnostics: list[Diagnostic] = []
+        # The parse tree used to be walked recursively, so a nesting deeper than Python's recursion
+        # limit allowed ended in "expression nested too deeply". Building inline does not recurse;
+        # the same bound is kept because later stages (evaluation, code generation) still walk
+        # expressions recursively. Two frames per level was the cost of lark's tree walk.
+        self.max_depth = sys.getrecursionlimit() // 2 - 10
+        self.too_deep = False
+
+    def parse(self, parser: Lark, text: str) -> ast.Module:
+        """Parse `text` (this builder's source, possibly with statements blanked out) with a parser
+        set up by `install_callbacks`. Raises lark's exceptions for syntax errors."""
+        token = _ACTIVE.set(self)
+        try:
+            match = parser.parse(text)
+        finally:
+            _ACTIVE.reset(token)
+        return match.value
 
     # ------------------------------------------------------------ helpers
     def _span(self, meta) -> Span:
@@ -101,27 +130,24 @@ class AstBuilder(Transformer):
         return tuple(arg_list) if arg_list is not None else ()
 
     # ------------------------------------------------------------ file
-    @v_args(meta=True)
     def start(self, meta, children):
         header, *body = children
         kind, name_tok, doc = header
         return ast.Module(kind, name_tok.value, doc, tuple(body), self.source,
                           Span(self.source, 0, len(self.source.text)), self._tok(name_tok))
 
-    def model_header(self, children):
+    def model_header(self, meta, children):
         _, name, doc = children
         return ("model", name, self._string(doc) if doc is not None else None)
 
-    def library_header(self, children):
+    def library_header(self, meta, children):
         _, name, doc = children
         return ("library", name, self._string(doc) if doc is not None else None)
 
-    @v_args(meta=True)
     def import_stmt(self, meta, children):
         (path,) = children
         return ast.Import(self._string(path), self._span(meta), self._tok(path))
 
-    @v_args(meta=True)
     def param_decl(self, meta, children):
         name, unit, value = children
         return ast.Param(self._name(name), unit, value, self._span(meta), self._tok(name))
@@ -129,13 +155,11 @@ class AstBuilder(Transformer):
     param_item = param_decl
 
     # ------------------------------------------------------------ elements and connections
-    @v_args(meta=True)
     def element_named(self, meta, children):
         name, kind, args = children
         return ast.Element(self._name(name), kind.value, tuple(args) if args is not None else None,
                            self._span(meta), self._tok(name), self._tok(kind))
 
-    @v_args(meta=True)
     def element_junction(self, meta, children):
         name, qty = children
         if qty.value not in ("0", "1"):
@@ -146,40 +170,33 @@ class AstBuilder(Transformer):
         kind = qty.value if qty.value in ("0", "1") else "1"
         return ast.Element(self._name(name), kind, None, self._span(meta), self._tok(name), self._tok(qty))
 
-    def arg_list(self, children):
+    def arg_list(self, meta, children):
         return tuple(c for c in children if c is not None)
 
-    @v_args(meta=True)
     def arg_positional(self, meta, children):
         return ast.Arg(None, children[0], self._span(meta))
 
-    @v_args(meta=True)
     def arg_keyword(self, meta, children):
         name, value = children
         return ast.Arg(name.value, value, self._span(meta), self._tok(name))
 
-    @v_args(meta=True)
     def connection(self, meta, children):
         src, arrow, dst, via = children
         stroke = {"->": "none", "->|": "head", "|->": "tail"}[arrow.value]
         return ast.Connection(src, dst, stroke, via, self._span(meta))
 
-    @v_args(meta=True)
     def via(self, meta, children):
         kind, args = children
         return ast.Via(kind.value, self._args(args), self._span(meta), self._tok(kind))
 
-    @v_args(meta=True)
     def path(self, meta, children):
         return ast.PortRef(tuple(t.value for t in children), self._span(meta))
 
-    @v_args(meta=True)
     def signal_decl(self, meta, children):
         name, value = children
         return ast.Signal(self._name(name), value, self._span(meta), self._tok(name))
 
     # ------------------------------------------------------------ components
-    @v_args(meta=True)
     def component_def(self, meta, children):
         name, params, doc, *items = children
         params = list(params or ())
@@ -209,57 +226,47 @@ class AstBuilder(Transformer):
                              tuple(ports), tuple(signals), category, tuple(fidelities), default,
                              self._span(meta), self._tok(name))
 
-    def param_list(self, children):
+    def param_list(self, meta, children):
         return tuple(c for c in children if c is not None)
 
-    @v_args(meta=True)
     def port_decl(self, meta, children):
         name, domain, causality = children
         return ast.PortDecl(name.value, domain.value, causality.value if causality is not None else None,
                             self._span(meta), self._tok(name), self._tok(domain),
                             self._tok(causality) if causality is not None else None)
 
-    @v_args(meta=True)
     def input_decl(self, meta, children):
         name, unit, default = children
         return ast.SignalDecl("input", name.dotted, unit, default, self._span(meta), name.span)
 
-    @v_args(meta=True)
     def output_decl(self, meta, children):
         name, unit = children
         return ast.SignalDecl("output", name.dotted, unit, None, self._span(meta), name.span)
 
     signal_name = path
 
-    @v_args(meta=True)
     def category_decl(self, meta, children):
         return ast.Category(children[0].value, self._span(meta))
 
-    @v_args(meta=True)
     def default_decl(self, meta, children):
         return ast.DefaultFidelity(children[0].value, self._span(meta))
 
-    @v_args(meta=True)
     def fidelity_builtin(self, meta, children):
         name, ref = children
         return ast.Fidelity(name.value, ref, self._span(meta), self._tok(name))
 
-    @v_args(meta=True)
     def fidelity_fragment(self, meta, children):
         name, frag = children
         return ast.Fidelity(name.value, frag, self._span(meta), self._tok(name))
 
-    @v_args(meta=True)
     def builtin_ref(self, meta, children):
         *names, args = children
         return ast.BuiltinRef(tuple(t.value for t in names), self._args(args), self._span(meta))
 
-    @v_args(meta=True)
     def fragment(self, meta, children):
         return ast.Fragment(tuple(c for c in children if c is not None), self._span(meta))
 
     # ------------------------------------------------------------ variants
-    @v_args(meta=True)
     def variant_def(self, meta, children):
         name, extends, doc, *items = children
         return ast.Variant(name.value, extends.value if extends is not None else None,
@@ -267,33 +274,27 @@ class AstBuilder(Transformer):
                            self._span(meta), self._tok(name),
                            self._tok(extends) if extends is not None else None)
 
-    @v_args(meta=True)
     def use_item(self, meta, children):
         *patterns, fidelity = children
         return ast.Use(tuple(patterns), fidelity.value, self._span(meta), self._tok(fidelity))
 
-    @v_args(meta=True)
     def pattern(self, meta, children):
         return ast.Pattern(children[0].value, self._tok(children[0]))
 
-    @v_args(meta=True)
     def set_item(self, meta, children):
         target, value = children
         return ast.Set(target, value, self._span(meta))
 
     # ------------------------------------------------------------ simulate
-    @v_args(meta=True)
     def simulate_stmt(self, meta, children):
         return ast.Simulate(children[0], self._span(meta))
 
-    @v_args(meta=True)
     def simulate_lines(self, meta, children):
         return ast.Simulate(tuple(children), self._span(meta))
 
-    def settings_block(self, children):
+    def settings_block(self, meta, children):
         return tuple(c for c in children if c is not None)
 
-    @v_args(meta=True)
     def setting_value(self, meta, children):
         key, value = children
         return ast.Setting(key.value, value, self._span(meta), self._tok(key))
@@ -301,37 +302,147 @@ class AstBuilder(Transformer):
     setting_block = setting_value
 
     # ------------------------------------------------------------ expressions
-    def number(self, children):
+    def number(self, meta, children):
         return self._number(children[0])
 
-    def string(self, children):
+    def string(self, meta, children):
         return ast.String(self._string(children[0]), self._tok(children[0]))
 
-    def ref(self, children):
+    def ref(self, meta, children):
         (p,) = children
         return ast.Ref(p.parts, p.span)
 
-    @v_args(meta=True)
     def call(self, meta, children):
         name, args = children
         return ast.Call(name.value, self._args(args), self._span(meta), self._tok(name))
 
-    @v_args(meta=True)
     def binop(self, meta, children):
         left, op, right = children
         return ast.BinOp(op.value, left, right, self._span(meta))
 
-    @v_args(meta=True)
     def neg(self, meta, children):
         op, operand = children
         if op.value == "+":
             return operand
         return ast.Neg(operand, self._span(meta))
 
-    @v_args(meta=True)
     def unit_expr(self, meta, children):
         span = self._span(meta)
         return ast.UnitAnnotation(span.text.replace(" ", ""), span)
 
-    def unit_factor(self, children):
+    def unit_factor(self, meta, children):
         return None
+
+
+# ---------------------------------------------------------------- running inside the parser
+
+#: The builder of the parse in progress (per thread and task, since the parser is shared).
+_ACTIVE: contextvars.ContextVar[AstBuilder] = contextvars.ContextVar("bgdsl_ast_builder")
+
+
+class _Match:
+    """A rule's result while the parser runs: its value, where it matched and how deep it nests.
+
+    `start_pos`/`end_pos` are what lark's `propagate_positions=True` gave the rule: from the first
+    to the last token it consumed, keywords, brackets and newlines included, and for an inlined
+    `?rule` (a parenthesised expression) the inlined rule's own extent. `depth` is the node's depth
+    in the parse tree lark would have built. Rule methods get the match as their `meta`."""
+
+    __slots__ = ("depth", "end_pos", "start_pos", "value")
+
+    def __init__(self, value: object, start_pos: int | None, end_pos: int | None, depth: int) -> None:
+        self.value = value
+        self.start_pos = start_pos
+        self.end_pos = end_pos
+        self.depth = depth
+
+    @property
+    def empty(self) -> bool:
+        """A rule that consumed no tokens (lark's `meta.empty`); its parent's extent ignores it."""
+        return self.start_pos is None
+
+
+def _rule_callback(rule: Rule) -> Callable[[list], object]:
+    """The parser's callback for one rule (one expansion of an alternative).
+
+    In one pass it does what lark's tree builder does for the rule with maybe_placeholders and
+    propagate_positions (its ChildFilter, ExpandSingleChild and PropagatePositions wrappers) and
+    then what a Transformer did with the tree node: call the `AstBuilder` method of the rule."""
+    expansion = rule.expansion
+    name = rule.alias or rule.options.template_source or rule.origin.name
+    # Placeholders: `empty_indices` holds a True for each optional `[x]` left out before each
+    # expansion position; lark turns it into the number of Nones to insert before each child.
+    flags = rule.options.empty_indices
+    if flags:
+        counts = [len(ones) for ones in "".join("1" if f else "0" for f in flags).split("0")]
+    else:
+        counts = [0] * (len(expansion) + 1)
+    include: list[tuple[int, bool, int]] = []  # (child index, splice a `_rule`, Nones before it)
+    nones = 0
+    for i, sym in enumerate(expansion):
+        nones += counts[i]
+        if not (sym.is_term and sym.filter_out):  # anonymous tokens ("param", "(") are dropped
+            include.append((i, not sym.is_term and sym.name.startswith("_"), nones))
+            nones = 0
+    trailing = nones + counts[len(expansion)]
+    splice_rule = name.startswith("_")  # `_sep`: its children go into the parent's
+    expand1 = bool(rule.options.expand1) and not rule.alias  # `?rule` with one child: the child
+    method = getattr(AstBuilder, name, None)
+    if method is None and not (splice_rule or expand1):
+        raise RuntimeError(f"AstBuilder has no method for grammar rule `{name}`")
+
+    def callback(children: list) -> object:
+        start = end = None
+        for c in children:
+            if c.start_pos is not None:
+                start = c.start_pos
+                break
+        for c in reversed(children):
+            if c.end_pos is not None:
+                end = c.end_pos
+                break
+        depth = 0
+        kids: list = []
+        for i, splice, before in include:
+            if before:
+                kids += [None] * before
+            c = children[i]
+            if type(c) is _Match:
+                if c.depth > depth:
+                    depth = c.depth
+                if splice:
+                    kids += c.value
+                else:
+                    kids.append(c.value)
+            else:
+                kids.append(c)
+        if trailing:
+            kids += [None] * trailing
+        if splice_rule:
+            return _Match(kids, start, end, depth)
+        if expand1 and len(kids) == 1:
+            only = kids[0]
+            # lark hands a lone token up as it is, and a lone node with this rule's extent
+            return only if type(only) is Token else _Match(only, start, end, depth)
+        if method is None:
+            raise RuntimeError(f"grammar rule `{name}` matched {len(kids)} children; AstBuilder has no method")
+        builder = _ACTIVE.get()
+        depth += 1
+        if depth > builder.max_depth:
+            builder.too_deep = True
+        match = _Match(None, start, end, depth)
+        match.value = method(builder, match, kids)
+        return match
+
+    return callback
+
+
+def install_callbacks(parser: Lark) -> None:
+    """Make `parser` (LALR, propagate_positions=False, maybe_placeholders=True) build the AST as
+    it parses: `AstBuilder.parse` then returns the module. The parser no longer returns trees.
+
+    lark offers no public hook with the positions of a rule's dropped tokens (an inline
+    `transformer=` sees filtered children only), so this replaces the entries of the parser's
+    rule → callback table, which lark shares by reference with its LALR parser."""
+    table = parser._callbacks
+    table.update({rule: _rule_callback(rule) for rule in parser.rules})

@@ -4,14 +4,15 @@ Contract: `parse_source` never raises for bad input; it returns the module (None
 could not be parsed) and a list of diagnostics. Syntax errors are recovered from line by line: the
 offending statement is blanked out (offsets kept) and the file parsed again, so that several
 independent syntax errors are reported in one run (at most `MAX_SYNTAX_ERRORS`). The lark parser
-is built once per process from `grammar/bgdsl.lark` (LALR, contextual lexer, strict,
-positions propagated).
+is built once per process from `grammar/bgdsl.lark` (LALR, contextual lexer, strict) and builds
+the AST itself while it parses (`bgdsl.syntax.builder`): no parse tree is made.
 """
 
 from __future__ import annotations
 
 import functools
 import re
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -22,14 +23,13 @@ from lark.exceptions import (
     UnexpectedEOF,
     UnexpectedInput,
     UnexpectedToken,
-    VisitError,
 )
 
 from bgdsl.constants import MAX_SYNTAX_ERRORS
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import SourceFile, Span
 from bgdsl.syntax import ast
-from bgdsl.syntax.builder import KEYWORDS, AstBuilder
+from bgdsl.syntax.builder import KEYWORDS, AstBuilder, install_callbacks
 
 # What a person calls the grammar's terminals in "expected …" lists.
 _TERMINAL_NAMES = {
@@ -39,7 +39,8 @@ _TERMINAL_NAMES = {
     "EQUAL": "`=`", "DOT": "`.`", "PATTERN": "a name or pattern", "SIGNED_INT": "an integer",
     "MODEL": "`model`", "LIBRARY": "`library`", "$END": "the end of the file",
 }
-_BLOCK_OPENERS = re.compile(r"[ \t]*(component|variant|simulate)\b(?![^\n]*\{[^\n]*\})")
+# Blocks closed by `end`; `simulate {` opens a braced block instead (closed by `_bracket_close`).
+_BLOCK_OPENERS = re.compile(r"[ \t]*(component|variant|simulate)\b(?![^\n]*\{)")
 
 
 def _grammar_text() -> str:
@@ -52,8 +53,12 @@ def _grammar_text() -> str:
 
 @functools.cache
 def lark_parser() -> Lark:
-    return Lark(_grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True,
-                strict=True, maybe_placeholders=True, start="start")
+    """The parser, built once per process. Its `parse` runs only inside `AstBuilder.parse`, which
+    it returns the module to; positions are computed by the builder's callbacks, not by lark."""
+    parser = Lark(_grammar_text(), parser="lalr", lexer="contextual", propagate_positions=False,
+                  strict=True, maybe_placeholders=True, start="start")
+    install_callbacks(parser)
+    return parser
 
 
 def _describe(tok: Token) -> str:
@@ -118,12 +123,13 @@ def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput) -> Diagnostic:
                          help=f"rename it, e.g. `{tok.value}_`")
         return error("ES001", f"unexpected {_describe(tok)}", span,
                      label=f"expected {_expected(expected)}" if expected else None,
-                     help=_hint_for(tok, expected))
+                     help=_hint_for(tok, expected, _paren_open(text, start)))
     return error("ES001", f"syntax error: {exc}", None)
 
 
-def _hint_for(tok: Token, expected: set[str]) -> str | None:
-    if "RPAR" in expected and "ARROW" not in expected:
+def _hint_for(tok: Token, expected: set[str], paren_open: bool) -> str | None:
+    # LALR merges lookaheads, so `)` can be "expected" where no `(` is open: look at the text.
+    if paren_open and "RPAR" in expected and "ARROW" not in expected:
         return "is a `(` left open? it must be closed before this point"
     if tok.type == "COLON" and "ARROW" in expected:
         return "a declaration is `NAME : KIND(args)`; a bond is `A -> B`"
@@ -137,10 +143,10 @@ def _blank(text: str, start: int, end: int) -> str:
     return text[:start] + re.sub(r"[^\n]", " ", text[start:end]) + text[end:]
 
 
-def _statement_start(text: str, pos: int) -> int:
-    """Start of the line on which the statement containing `pos` began: the last line start before
-    `pos` outside any parentheses or braces (strings and comments skipped)."""
-    depth, start, i, n = 0, 0, 0, min(pos, len(text))
+def _code(text: str, start: int, stop: int) -> Iterator[tuple[int, str]]:
+    """(offset, character) for the characters of text[start:stop] outside strings and comments; a
+    string left open ends at its line's end, and the newline ending a comment is code."""
+    i, n = start, min(stop, len(text))
     while i < n:
         ch = text[i]
         if ch == '"':
@@ -152,24 +158,67 @@ def _statement_start(text: str, pos: int) -> int:
             nl = text.find("\n", i)
             i = nl if nl != -1 else n
             continue
+        yield i, ch
+        i += 1
+
+
+def _statement_start(text: str, pos: int) -> int:
+    """Start of the line on which the statement containing `pos` began: the last line start before
+    `pos` outside any parentheses or braces (strings and comments skipped)."""
+    depth, start = 0, 0
+    for i, ch in _code(text, 0, pos):
         if ch in "({":
             depth += 1
         elif ch in ")}":
             depth = max(0, depth - 1)
         elif ch == "\n" and depth == 0:
             start = i + 1
-        i += 1
     return start
 
 
+def _bracket_close(text: str, start: int, pos: int) -> int | None:
+    """For the statement that began at `start`: the offset just after the bracket that closes the
+    parentheses or braces still open at `pos` (`pos` itself when none are), or None when they are
+    never closed."""
+    depth = 0
+    for i, ch in _code(text, start, len(text)):
+        if i >= pos and depth == 0:
+            return i
+        if ch in "({":
+            depth += 1
+        elif ch in ")}":
+            depth = max(0, depth - 1)
+    return len(text) if depth == 0 else None
+
+
+def _paren_open(text: str, pos: int) -> bool:
+    """Whether a `(` of the statement containing `pos` is still open at `pos`."""
+    depth = 0
+    for _, ch in _code(text, _statement_start(text, pos), pos):
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth = max(0, depth - 1)
+    return depth > 0
+
+
 def _recovery_range(text: str, pos: int) -> tuple[int, int]:
-    """The statement around `pos` to blank out: its lines, or a whole block when it opens one."""
+    """The statement around `pos` to blank out: its lines, or a whole block when it opens one. A
+    statement with brackets still open at the end of the line of `pos` (a fidelity's `{ … }`, a
+    multi-line `simulate { … }` or argument list) is blanked to its closing bracket: blanking only
+    up to the end of the line would leave the rest of their content to be reported as further,
+    spurious, errors."""
     start = _statement_start(text, pos)
     end = text.find("\n", pos)
     end = len(text) if end == -1 else end
     if _BLOCK_OPENERS.match(text, start):
         m = re.compile(r"^[ \t]*end[ \t]*(#[^\n]*)?$", re.M).search(text, end)
         end = m.end() if m else len(text)
+    else:
+        close = _bracket_close(text, start, end)
+        if close is not None and close > end:
+            line_end = text.find("\n", close)
+            end = len(text) if line_end == -1 else line_end
     return start, end
 
 
@@ -204,8 +253,11 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
     text = source.text
     header_at = re.search(r"\S", _without_comments(text)).start()  # `model`/`library`: checked above
     for _ in range(MAX_SYNTAX_ERRORS + 1):
+        # A fresh builder per attempt: an attempt that stops at a syntax error has built part of
+        # the AST already, and its diagnostics must not be reported.
+        builder = AstBuilder(source)
         try:
-            tree = parser.parse(text)
+            module = builder.parse(parser, text)
         except UnexpectedInput as exc:
             diag = _syntax_diagnostic(source, exc)
             diags.append(diag)
@@ -223,10 +275,7 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
             return None, diags
         if diags:
             return None, diags
-        builder = AstBuilder(source)
-        try:
-            module = builder.transform(tree)
-        except (RecursionError, VisitError):
+        if builder.too_deep:
             return None, [error("ES001", "expression nested too deeply", Span(source, 0, 0),
                                 help="split the expression into parameters")]
         return module, builder.diagnostics
