@@ -98,3 +98,21 @@ def matrix(n_rows: int, n_cols: int, triples):
     for r, c, v in triples:
         m[r, c] += v
     return m
+
+
+def bind(ref: str, **params: float):
+    """The run-time function made by the library factory `module:factory` from constant parameters:
+    `factory(**params)` returns a callable of the run-time arguments, so constants are computed
+    once at import, not at every RHS evaluation.
+
+    Only factories of modules that registered implementations (bgdsl's own library, or plug-ins
+    loaded through the `bgdsl.implementations` entry points) can be bound."""
+    import importlib
+
+    from bgdsl.library.registry import extern_allowed
+
+    module_name, _, func_name = ref.partition(":")
+    if not extern_allowed(module_name):
+        raise ImportError(f"`{module_name}` is not a registered bgdsl library module")
+    factory = getattr(importlib.import_module(module_name), func_name)
+    return factory(**params)

@@ -329,8 +329,8 @@ def _conflict_on_bond(state: _State, b: FlatBond, receiver: str, origin: str) ->
                      + ([Note(f"`{other}` is declared here", els[other].span)] if other in els else []),
                      help="a component port with fixed causality must " + wants + " effort; change what "
                           "drives it (e.g. " + ("an effort source or a compliance" if fixed == "effort_in"
-                                               else "a flow source or an inertia") + "), or choose a fidelity "
-                          "with free port causality")
+                                               else "a flow source or an inertia") + "), or leave the port's "
+                          "causality free in the component")
     return error("EC001", f"causal conflict on the bond {b.src} → {b.dst}: `{origin}` wants effort into "
                  f"`{receiver}`", b.span, notes=notes,
                  help="two fixed causalities meet on one bond; remove a stroke or change a source")
@@ -357,8 +357,8 @@ def _derivative(state: _State, name: str, b: FlatBond) -> Diagnostic:
                           + ("flow" if el.kind == "I" else "effort"), other.span))
     if other is not None and other.kind == el.kind:
         help = (f"`{name}` and `{origin}` are rigidly coupled: merge them into one {kind} (add the "
-                + ("inertias, each referred through the ratio of any transformer between them"
-                   if el.kind == "I" else "compliances, referred likewise") + "), or insert a "
+                + ("inertias" if el.kind == "I" else "compliances")
+                + ", each referred through the ratio of any transformer between them), or insert a "
                 + ("compliance (a shaft stiffness) between them" if el.kind == "I" else
                    "an inertia or a resistance between them"))
     else:

@@ -40,6 +40,13 @@ class Names:
     def __init__(self) -> None:
         self.ids: dict[str, str] = {}
         self.used: set[str] = {"t", "x", "math", "np", "rt"}
+        self.externs: dict[tuple, str] = {}  # (ref, params) → module-level name of the bound function
+
+    def extern(self, ref: str, params: tuple[tuple[str, float], ...]) -> str:
+        key = (ref, params)
+        if key not in self.externs:
+            self.externs[key] = f"_ext{len(self.externs)}"
+        return self.externs[key]
 
     def __call__(self, var: str) -> str:
         ident = self.ids.get(var)
@@ -80,6 +87,9 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
         right = emit_expr(expr.right, names, prec + (1 if expr.op in "-/" else 0))
         text = f"{left} {expr.op} {right}"
         return f"({text})" if parent > prec else text
+    if isinstance(expr, bg.FExt):
+        fn = names.extern(expr.ref, expr.params) if isinstance(names, Names) else expr.ref.split(":")[-1]
+        return f"{fn}({', '.join(emit_expr(a, names) for a in expr.args)})"
     if isinstance(expr, bg.FCall):
         spec = FUNCTIONS[expr.func]
         func = "rt._sign" if spec.py == "_sign" else spec.py
@@ -135,6 +145,16 @@ def _loop_lines(loop: Loop, n: int, names: Names, ind: str) -> list[str]:
     return out
 
 
+def _extern_lines(names: Names) -> list[str]:
+    """Bind every library function once; refs and parameters come from the registry (identifiers
+    and floats), and the reference is checked against an allow-list by `rt.bind`."""
+    out = []
+    for (ref, params), ident in names.externs.items():
+        kwargs = ", ".join(f"{k}={float(v)!r}" for k, v in params)
+        out.append(f"{ident} = rt.bind({ref!r}{', ' if kwargs else ''}{kwargs})")
+    return out
+
+
 def variables(system: EquationSystem) -> list[str]:
     """The variables `outputs` returns, in order: per bond e, f; then states; then signals."""
     out = [v for pair in system.bond_vars for v in pair]
@@ -183,6 +203,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         f"LEDGER = {tuple(ledger_index)!r}",
         f"VARIABLES = {tuple(var_list)!r}",
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
+        *_extern_lines(names),
         "",
         "",
         *rhs_lines,

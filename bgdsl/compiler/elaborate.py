@@ -223,9 +223,20 @@ class Elaborator:
         for out in ctype.outputs:
             inner.outputs[out] = f"{name}.{out}"
         if isinstance(impl, ast.BuiltinRef):
-            raise _fail("ER013", f"fidelity `{fidelity}` of `{name}` uses built-in `{impl.dotted}`, which "
-                        "cannot be expanded", impl.span)
+            self._builtin(name, impl, inner, scope)
+            return
         self._expand(impl.body, inner)
+
+    def _builtin(self, name: str, ref: ast.BuiltinRef, inner: _Ctx, scope: ParamScope) -> None:
+        from bgdsl.compiler.expand import ExpandContext
+        from bgdsl.library.registry import lookup_builtin
+
+        impl, _ = lookup_builtin(ref.dotted)
+        if impl is None or impl.expand is None:
+            raise _fail("ER013", f"built-in `{ref.dotted}` cannot be expanded", ref.span)
+        args = {a.name: scope.evaluate(a.value) for a in ref.args if a.name is not None}
+        ctx = ExpandContext(self, name, ref.span, args, inner.ports, inner.inputs, inner.outputs, name)
+        impl.expand(ctx)
 
     # ------------------------------------------------------------ connections
     def _power_end(self, ref: ast.PortRef, ctx: _Ctx) -> str | None:

@@ -112,6 +112,8 @@ class _Builder:
             return bg.FNeg(self.sub(expr.operand, law_value))
         if isinstance(expr, bg.FCall):
             return bg.FCall(expr.func, tuple(self.sub(a, law_value) for a in expr.args))
+        if isinstance(expr, bg.FExt):
+            return bg.FExt(expr.ref, expr.params, tuple(self.sub(a, law_value) for a in expr.args))
         return expr
 
     def signal_var(self, name: str) -> str:

@@ -11,10 +11,11 @@ cannot use `t`, signals or element variables (EU005).
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from bgdsl.compiler.expr import ExprError, Value, evaluate
+from bgdsl.compiler.expr import ExprError, Value, evaluate, references
 from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.units import DimensionError, Quantity, UnitError, parse_unit
 from bgdsl.syntax import ast
@@ -39,6 +40,7 @@ class ParamScope:
     _values: dict[str, Value] = field(default_factory=dict, repr=False)
     _base: dict[str, Value] = field(default_factory=dict, repr=False)
     _active: list[str] = field(default_factory=list, repr=False)
+    _warming: bool = field(default=False, repr=False)
 
     def names(self) -> list[str]:
         out = list(self.params)
@@ -75,14 +77,60 @@ class ParamScope:
             cycle = " → ".join([*self._active[self._active.index(name):], name])
             raise ExprError("EU004", f"parameter `{name}` is defined in terms of itself ({cycle})",
                             decl.name_span, help="give one of them a value that does not depend on the others")
+        if not self._active and not self._warming:
+            self._dependencies_first(name)
         self._active.append(name)
         try:
             override = self.overrides.get(name)
             result = self._evaluate_override(name, override) if override is not None else self.base_value(name)
+        except RecursionError:
+            if len(self._active) > 1:  # let it unwind to the outermost parameter, then report it once
+                raise
+            raise ExprError("EU003", f"parameter `{name}` depends on a chain of parameters too deep to "
+                            "evaluate", self.params[name].name_span,
+                            help="shorten the chain of parameters defined in terms of each other") from None
         finally:
             self._active.pop()
         self._values[name] = result
         return result
+
+    def _dependencies(self, name: str) -> list[str]:
+        """The parameters of this scope that the expression of `name` refers to."""
+        override = self.overrides.get(name)
+        if override is not None:
+            if override.values is not None or (override.scope is not None and override.scope is not self):
+                return []
+            expr = override.expr
+        else:
+            expr = self.params[name].value
+        if expr is None:
+            return []
+        return [r.parts[0] for r in references(expr) if len(r.parts) == 1 and r.parts[0] in self.params]
+
+    def _dependencies_first(self, name: str) -> None:
+        """Evaluate what `name` depends on in this scope, deepest first (an iterative walk), so that
+        `value(name)` finds it computed: its recursion then stays shallow however long a chain of
+        parameters is (`p0 = p1`, `p1 = p2`, …, generated models have hundreds). Errors are left to
+        the evaluation of `name`, which reports them where they belong."""
+        order: list[str] = []
+        seen = {name}
+        stack = [(name, iter(self._dependencies(name)))]
+        while stack:
+            node, deps = stack[-1]
+            dep = next(deps, None)
+            if dep is None:
+                stack.pop()
+                order.append(node)
+            elif dep not in seen and dep not in self._values:
+                seen.add(dep)
+                stack.append((dep, iter(self._dependencies(dep))))
+        self._warming = True
+        try:
+            for dep in order[:-1]:
+                with contextlib.suppress(ExprError):
+                    self.value(dep)
+        finally:
+            self._warming = False
 
     def base_value(self, name: str) -> Value:
         """The declared value of a parameter of this scope, ignoring overrides."""

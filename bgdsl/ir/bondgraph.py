@@ -69,7 +69,18 @@ class FCall:
     args: tuple[FExpr, ...]
 
 
-FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall
+@dataclass(frozen=True, slots=True)
+class FExt:
+    """A call of a library function (`module:function`) bound to constant keyword parameters:
+    the loss models (SKF moment, motor map, …) that are too rich for an expression. The generated
+    code binds it once at import (`rt.bind`) and calls it with the run-time `args`."""
+
+    ref: str
+    params: tuple[tuple[str, float], ...]
+    args: tuple[FExpr, ...]
+
+
+FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall | FExt
 
 
 def fexpr_refs(expr: FExpr) -> list[FExpr]:
@@ -84,7 +95,7 @@ def fexpr_refs(expr: FExpr) -> list[FExpr]:
             stack.extend((node.left, node.right))
         elif isinstance(node, FNeg):
             stack.append(node.operand)
-        elif isinstance(node, FCall):
+        elif isinstance(node, FCall | FExt):
             stack.extend(node.args)
     return out
 

@@ -12,7 +12,7 @@ component's interface, naming the port that differs.
 from __future__ import annotations
 
 import functools
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 
@@ -40,6 +40,11 @@ class Implementation:
     required: tuple[str, ...] = ()
     doc: str = ""
     extra: Mapping[str, object] = field(default_factory=dict)
+    #: expand(ctx) builds the implementation's flat elements through an `ExpandContext`
+    #: (bgdsl.compiler.expand); None for an interface-only declaration.
+    expand: Callable[..., None] | None = None
+    #: the power terms the implementation contributes, by element role, for `bgdsl components`
+    power_terms: tuple[str, ...] = ()
 
     def check_interface(self, ctype, fid) -> list[Diagnostic]:
         """Compare with the component's declared interface: same ports, domains, causality, signals."""
@@ -92,7 +97,8 @@ class Implementation:
         return out
 
 
-_BUILTIN_MODULES: tuple[str, ...] = ()  # filled as the machinery library lands
+_BUILTIN_MODULES: tuple[str, ...] = ("bgdsl.library.gear",)
+_EXTERN_MODULES: set[str] = set()
 
 
 def register(impls: Iterable[Implementation], table: dict[str, Implementation]) -> None:
@@ -109,6 +115,7 @@ def registry() -> Mapping[str, Implementation]:
     table: dict[str, Implementation] = {}
     for mod_name in _BUILTIN_MODULES:
         register(importlib.import_module(mod_name).IMPLEMENTATIONS, table)
+        _EXTERN_MODULES.add(mod_name)
     try:
         eps = metadata.entry_points(group=ENTRY_POINT_GROUP)
     except Exception:  # a broken plug-in environment must not stop the compiler
@@ -118,9 +125,16 @@ def registry() -> Mapping[str, Implementation]:
             loaded = ep.load()
             impls = loaded() if callable(loaded) else loaded.IMPLEMENTATIONS
             register(impls, table)
+            _EXTERN_MODULES.add(ep.value.split(":")[0])
         except Exception:
             continue
     return table
+
+
+def extern_allowed(module_name: str) -> bool:
+    """Whether generated code may bind functions of this module (see bgdsl.runtime.bind)."""
+    registry()
+    return module_name in _EXTERN_MODULES or any(module_name.startswith(m + ".") for m in _EXTERN_MODULES)
 
 
 def lookup_builtin(name: str) -> tuple[Implementation | None, list[str]]:

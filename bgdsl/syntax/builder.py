@@ -387,20 +387,23 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
     trailing = nones + counts[len(expansion)]
     splice_rule = name.startswith("_")  # `_sep`: its children go into the parent's
     expand1 = bool(rule.options.expand1) and not rule.alias  # `?rule` with one child: the child
+    if expand1 and len(expansion) == 1 and not include[0][1] and not flags:
+        # `?expr: sum` and the like, most of the parser's reductions: lark hands the one child up
+        # unchanged, and its extent is the child's.
+        return _only_child
     method = getattr(AstBuilder, name, None)
     if method is None and not (splice_rule or expand1):
         raise RuntimeError(f"AstBuilder has no method for grammar rule `{name}`")
 
     def callback(children: list) -> object:
+        # The extent: from the first child to the last, skipping rules that matched nothing
+        # (tokens and non-empty matches both carry start_pos/end_pos).
         start = end = None
-        for c in children:
-            if c.start_pos is not None:
-                start = c.start_pos
-                break
-        for c in reversed(children):
-            if c.end_pos is not None:
-                end = c.end_pos
-                break
+        if children:
+            start, end = children[0].start_pos, children[-1].end_pos
+            if start is None or end is None:
+                start = next((c.start_pos for c in children if c.start_pos is not None), None)
+                end = next((c.end_pos for c in reversed(children) if c.end_pos is not None), None)
         depth = 0
         kids: list = []
         for i, splice, before in include:
@@ -410,10 +413,15 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
             if type(c) is _Match:
                 if c.depth > depth:
                     depth = c.depth
-                if splice:
+                if not splice:
+                    kids.append(c.value)
+                elif kids:
                     kids += c.value
                 else:
-                    kids.append(c.value)
+                    # Take over a leading `_rule`'s list instead of copying it, as lark does: the
+                    # body of a file is such a left-recursive list, and copying it would make
+                    # parsing quadratic. The list belongs to no one else.
+                    kids = c.value
             else:
                 kids.append(c)
         if trailing:
@@ -435,6 +443,10 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
         return match
 
     return callback
+
+
+def _only_child(children: list) -> object:
+    return children[0]
 
 
 def install_callbacks(parser: Lark) -> None:

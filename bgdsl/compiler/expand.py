@@ -1,0 +1,110 @@
+"""The API through which a built-in implementation builds its part of the flat bond graph.
+
+Contract: elaboration creates one `ExpandContext` per instance whose fidelity is a built-in
+(`fidelity skf : bearing.skf(…)`) and calls `implementation.expand(ctx)`. The implementation adds
+primitive elements, bonds and signals, all named inside the instance (`B3.r`), all pointing at the
+line of the fidelity. Because it only uses primitives (R with a law, MTF, I, C …) and library
+functions (`ctx.ext`), the ledger, causality and code generation need no knowledge of it: a loss
+model is a resistor whose law is a function, so its dissipated energy is ∫e·f dt like any R.
+
+Values: `ctx.param(name)` gives the implementation's arguments evaluated in the component's scope
+(floats in SI for quantities, str for strings); `ctx.input(name)` the run-time value of one of the
+component's signal inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from bgdsl.compiler.units import Quantity
+from bgdsl.diagnostics import CompileError, error
+from bgdsl.ir import bondgraph as bg
+from bgdsl.source import Span
+
+
+class ExpandError(Exception):
+    """Raised by an implementation for a bad parameter value (becomes an EU003 diagnostic)."""
+
+
+class ExpandContext:
+    def __init__(self, elaborator, name: str, span: Span, params: Mapping[str, object],
+                 ports: Mapping[str, str], inputs: Mapping[str, str], outputs: Mapping[str, str],
+                 owner: str):
+        self._el = elaborator
+        self.name = name
+        self.span = span
+        self.params = dict(params)
+        self.ports = dict(ports)
+        self.inputs = dict(inputs)
+        self.outputs = dict(outputs)
+        self.owner = owner
+
+    # ------------------------------------------------------------ values
+    def param(self, key: str, default: object = None) -> object:
+        """An argument of the implementation: a float (SI) for quantities, str for strings."""
+        value = self.params.get(key, default)
+        if isinstance(value, Quantity):
+            return value.value
+        return value
+
+    def fail(self, message: str, help: str | None = None) -> CompileError:
+        return CompileError([error("EU003", f"`{self.name}`: {message}", self.span, help=help)])
+
+    # ------------------------------------------------------------ expressions
+    @staticmethod
+    def const(value: float) -> bg.FExpr:
+        return bg.FConst(float(value))
+
+    def input(self, name: str) -> bg.FExpr:
+        return bg.FSig(self.inputs[name])
+
+    def var(self, local: str, v: str) -> bg.FExpr:
+        """Variable `v` (e, f, p, q) of an element made by this implementation."""
+        return bg.FVar(self._q(local), v)
+
+    def port_var(self, port: str, v: str) -> bg.FExpr:
+        return bg.FVar(self.ports[port], v)
+
+    @staticmethod
+    def ext(ref: str, params: Mapping[str, float], *args: bg.FExpr) -> bg.FExpr:
+        """A call of the function that the library factory `ref` ("module:factory") makes from the
+        constant keyword `params` (floats): `factory(**params)(*args)` at run time."""
+        return bg.FExt(ref, tuple(sorted((k, float(v)) for k, v in params.items())), tuple(args))
+
+    # ------------------------------------------------------------ structure
+    def _q(self, local: str) -> str:
+        return f"{self.name}.{local}"
+
+    def _end(self, name: str) -> str:
+        return self.ports.get(name) or self._q(name)
+
+    def element(self, local: str, kind: str, value: bg.FExpr | float | None = None,
+                law: tuple[str, str, bg.FExpr] | None = None, initial: float = 0.0) -> str:
+        if isinstance(value, int | float):
+            value = bg.FConst(float(value))
+        q = self._q(local)
+        self._el.elements[q] = bg.FlatElement(q, kind, self.span, self.owner, value, law, initial)
+        return q
+
+    def bond(self, src: str, dst: str) -> None:
+        b = self._el.bonds
+        b.append(bg.FlatBond(len(b), self._end(src), self._end(dst), "none", self.span))
+
+    def signal(self, local: str, expr: bg.FExpr) -> str:
+        q = self._q(local)
+        self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner)
+        return q
+
+    def output(self, name: str, expr: bg.FExpr) -> None:
+        q = self.outputs[name]
+        self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner, "output")
+
+    def law_var(self, v: str) -> bg.FExpr:
+        return bg.FLaw(v)
+
+
+def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> CompileError:
+    from bgdsl.compiler.names import did_you_mean
+
+    return ctx.fail(f"unknown {what} `{value}`", did_you_mean(str(value), choices)
+                    or f"choose one of {', '.join(sorted(choices))}")
