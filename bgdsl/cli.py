@@ -140,7 +140,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not run.ok:
         print(f"bgdsl: simulation of {cm.graph.model}/{cm.graph.variant} failed: {run.failure_text()}",
               file=sys.stderr)
-        print(f"partial results up to t = {run.ode.failure.t_reached:g} s in {where}", file=sys.stderr)
+        print(f"partial results up to t = {run.ode.failure.t_reached:.9g} s in {where}", file=sys.stderr)
         return EXIT_SIM
     print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
           f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "

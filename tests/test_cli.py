@@ -14,7 +14,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -243,11 +242,11 @@ def test_binary_file(tmp_path: Path):
     assert TRACEBACK not in r.stderr
 
 
+@pytest.mark.slow  # builds a wheel in an isolated build environment: 2-5 s with a warm pip cache, more without
 def test_wheel_ships_the_grammar(tmp_path: Path):
     """A non-editable install must find the grammar: build the wheel, check that it holds
     `bgdsl/grammar/bgdsl.lark`, unpack it (a pure-Python wheel unpacked is an install) and check a
     model with that copy, away from the source tree."""
-    started = time.perf_counter()
     out = tmp_path / "dist"
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(REPO)],
                            capture_output=True, text=True, timeout=300)
@@ -274,7 +273,3 @@ def test_wheel_ships_the_grammar(tmp_path: Path):
                        text=True, timeout=120, cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.startswith("ok ")
-    # The brief: mark this test slow if it takes more than 5 s. Say so when it does.
-    elapsed = time.perf_counter() - started
-    if elapsed > 5.0:
-        print(f"test_wheel_ships_the_grammar took {elapsed:.1f} s; consider @pytest.mark.slow")

@@ -189,3 +189,17 @@ def test_syntax_errors_are_capped(tmp_path: Path):
     _, diags = check_file(path)
     assert [d.code for d in diags] == ["ES001"] * MAX_SYNTAX_ERRORS
     assert [d.span.line for d in diags] == list(range(2, 2 + MAX_SYNTAX_ERRORS))
+
+
+@pytest.mark.parametrize(("text", "hinted"), [
+    ("model m\nparam y = (1\n", True),
+    ("model m\nM : I(1 kg\nparam z = 3\n", True),
+    ("model m\nparam x = 1 \"kg\"\n", False),  # `)` is a lookahead of that parser state, yet no `(` is open
+    ("model m\nparam x = max(1, 2) \"kg\"\n", False),
+])
+def test_open_paren_hint_only_when_a_paren_is_open(text: str, hinted: bool, tmp_path: Path):
+    path = tmp_path / "paren.bg"
+    path.write_text(text, encoding="utf-8")
+    _, diags = check_file(path)
+    assert [d.code for d in diags] == ["ES001"]
+    assert ("`(` left open" in (diags[0].help or "")) is hinted, diags[0].help

@@ -16,11 +16,12 @@ Function rules (x, y quantities; "same" = all arguments must share one dimension
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bgdsl.compiler.units import DIMENSIONLESS, DimensionError, Quantity, UnitError, parse_unit
+from bgdsl.compiler.units import DIMENSIONLESS, Dim, DimensionError, Quantity, UnitError, parse_unit
 from bgdsl.source import Span
 from bgdsl.syntax import ast
 
@@ -130,13 +131,14 @@ def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value]) -> Quantity:
             return left + right
         if op == "-":
             return left - right
+        # `*` and `/` as Quantity.__mul__/__truediv__ compute them, with the dimension cached
         if op == "*":
-            return left * right
+            return Quantity(left.value * right.value, _dim_product(left.dim, right.dim, 1))
         if op == "/":
             if right.value == 0.0:
                 raise ExprError("EU003", "division by zero", expr.right.span,
                                 help="check the value of the divisor")
-            return left / right
+            return Quantity(left.value / right.value, _dim_product(left.dim, right.dim, -1))
         if not right.dim.is_dimensionless:
             raise ExprError("EU002", f"an exponent must be dimensionless, this one is {right.dim}",
                             expr.right.span)
@@ -149,6 +151,13 @@ def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value]) -> Quantity:
                         help="both sides of + and - need the same dimension") from None
     except (OverflowError, ZeroDivisionError, ValueError) as exc:
         raise ExprError("EU003", f"invalid arithmetic: {exc}", expr.span) from None
+
+
+@functools.lru_cache(maxsize=1024)
+def _dim_product(a: Dim, b: Dim, sign: int) -> Dim:
+    """a·b (sign 1) or a/b (sign -1). Cached: Dim arithmetic on Fraction exponents costs ~15 µs,
+    and a model evaluates the same few products (`1/k`, `b_c*2`) once or twice per element."""
+    return a * b if sign == 1 else a / b
 
 
 def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value]) -> Quantity:

@@ -1,0 +1,164 @@
+"""docs/language.md stays true: its error-code table matches `bgdsl.codes.CODES`, and its examples check.
+
+Conventions of the examples (fenced as ```bg):
+  * a block whose first code line is a `model` or `library` header is a complete file and must
+    check without errors (warnings are allowed, as for `bgdsl check`);
+  * a block whose first line is `# error: CODE` shows a mistake and must report CODE;
+  * `# file: PATH` (among the leading comments) is where the block is written, relative to the
+    examples folder; that is how models import the libraries shown elsewhere on the page.
+    Without it a block is written to `NAME.bg` after its header name;
+  * a block without a header is a fragment and must say so: its first line is `# fragment`.
+A library cannot be checked on its own (ER010), so it is checked through a one-line model that
+imports it. All library blocks are written before any block is checked.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from bgdsl.codes import CODES
+from bgdsl.compiler.check import check_file
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "language.md"
+TEXT = DOC.read_text(encoding="utf-8")
+
+_FENCE = re.compile(r"^```(?P<lang>[\w-]*)[ \t]*\n(?P<body>.*?)^```[ \t]*$", re.M | re.S)
+_HEADER = re.compile(r"^(?P<kind>model|library)\s+(?P<name>[A-Za-z_][A-Za-z_0-9]*)")
+_ERROR = re.compile(r"^#\s*error:\s*(?P<code>[A-Z]{2}\d{3})\b")
+_FILE = re.compile(r"^#\s*file:\s*(?P<path>\S+)")
+_ROW = re.compile(r"^\|\s*`(?P<code>[A-Z]{2}\d{3})`\s*\|(?P<title>.*?)(?<!\\)\|(?P<example>.*)\|\s*$")
+
+
+# ---------------------------------------------------------------- the error-code table
+
+
+def _code_table() -> list[tuple[str, str, str]]:
+    """(code, title, example) for each row of the table in the section `Error codes`."""
+    m = re.search(r"^## [\d.]*\s*Error codes\s*$(?P<body>.*?)(?=^## |\Z)", TEXT, re.M | re.S)
+    assert m, "docs/language.md has no `## … Error codes` section"
+    rows = []
+    for line in m.group("body").splitlines():
+        row = _ROW.match(line)
+        if row:
+            rows.append((row.group("code"), row.group("title").strip(), row.group("example").strip()))
+    return rows
+
+
+def _plain(cell: str) -> str:
+    return cell.replace("\\|", "|").strip()
+
+
+def test_every_code_is_documented_once():
+    rows = _code_table()
+    documented = [code for code, _, _ in rows]
+    duplicates = sorted({c for c in documented if documented.count(c) > 1})
+    assert not duplicates, f"codes listed more than once in docs/language.md: {duplicates}"
+    missing = sorted(set(CODES) - set(documented))
+    assert not missing, f"codes in bgdsl.codes.CODES but not in the table of docs/language.md: {missing}"
+    unknown = sorted(set(documented) - set(CODES))
+    assert not unknown, f"codes in docs/language.md but not in bgdsl.codes.CODES: {unknown}"
+
+
+def test_code_titles_and_examples():
+    for code, title, example in _code_table():
+        assert _plain(title) == CODES[code], f"{code}: the table says {title!r}, codes.py {CODES[code]!r}"
+        assert example, f"{code}: the table gives no example of what triggers it"
+
+
+# ---------------------------------------------------------------- the examples
+
+
+@dataclass(frozen=True)
+class Block:
+    index: int  # position among the ```bg blocks
+    line: int  # line of the opening fence in docs/language.md
+    text: str
+    kind: str | None  # "model" | "library" | None (fragment)
+    name: str | None
+    expect: str | None  # the code of a `# error: CODE` block
+    path: str | None  # where it is written, relative to the examples folder
+
+    @property
+    def id(self) -> str:
+        return f"{self.index:02d}-{self.name or 'fragment'}"
+
+
+def _blocks() -> list[Block]:
+    out = []
+    for i, m in enumerate(b for b in _FENCE.finditer(TEXT) if b.group("lang") == "bg"):
+        text = m.group("body")
+        lines = text.splitlines()
+        first = lines[0] if lines else ""
+        expect = _ERROR.match(first)
+        path = None
+        header = None
+        for line in lines:
+            stripped = line.strip()
+            if not stripped:
+                continue
+            if stripped.startswith("#"):
+                f = _FILE.match(stripped)
+                if f and path is None:
+                    path = f.group("path")
+                continue
+            header = _HEADER.match(stripped)
+            break
+        kind = header.group("kind") if header else None
+        name = header.group("name") if header else None
+        if header and path is None:
+            path = f"{name}.bg"
+        out.append(Block(i, TEXT.count("\n", 0, m.start()) + 1, text, kind, name,
+                         expect.group("code") if expect else None, path))
+    return out
+
+
+BLOCKS = _blocks()
+FILES = [b for b in BLOCKS if b.kind is not None]
+
+
+def test_examples_exist_and_are_marked():
+    assert len(FILES) >= 10, "docs/language.md should show complete, checked examples"
+    paths = [b.path for b in FILES]
+    assert len(paths) == len(set(paths)), "two examples would be written to the same file"
+    for b in BLOCKS:
+        if b.kind is None:
+            assert b.text.lstrip().startswith("# fragment"), (
+                f"docs/language.md:{b.line}: a ```bg block without a header must start with `# fragment`")
+        if b.expect is not None:
+            assert b.expect in CODES, f"docs/language.md:{b.line}: `# error: {b.expect}` is not a known code"
+
+
+@pytest.fixture(scope="module")
+def examples(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("language_examples")
+    for b in FILES:
+        target = root / b.path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(b.text, encoding="utf-8")
+    return root
+
+
+def _checked_file(block: Block, root: Path) -> Path:
+    if block.kind == "model":
+        return root / block.path
+    importer = root / f"_imports_{block.name}.bg"
+    importer.write_text(f'model imports_{block.name}\nimport "{block.path}"\n', encoding="utf-8")
+    return importer
+
+
+@pytest.mark.parametrize("block", FILES, ids=[b.id for b in FILES])
+def test_example_checks(block: Block, examples: Path):
+    _program, diags = check_file(_checked_file(block, examples))
+    errors = [f"{d.span}: {d.code}: {d.message}" for d in diags if d.is_error]
+    where = f"the example at docs/language.md:{block.line}"
+    if block.expect is None:
+        assert not errors, f"{where} should check clean:\n" + "\n".join(errors)
+    else:
+        codes = {d.code for d in diags}
+        assert block.expect in codes, (
+            f"{where} is marked `# error: {block.expect}` but reports {sorted(codes) or 'nothing'}:\n"
+            + "\n".join(errors))
