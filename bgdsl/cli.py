@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "simulate and analyse where the energy goes.")
     parser.add_argument("--version", action="version", version=f"bgdsl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    p = sub.add_parser("check", help="check models for errors (syntax, names, units, variants)",
+    p = sub.add_parser("check", help="check models: syntax, names, units, variants, and causality of every variant",
                        description="Check one or more .bg models. Exit 0 when clean (warnings allowed), "
                        "1 when a model has errors, 2 for usage errors.")
     p.add_argument("models", nargs="+", metavar="MODEL.bg")
@@ -81,7 +81,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
     _add_format(p)
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("batch", help="run a study file: variants × parameter sweeps, resumable",
+                       description="Run the study described in a YAML file (see bgdsl/runner/study.py "
+                       "and docs/batch.md). Jobs already done with unchanged inputs are skipped; "
+                       "exit 0 when every job succeeded, 3 when some failed, 1/2 for a bad study.")
+    p.add_argument("study", metavar="STUDY.yaml")
+    p.add_argument("--force", action="store_true", help="rerun every job, even unchanged ones")
+    p.add_argument("--jobs", type=int, default=None, metavar="N", help="local processes (overrides the study)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
+    p.set_defaults(func=cmd_batch)
     return parser
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from bgdsl.runner.batch import BatchError, plan, run_batch
+    from bgdsl.runner.study import StudyError, load_study
+
+    try:
+        study = load_study(args.study)
+        jobs = plan(study.model, study.variants, study.sweeps, study.uses, study.output, study.fmt,
+                    all_variants=study.all_variants)
+    except (StudyError, BatchError) as exc:
+        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        return EXIT_MODEL
+    records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
+                        force=args.force)
+    failed = [r for r in records if r.get("status") != "ok"]
+    print(f"batch: {len(records) - len(failed)} ok, {len(failed)} failed → {study.output}", file=sys.stderr)
+    return EXIT_SIM if failed else EXIT_OK
 
 
 def _parse_uses(items: Sequence[str]) -> list[tuple[str, str]]:
@@ -103,10 +130,17 @@ def _compile(args: argparse.Namespace):
     from bgdsl.compiler.pipeline import compile_model
     from bgdsl.diagnostics import CompileError
 
+    uses = _parse_uses(args.use)
     try:
-        cm = compile_model(args.model, args.variant, _parse_uses(args.use))
+        cm = compile_model(args.model, args.variant, uses)
     except CompileError as exc:
         emit(exc.diagnostics, args.format)
+        return None, EXIT_MODEL
+    from bgdsl.compiler.variants import check_cli_uses
+
+    problems = check_cli_uses(cm.program, cm.graph.instances, uses)
+    if problems:
+        emit(problems, args.format)
         return None, EXIT_MODEL
     emit(cm.warnings, args.format)
     return cm, EXIT_OK

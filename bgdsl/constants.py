@@ -25,3 +25,8 @@ LTI_MIN_STATES = 48
 #: this fraction of non-zeros.
 SPARSE_MIN_STATES = 200
 SPARSE_MAX_DENSITY = 0.05
+#: Energy balance: default tolerance of the relative residual (`simulate { balance_tol = … }`
+#: overrides it). The exact ledger integrates energies with the model, so only solver error is left;
+#: the postprocessed one (rectangle rule on the output grid) drifts with the output step.
+BALANCE_TOL_EXACT = 1e-6
+BALANCE_TOL_POSTPROCESS = 1e-3

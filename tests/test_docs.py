@@ -2,8 +2,9 @@
 
 Conventions of the examples (fenced as ```bg):
   * a block whose first code line is a `model` or `library` header is a complete file and must
-    check without errors (warnings are allowed, as for `bgdsl check`);
-  * a block whose first line is `# error: CODE` shows a mistake and must report CODE;
+    check without errors, both with `bgdsl.compiler.check.check_file` (the front end) and with
+    the command `bgdsl check` (which goes on to causality for every variant); warnings are allowed;
+  * a block whose first line is `# error: CODE` shows a mistake, and `bgdsl check` must report CODE;
   * `# file: PATH` (among the leading comments) is where the block is written, relative to the
     examples folder; that is how models import the libraries shown elsewhere on the page.
     Without it a block is written to `NAME.bg` after its header name;
@@ -14,12 +15,14 @@ imports it. All library blocks are written before any block is checked.
 
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from bgdsl.cli import main as bgdsl_main
 from bgdsl.codes import CODES
 from bgdsl.compiler.check import check_file
 
@@ -150,15 +153,32 @@ def _checked_file(block: Block, root: Path) -> Path:
     return importer
 
 
+def _bgdsl_check(path: Path, capsys) -> tuple[int, list[dict]]:
+    """Run `bgdsl check --format json PATH`: (exit code, the diagnostics as dicts)."""
+    capsys.readouterr()
+    rc = bgdsl_main(["check", "--format", "json", str(path)])
+    err = capsys.readouterr().err
+    return rc, [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+
+
+def _show(diags: list[dict]) -> str:
+    return "\n".join(f"{(d.get('location') or {}).get('line')}: {d['severity']}[{d['code']}]: {d['message']}"
+                     for d in diags)
+
+
 @pytest.mark.parametrize("block", FILES, ids=[b.id for b in FILES])
-def test_example_checks(block: Block, examples: Path):
-    _program, diags = check_file(_checked_file(block, examples))
-    errors = [f"{d.span}: {d.code}: {d.message}" for d in diags if d.is_error]
+def test_example_checks(block: Block, examples: Path, capsys):
+    path = _checked_file(block, examples)
     where = f"the example at docs/language.md:{block.line}"
+    rc, diags = _bgdsl_check(path, capsys)
     if block.expect is None:
+        _program, front = check_file(path)
+        errors = [f"{d.span}: {d.code}: {d.message}" for d in front if d.is_error]
         assert not errors, f"{where} should check clean:\n" + "\n".join(errors)
+        assert rc == 0, f"{where} should pass `bgdsl check` (exit {rc}):\n" + _show(diags)
     else:
-        codes = {d.code for d in diags}
+        codes = {d["code"] for d in diags}
         assert block.expect in codes, (
-            f"{where} is marked `# error: {block.expect}` but reports {sorted(codes) or 'nothing'}:\n"
-            + "\n".join(errors))
+            f"{where} is marked `# error: {block.expect}`, but `bgdsl check` reports "
+            f"{sorted(codes) or 'nothing'}:\n" + _show(diags))
+        assert rc == 1, f"{where}: `bgdsl check` should exit 1 for an error, not {rc}"

@@ -9,6 +9,9 @@ and never raises for bad input.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,8 +42,32 @@ def _read_error(exc: SourceReadError, path: str, text: str = "") -> Diagnostic:
     return error(exc.code, exc.message, Span(src, exc.offset, end), help=exc.hint)
 
 
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector for one front-end stage (loading, resolving).
+
+    A stage allocates hundreds of thousands of small objects (tokens, AST nodes, spans) that stay
+    alive until it ends, and each collection the allocations trigger walks them again: at 10,000
+    elements that was a fifth of the time of `check_file`. Reference counting still frees what is
+    not cyclic; cycles wait for the end of the stage. Only the use that disabled the collector
+    enables it again, so nested and concurrent stages are safe."""
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
 def load(path: str | Path, source: SourceFile | None = None) -> LoadResult:
     """Load `path` (or an already-read `source` standing for it) and its imports."""
+    with gc_paused():
+        return _load(path, source)
+
+
+def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
     path = Path(path)
     result = LoadResult(root=None)
     try:

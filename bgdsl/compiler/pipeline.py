@@ -106,4 +106,7 @@ def compile_program(program: Program, variant: str | None = None, uses: Sequence
 def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
                   sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None) -> CompiledModel:
     program, warns = front_end(path, variant)
-    return compile_program(program, variant, uses, sets, warns, ledger)
+    try:
+        return compile_program(program, variant, uses, sets, warns, ledger)
+    except CompileError as exc:  # keep the front end's warnings with the later stage's errors
+        raise CompileError([*warns, *exc.diagnostics]) from None

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 from bgdsl.compiler import dims as dimcheck
 from bgdsl.compiler.expr import ExprError, Value, evaluate, references
+from bgdsl.compiler.loader import gc_paused
 from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.primitives import ELEMENT_VARIABLES, PRIMITIVES
 from bgdsl.compiler.scope import ParamScope, annotation_dim, check_annotation
@@ -105,7 +106,7 @@ class Resolver:
         body = self._check_body(root.body, env, top_level=True)
         for name in scope.params:
             self._eval_param(scope, name)
-        from bgdsl.compiler.variants import check_simulate, check_variants
+        from bgdsl.compiler.variants import check_interval, check_simulate, check_variants
 
         variants = {s.name: s for s in root.body if isinstance(s, ast.Variant)}
         program = Program(
@@ -118,7 +119,9 @@ class Resolver:
             component_scopes=frozen({k: frozen(v) for k, v in self.visible_components.items()}),
             module_params=frozen({k: frozen(v) for k, v in self.module_params.items()}))
         self.bag.extend(check_variants(program, self._instance_types(body, root_key)))
-        self.bag.extend(check_simulate(program.simulate))
+        sim_scope = ParamScope(dict(program.params))
+        self.bag.extend(check_simulate(program.simulate, scope=sim_scope))
+        self.bag.extend(check_interval(program.simulate, sim_scope))
         return program
 
     # ------------------------------------------------------------ modules
@@ -431,7 +434,7 @@ class Resolver:
         for a in args:
             if a.name in law_vars:
                 self._check_signal_expr(a.value, scope, env, body, law_var=law_vars[a.name])
-            elif spec.modulated or (spec.time_varying and a.name != spec.initial):
+            elif spec.modulated or (spec.time_varying and (spec.initial is None or a.name != spec.initial)):
                 self._check_signal_expr(a.value, scope, env, body, allow_signals=spec.modulated)
             else:
                 try:
@@ -681,10 +684,11 @@ def resolve(load_result) -> tuple[Program | None, list[Diagnostic]]:
     if load_result.root is None:
         return None, list(load_result.diagnostics)
     root_key = next(k for k, m in load_result.modules.items() if m is load_result.root)
-    resolver = Resolver(load_result.modules, load_result.imports)
-    resolver.bag.extend(load_result.diagnostics)
-    program = resolver.run(root_key)
-    diags = sorted(resolver.bag.items, key=Diagnostic.sort_key)
+    with gc_paused():  # see there: the collector would rescan the whole AST again and again
+        resolver = Resolver(load_result.modules, load_result.imports)
+        resolver.bag.extend(load_result.diagnostics)
+        program = resolver.run(root_key)
+        diags = sorted(resolver.bag.items, key=Diagnostic.sort_key)
     return program, diags
 
 

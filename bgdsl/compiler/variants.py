@@ -60,6 +60,30 @@ def fidelity_choice(instance: str, ctype: ComponentType, variant_uses: Sequence[
     return ctype.default
 
 
+def check_cli_uses(program: Program, instances, uses: Sequence[tuple[str, str]]) -> list[Diagnostic]:
+    """`--use PATTERN=FIDELITY` choices against the expanded instances (`BondGraph.instances`):
+    a pattern must match something and the fidelity must exist for what it matches."""
+    types: dict[str, ComponentType] = {}
+    for scope in program.component_scopes.values():
+        types.update(scope)
+    types.update(program.components)
+    out: list[Diagnostic] = []
+    for pattern, fid in uses:
+        hit = [i for i in instances.values() if matches(pattern, i.name, i.type_name)]
+        if not hit:
+            out.append(error("EV004", f"--use {pattern}={fid}: `{pattern}` matches no component instance",
+                             None, help=did_you_mean(pattern, [*instances, *types])
+                             or "give an instance name, a glob over instance names, or a component type"))
+            continue
+        for type_name in sorted({i.type_name for i in hit}):
+            ctype = types.get(type_name)
+            if ctype is not None and fid not in ctype.fidelities:
+                out.append(error("EV003", f"--use {pattern}={fid}: `{type_name}` has no fidelity `{fid}`", None,
+                                 help=did_you_mean(fid, ctype.fidelities)
+                                 or f"its fidelities are {', '.join(ctype.fidelities)}"))
+    return out
+
+
 def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> list[Diagnostic]:
     out: list[Diagnostic] = []
     variants = program.variants
@@ -168,10 +192,11 @@ def check_via(via: ast.Via, scope: ParamScope) -> list[Diagnostic]:
 
 
 def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SIMULATE_KEYS,
-                   where: str = "simulate") -> list[Diagnostic]:
+                   where: str = "simulate", scope: ParamScope | None = None) -> list[Diagnostic]:
+    """Keys, value kinds and dimensions of `simulate` settings; values may use model parameters."""
     out: list[Diagnostic] = []
     seen: dict[str, ast.Setting] = {}
-    scope = ParamScope({})
+    scope = scope if scope is not None else ParamScope({})
     for s in settings:
         if s.key in seen:
             out.append(error("ER002", f"`{s.key}` is set twice in {where}", s.key_span,
@@ -187,7 +212,7 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
             if not isinstance(s.value, tuple):
                 out.append(error("ER016", f"`{s.key}` is a block: `{s.key} {{ key = value, … }}`", s.span))
             else:
-                out.extend(check_simulate(s.value, COSIM_KEYS, where=s.key))
+                out.extend(check_simulate(s.value, COSIM_KEYS, where=s.key, scope=scope))
             continue
         if isinstance(s.value, tuple):
             out.append(error("ER016", f"`{s.key}` takes a value, not a block", s.span))
@@ -234,8 +259,30 @@ def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[D
                       f"`{s.key}` should be {'a time' if kind == 'time' else 'a plain number'}"
                       + (f", this is in {q.dim}" if isinstance(q, Quantity) else ""), value.span,
                       help="write it with a time unit, e.g. `1 ms`" if kind == "time" else None)]
-    if q.value < 0 or (kind == "time" and s.key in ("output_step", "max_step", "first_step") and q.value == 0):
+    if q.value < 0 or (q.value == 0 and s.key in ("output_step", "max_step", "first_step", "rtol")):
         return [error("ER016", f"`{s.key}` must be positive", value.span)]
+    return []
+
+
+def check_interval(settings: Iterable[ast.Setting], scope: ParamScope) -> list[Diagnostic]:
+    """t_end after t_start, and output_step / first_step not longer than the run."""
+    found = {s.key: s for s in settings if not isinstance(s.value, tuple)}
+    values = {}
+    for key in ("t_start", "t_end", "output_step", "first_step"):
+        if key in found:
+            try:
+                q = scope.evaluate(found[key].value)
+            except ExprError:
+                return []
+            if isinstance(q, Quantity):
+                values[key] = q.value
+    t0, t1 = values.get("t_start", 0.0), values.get("t_end", 1.0)
+    if "t_end" in found and t1 <= t0:
+        return [error("ER016", f"`t_end` ({t1:g} s) must be after `t_start` ({t0:g} s)", found["t_end"].value.span)]
+    for key in ("output_step", "first_step"):
+        if key in values and values[key] > t1 - t0:
+            return [error("ER016", f"`{key}` ({values[key]:g} s) is longer than the run ({t1 - t0:g} s)",
+                          found[key].value.span)]
     return []
 
 

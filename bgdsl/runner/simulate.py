@@ -1,22 +1,23 @@
 """Simulating one compiled model variant and writing its time series.
 
-Contract: `run_variant(compiled, out_root)` integrates the model with the settings of its
-`simulate` block (overridable), evaluates every recorded quantity on the output grid and writes
-`<out_root>/<model>/<variant>/timeseries.csv` and `columns.csv` (name, unit, quantity, element,
-component) atomically (temporary file + rename: a reader never sees half a file). A solver failure
+Contract: `run_variant(compiled, out_root, fmt="csv")` integrates the model with the settings of
+its `simulate` block (overridable), evaluates every recorded quantity on the output grid and writes
+`<out_root>/<model>/<variant>/timeseries.csv` (or `timeseries.parquet` with `fmt="parquet"`, the
+column units in its schema metadata under `bgdsl.units`) and `columns.csv` (name, unit, quantity,
+element, component) atomically (bgdsl.atomic: a reader never sees half a file). A solver failure
 keeps the partial results (written too) and is returned as data, never raised.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from bgdsl.atomic import write_csv, write_parquet
 from bgdsl.runner.columns import Column, columns
 from solvers.ode import OdeResult, SolverSettings, integrate, state_report
 
@@ -43,6 +44,7 @@ class VariantRun:
     table: pd.DataFrame
     columns: tuple[Column, ...]
     directory: Path | None
+    timeseries: Path | None = None  # the written time-series file
 
     @property
     def ok(self) -> bool:
@@ -82,28 +84,34 @@ def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, O
     return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names)
 
 
-def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = None) -> VariantRun:
+TIMESERIES_FORMATS = ("csv", "parquet")
+
+
+def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = None,
+                fmt: str = "csv", directory: str | Path | None = None) -> VariantRun:
+    """Simulate and write `<out_root>/<model>/<variant>/` (or exactly `directory`, for batch jobs)."""
+    if fmt not in TIMESERIES_FORMATS:
+        raise ValueError(f"time-series format must be one of {TIMESERIES_FORMATS}, got {fmt!r}")
     settings, ode = simulate(compiled, overrides)
     df, cols = table(compiled, ode)
-    directory = None
-    if out_root is not None:
+    timeseries = None
+    if directory is not None:
+        directory = Path(directory)
+    elif out_root is not None:
         directory = Path(out_root) / compiled.graph.model / compiled.graph.variant
+    if directory is not None:
         directory.mkdir(parents=True, exist_ok=True)
-        write_csv(df, directory / "timeseries.csv")
+        timeseries = directory / f"timeseries.{fmt}"
+        if fmt == "parquet":
+            units = json.dumps({c.name: c.unit for c in cols})
+            write_parquet(df, timeseries, {"bgdsl.units": units})
+        else:
+            write_csv(df, timeseries)
+        for other in TIMESERIES_FORMATS:  # a stale series of the other format would mislead
+            if other != fmt:
+                (directory / f"timeseries.{other}").unlink(missing_ok=True)
         meta = pd.DataFrame([{"column": c.name, "unit": c.unit, "quantity": c.quantity, "element": c.element,
                               "component": c.component} for c in cols])
         write_csv(meta, directory / "columns.csv")
-    return VariantRun(compiled, settings, ode, df, tuple(cols), directory)
+    return VariantRun(compiled, settings, ode, df, tuple(cols), directory, timeseries)
 
-
-def write_csv(df: pd.DataFrame, path: Path) -> None:
-    """Write atomically: a temporary file in the same directory, then rename over the target."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            df.to_csv(fh, index=False, float_format="%.12g")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -20,6 +20,7 @@ import re
 import sys
 from collections.abc import Callable
 
+import lark
 from lark import Lark, Token
 from lark.grammar import Rule
 
@@ -64,6 +65,8 @@ class AstBuilder:
             match = parser.parse(text)
         finally:
             _ACTIVE.reset(token)
+        if type(match) is not _Match:  # a lark whose parser no longer uses the installed table
+            raise RuntimeError("the lark parser did not run bgdsl's callbacks; see install_callbacks")
         return match.value
 
     # ------------------------------------------------------------ helpers
@@ -387,7 +390,7 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
     trailing = nones + counts[len(expansion)]
     splice_rule = name.startswith("_")  # `_sep`: its children go into the parent's
     expand1 = bool(rule.options.expand1) and not rule.alias  # `?rule` with one child: the child
-    if expand1 and len(expansion) == 1 and not include[0][1] and not flags:
+    if expand1 and len(expansion) == 1 and include == [(0, False, 0)] and not trailing:
         # `?expr: sum` and the like, most of the parser's reductions: lark hands the one child up
         # unchanged, and its extent is the child's.
         return _only_child
@@ -456,5 +459,7 @@ def install_callbacks(parser: Lark) -> None:
     lark offers no public hook with the positions of a rule's dropped tokens (an inline
     `transformer=` sees filtered children only), so this replaces the entries of the parser's
     rule → callback table, which lark shares by reference with its LALR parser."""
-    table = parser._callbacks
+    table = getattr(parser, "_callbacks", None)
+    if not isinstance(table, dict):
+        raise RuntimeError(f"unsupported lark version {lark.__version__}: no rule callback table")
     table.update({rule: _rule_callback(rule) for rule in parser.rules})

@@ -1,0 +1,159 @@
+"""The tables behind the reports: energy.csv rows and the summary.json document.
+
+Contract: pure functions of stored results (a `Ledger`, the run's settings and solver statistics,
+the compiled model's metadata) — nothing here simulates. `energy_frame(ledger)` has exactly the
+columns `ENERGY_COLUMNS`; `summary(...)` returns a JSON-ready dict whose keys are documented in
+docs/outputs.md (`SUMMARY_KEYS` are its top-level keys).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+
+import pandas as pd
+
+import bgdsl
+from bgdsl.constants import BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS
+from bgdsl.energy.ledger import Balance, Ledger
+
+#: energy.csv, one row per element that carries power (junctions carry none):
+ENERGY_COLUMNS = (
+    "element",        # qualified element name (`gear.d`); a component port is `gear.a`
+    "component",      # innermost owning component instance ("" at model level)
+    "category",       # the instance's category; model-level elements: sources/storage/losses/transmission
+    "kind",           # Se, Sf, MSe, MSf, R, MR, C, I, TF, GY, MTF, MGY, port
+    "role",           # supply, dissipate, store, lossless, transfer
+    "supplied_J",     # sources: energy delivered to the system, −∫P dt
+    "stored_J",       # storage: change of stored energy over the run
+    "dissipated_J",   # resistors: ∫P dt
+    "transferred_J",  # component ports: energy carried into the component through the port
+    "activity_J",     # ∫|P| dt (two-ports: both ports summed)
+    "mean_power_W",   # the element's main energy (per its role) divided by the duration
+)
+
+SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "t_start", "t_end", "ledger",
+                "solver", "totals", "by_category", "balance", "files")
+
+
+def energy_frame(ledger: Ledger) -> pd.DataFrame:
+    rows = [{c: getattr(e, c) for c in ENERGY_COLUMNS} for e in ledger.elements]
+    return pd.DataFrame(rows, columns=list(ENERGY_COLUMNS))
+
+
+def balance_tolerance(method: str, settings) -> float:
+    """The model's `simulate { balance_tol = … }`, else the default of the ledger method."""
+    tol = settings.get("balance_tol") if settings else None
+    if tol is not None:
+        return float(tol)
+    return BALANCE_TOL_EXACT if method == "exact" else BALANCE_TOL_POSTPROCESS
+
+
+def _balance_dict(b: Balance, tol: float, abs_tol: float = 0.0) -> dict:
+    ok = b.relative <= tol or abs(b.residual_J) <= abs_tol
+    return {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
+            "residual_J": b.residual_J, "relative": b.relative, "tolerance": tol, "ok": bool(ok)}
+
+
+def global_scale(b: Balance) -> float:
+    return max(abs(b.supplied_J), abs(b.stored_J) + abs(b.dissipated_J))
+
+
+def by_category(ledger: Ledger) -> dict[str, dict[str, float | None]]:
+    """Per category: supplied, Δstored, dissipated, share of the total dissipation, activity —
+    ordered by dissipated energy, largest first. Port rows (energy passing through a component
+    boundary) count in no total: what they carry is accounted for inside."""
+    acc: dict[str, dict[str, float]] = defaultdict(lambda: defaultdict(float))
+    for e in ledger.elements:
+        a = acc[e.category]
+        if e.role == "transfer":
+            continue
+        a["supplied_J"] += e.supplied_J
+        a["stored_J"] += e.stored_J
+        a["dissipated_J"] += e.dissipated_J
+        a["activity_J"] += e.activity_J
+    total = ledger.balance.dissipated_J
+    out = {}
+    for cat in sorted(acc, key=lambda c: (-acc[c]["dissipated_J"], c)):
+        a = acc[cat]
+        out[cat] = {"supplied_J": a["supplied_J"], "stored_J": a["stored_J"], "dissipated_J": a["dissipated_J"],
+                    "dissipated_share": a["dissipated_J"] / total if total > 0 else None,
+                    "activity_J": a["activity_J"]}
+    return out
+
+
+def file_hashes(program) -> tuple[str, list[dict[str, str]]]:
+    """sha256 of the model file's text and of every imported file's; and one hash over them all
+    (sha256 of the per-file hashes, one a line, root first, imports in path order)."""
+    root = program.root
+    others = sorted((m for m in program.modules.values() if m is not root), key=lambda m: m.source.path)
+    files = [{"path": m.source.path, "sha256": hashlib.sha256(m.source.text.encode("utf-8")).hexdigest()}
+             for m in (root, *others)]
+    combined = hashlib.sha256("\n".join(f["sha256"] for f in files).encode()).hexdigest()
+    return combined, files
+
+
+def variant_definition(program, name: str, uses: Sequence[tuple[str, str]] = ()) -> dict:
+    """The variant's name, doc, extends chain (nearest ancestor first) and its `use`/`set` lines as
+    written, ancestors' first (the order they apply in); `cli_use` lists `--use` overrides."""
+    out: dict = {"name": name, "doc": None, "extends": [], "definition": [],
+                 "cli_use": [f"{p}={f}" for p, f in uses]}
+    if name in program.variants:
+        chain = program.variant_chain(name)
+        out["doc"] = chain[-1].doc
+        out["extends"] = [v.name for v in reversed(chain[:-1])]
+        out["definition"] = [{"variant": v.name, "text": " ".join(item.span.text.split())}
+                             for v in chain for item in v.items]
+    return out
+
+
+def _finite(x):
+    """JSON has no inf/nan: None stands for them."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def solver_dict(settings, ode) -> dict:
+    s, f = ode.stats, ode.failure
+    method = settings.method if isinstance(settings.method, str) else settings.method.__name__
+    atol = settings.atol if isinstance(settings.atol, int | float) else list(settings.atol)
+    return {"method": method, "rtol": settings.rtol, "atol": atol, "output_step": settings.output_step,
+            "max_step": _finite(float(settings.max_step)), "first_step": settings.first_step,
+            "nfev": s.nfev, "njev": s.njev, "nlu": s.nlu, "n_steps": s.n_steps, "wall_time_s": s.wall_time_s,
+            "status": s.status, "message": s.message,
+            "failure": None if f is None else {"t_reached": f.t_reached, "reason": f.reason, "message": f.message,
+                                               "bad_states": list(f.bad_states)}}
+
+
+def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: dict[str, str] | None = None) -> dict:
+    """The summary.json document of one variant run (see docs/outputs.md)."""
+    cm = run.compiled
+    graph, program = cm.graph, cm.program
+    tol = balance_tolerance(ledger.method, graph.settings)
+    combined, hashes = file_hashes(program)
+    b = ledger.balance
+    scale = global_scale(b)
+    activity = sum(e.activity_J for e in ledger.elements if e.role != "transfer")
+    return {
+        "bgdsl_version": bgdsl.__version__,
+        "model": {"name": graph.model, "doc": program.root.doc, "path": program.root.source.path,
+                  "sha256": combined, "files": hashes},
+        "variant": variant_definition(program, graph.variant, uses),
+        "fidelity": {name: {"type": inst.type_name, "category": inst.category, "fidelity": inst.fidelity,
+                            "owner": inst.owner} for name, inst in graph.instances.items()},
+        "status": "ok" if run.ok else "failed",
+        "t_start": ledger.t_start,
+        "t_end": ledger.t_end,
+        "ledger": {"method": ledger.method, "balance_tol": tol},
+        "solver": {"t_start": run.settings.t_start, "t_end": run.settings.t_end, **solver_dict(run.settings, run.ode)},
+        "totals": {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
+                   "activity_J": activity, "duration_s": ledger.duration,
+                   "mean_input_power_W": ledger.mean_input_power_W},
+        "by_category": by_category(ledger),
+        "balance": {"global": _balance_dict(b, tol),
+                    "components": {c.name: _balance_dict(c.balance, tol, tol * scale) for c in ledger.components}},
+        "files": dict(files or {}),
+    }

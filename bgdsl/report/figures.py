@@ -1,0 +1,282 @@
+"""The report figures, drawn with matplotlib's Agg canvas (no pyplot, no global backend change).
+
+Contract: each function takes stored results (the summary's category table, the ledger, the time
+series) and writes one PNG atomically:
+  energy_share_png  relative dissipation per category (the seed paper's fig. 11), horizontal bars
+  power_png         dissipated power per category (stacked) and supplied power over time
+  sankey_png        energy from the sources through the categories to losses and net storage
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch, Rectangle
+from matplotlib.path import Path as MPath
+
+from bgdsl.atomic import atomic_path
+
+DPI = 120
+#: At most this many points per curve in power.png (longer series are thinned evenly).
+MAX_POINTS = 4000
+SOURCE_COLOR, LOSS_COLOR, STORE_COLOR, RELEASE_COLOR = "#59a14f", "#e15759", "#4e79a7", "#76b7b2"
+#: Component categories; green, red and blue are kept for sources, losses and storage.
+PALETTE = ("#f28e2b", "#b07aa1", "#edc948", "#9c755f", "#ff9da7", "#76b7b2", "#8cd17d", "#d4a6c8",
+           "#bab0ac", "#86bcb6", "#f1ce63", "#a0cbe8")
+#: The categories the ledger gives to model-level elements (bgdsl.energy.ledger.MODEL_CATEGORIES).
+FIXED_COLORS = {"sources": SOURCE_COLOR, "losses": LOSS_COLOR, "storage": STORE_COLOR, "transmission": "#79706e"}
+
+
+def category_colors(categories) -> dict[str, str]:
+    out, i = {}, 0
+    for c in categories:
+        if c in FIXED_COLORS:
+            out[c] = FIXED_COLORS[c]
+        else:
+            out[c] = PALETTE[i % len(PALETTE)]
+            i += 1
+    return out
+
+
+def fmt_J(x: float) -> str:
+    """Energy with an SI prefix and 3 significant digits."""
+    ax = abs(x)
+    for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k"), (1, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n")):
+        if ax >= factor:
+            return f"{x / factor:.3g} {prefix}J"
+    return f"{x:.3g} J" if ax else "0 J"
+
+
+def fmt_pct(share: float) -> str:
+    p = 100 * share
+    if p == 0:
+        return "0 %"
+    return f"{p:.1f} %" if abs(p) >= 0.1 else f"{p:.2g} %"
+
+
+def _save(fig: Figure, path: Path) -> None:
+    FigureCanvasAgg(fig)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+
+
+def _title(fig: Figure, title: str, subtitle: str) -> None:
+    fig.suptitle(title, fontsize=13, fontweight="bold", x=0.02, ha="left")
+    fig.text(0.02, 0.905, subtitle, fontsize=9.5, color="#444444", ha="left", va="top")
+
+
+# ------------------------------------------------------------------ energy share
+
+
+def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str) -> None:
+    items = [(c, v["dissipated_J"], v["dissipated_share"]) for c, v in cats.items() if v["dissipated_J"] > 0]
+    colors = category_colors(cats)
+    n = max(len(items), 1)
+    fig = Figure(figsize=(8.5, 1.9 + 0.55 * n))
+    _title(fig, f"Relative energy dissipation per category — {label}",
+           f"{fmt_J(totals['dissipated_J'])} dissipated of {fmt_J(totals['supplied_J'])} supplied; "
+           f"net change of stored energy {fmt_J(totals['stored_J'])}")
+    ax = fig.add_axes((0.22, 0.22 if n > 2 else 0.3, 0.64, 0.52 if n > 2 else 0.38))
+    if not items:
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, "no energy was dissipated", ha="center", va="center", fontsize=12, transform=ax.transAxes)
+        _save(fig, path)
+        return
+    items.reverse()  # largest on top
+    y = np.arange(len(items))
+    shares = [100 * s for _c, _e, s in items]
+    ax.barh(y, shares, color=[colors[c] for c, _e, _s in items], height=0.62)
+    ax.set_yticks(y, [c for c, _e, _s in items], fontsize=10.5)
+    ax.set_xlim(0, 118)
+    ax.set_xlabel("share of the dissipated energy [%]")
+    for yi, (_c, e, s) in zip(y, items):
+        ax.text(100 * s + 1.2, yi, f"{fmt_pct(s)}  ({fmt_J(e)})", va="center", fontsize=9.5)
+    ax.spines[["top", "right"]].set_visible(False)
+    ax.grid(axis="x", color="#dddddd", linewidth=0.6)
+    ax.set_axisbelow(True)
+    _save(fig, path)
+
+
+# ------------------------------------------------------------------ power over time
+
+
+def power_series(ledger, table) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """time, dissipated power per category (Σ X.P of its dissipating elements), supplied power
+    (−Σ X.P of the sources) and net power into storage (Σ X.P of C and I) from the stored time series."""
+    t = table["time"].to_numpy()
+    per_cat: dict[str, np.ndarray] = {}
+    supplied, stored = np.zeros_like(t), np.zeros_like(t)
+    for e in ledger.elements:
+        col = f"{e.element}.P"
+        if col not in table:
+            continue
+        p = table[col].to_numpy()
+        if e.role == "dissipate":
+            per_cat[e.category] = per_cat.get(e.category, np.zeros_like(t)) + p
+        elif e.role == "supply":
+            supplied = supplied - p
+        elif e.role == "store":
+            stored = stored + p
+    return t, per_cat, supplied, stored
+
+
+def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str) -> None:
+    t, per_cat, supplied, stored = power_series(ledger, table)
+    step = max(1, len(t) // MAX_POINTS)
+    sl = slice(None, None, step)
+    colors = category_colors(cats)
+    order = [c for c in cats if c in per_cat]
+    fig = Figure(figsize=(9, 5))
+    _title(fig, f"Power over time — {label}",
+           "dissipated power per category (stacked areas), power supplied by the sources and net power "
+           "into storage (lines)")
+    ax = fig.add_axes((0.1, 0.12, 0.64, 0.72))
+    if order:
+        ax.stackplot(t[sl], *[per_cat[c][sl] for c in order], labels=[f"dissipated: {c}" for c in order],
+                     colors=[colors[c] for c in order], alpha=0.85, linewidth=0)
+    if np.any(supplied):
+        ax.plot(t[sl], supplied[sl], color="black", linewidth=1.3, label="supplied")
+    if np.any(stored):
+        ax.plot(t[sl], stored[sl], color=STORE_COLOR, linewidth=1.0, linestyle="--", label="into storage (net)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("power [W]")
+    ax.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1)
+    ax.grid(color="#dddddd", linewidth=0.6)
+    ax.set_axisbelow(True)
+    ax.spines[["top", "right"]].set_visible(False)
+    if order or np.any(supplied) or np.any(stored):
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
+    else:
+        ax.text(0.5, 0.5, "no power supplied or dissipated", ha="center", va="center", transform=ax.transAxes)
+    _save(fig, path)
+
+
+# ------------------------------------------------------------------ Sankey
+
+
+def sankey_flows(ledger, cats: dict[str, dict]):
+    """The three columns of the Sankey diagram and the flows between them.
+
+    left:   every source that supplied energy, and energy released from storage (a category
+            whose stored energy fell over the run);
+    middle: categories that consumed energy: their dissipation plus their net storage gain;
+    right:  dissipated (heat), stored (net gain), absorbed by sources (a source that took energy in).
+    Which source fed which category is not recorded by the ledger: sources feed every category in
+    proportion (exact with one source). Returns (left, middle, right, flows) where the columns are
+    lists of (name, energy J, color) and flows (from, to, energy J, color) by name."""
+    left = [(f"{e.element} ({e.kind})", e.supplied_J, SOURCE_COLOR) for e in ledger.elements
+            if e.role == "supply" and e.supplied_J > 0]
+    absorbed = -sum(e.supplied_J for e in ledger.elements if e.role == "supply" and e.supplied_J < 0)
+    released = {c: -v["stored_J"] for c, v in cats.items() if v["stored_J"] < 0}
+    if sum(released.values()) > 0:
+        left.append(("released from storage", sum(released.values()), RELEASE_COLOR))
+    colors = category_colors(cats)
+    middle, to_right = [], []
+    for c, v in cats.items():
+        d, s = max(v["dissipated_J"], 0.0), max(v["stored_J"], 0.0)
+        if d + s > 0:
+            middle.append((c, d + s, colors[c]))
+            if d > 0:
+                to_right.append((c, "dissipated", d, LOSS_COLOR))
+            if s > 0:
+                to_right.append((c, "stored (net)", s, STORE_COLOR))
+    if absorbed > 0:
+        middle.append(("sources (absorbing)", absorbed, SOURCE_COLOR))
+        to_right.append(("sources (absorbing)", "absorbed by sources", absorbed, SOURCE_COLOR))
+    right_names = [n for n in ("dissipated", "stored (net)", "absorbed by sources") if any(f[1] == n for f in to_right)]
+    right = [(n, sum(f[2] for f in to_right if f[1] == n),
+              {"dissipated": LOSS_COLOR, "stored (net)": STORE_COLOR}.get(n, SOURCE_COLOR)) for n in right_names]
+    total_mid = sum(m[1] for m in middle)
+    flows = []
+    for name, e, color in left:
+        for m, me, _mc in middle:
+            if total_mid > 0:
+                flows.append((name, m, e * me / total_mid, color))
+    flows += to_right
+    return left, middle, right, flows
+
+
+def _band(x0: float, y0: tuple[float, float], x1: float, y1: tuple[float, float]) -> MPath:
+    """A band from the vertical slot y0 = (bottom, top) at x0 to y1 at x1, with S-shaped edges."""
+    xm = (x0 + x1) / 2
+    verts = [(x0, y0[1]), (xm, y0[1]), (xm, y1[1]), (x1, y1[1]), (x1, y1[0]), (xm, y1[0]), (xm, y0[0]),
+             (x0, y0[0]), (x0, y0[1])]
+    codes = [MPath.MOVETO, MPath.CURVE4, MPath.CURVE4, MPath.CURVE4, MPath.LINETO, MPath.CURVE4, MPath.CURVE4,
+             MPath.CURVE4, MPath.CLOSEPOLY]
+    return MPath(verts, codes)
+
+
+def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str) -> None:
+    left, middle, right, flows = sankey_flows(ledger, cats)
+    total = sum(e for _n, e, _c in left)
+    n = max(len(left), len(middle), len(right), 1)
+    fig = Figure(figsize=(11, max(5.2, 1.8 + 0.75 * n)))
+    _title(fig, f"Energy flow — {label}", f"{fmt_J(total)} in; band widths ∝ energy; % of the energy in")
+    if len(left) > 1:
+        fig.text(0.02, 0.015, "With several sources, each feeds every category in proportion (the ledger does not "
+                 "record which source feeds which).", fontsize=8, color="#666666")
+    ax = fig.add_axes((0.0, 0.05, 1.0, 0.8))
+    ax.set_axis_off()
+    ax.set_xlim(-0.42, 1.42)
+    ax.set_ylim(-0.02, 1.09)
+    if total <= 0 or not flows:
+        ax.text(0.5, 0.5, "no energy flowed", ha="center", va="center", fontsize=12)
+        _save(fig, path)
+        return
+    gap, width, xs = 0.05, 0.035, (0.0, 0.5, 1.0)
+    col_totals = [sum(e for _n, e, _c in col) for col in (left, middle, right)]
+    scale = (1 - gap * (n - 1)) / max(col_totals)
+    min_h = 0.004
+
+    def layout(col):
+        heights = [max(e * scale, min_h) for _n, e, _c in col]
+        used = sum(heights) + gap * (len(col) - 1)
+        y = 0.5 + used / 2  # centred vertically, top to bottom
+        out = {}
+        for (name, e, color), h in zip(col, heights):
+            out[name] = [y - h, y, y, e, color]  # bottom, top, next free (out/in), energy, colour
+            y -= h + gap
+        return out
+
+    nodes = [layout(col) for col in (left, middle, right)]
+    out_free = [{k: v[1] for k, v in col.items()} for col in nodes]  # stacking cursors, top down
+    in_free = [{k: v[1] for k, v in col.items()} for col in nodes]
+    for a, b, e, color in flows:
+        ci = 0 if a in nodes[0] else 1
+        h = max(e * scale, 0.0008)
+        y0t = out_free[ci][a]
+        y1t = in_free[ci + 1][b]
+        out_free[ci][a] -= h
+        in_free[ci + 1][b] -= h
+        x0, x1 = xs[ci] + width, xs[ci + 1]
+        ax.add_patch(PathPatch(_band(x0, (y0t - h, y0t), x1, (y1t - h, y1t)), facecolor=color, alpha=0.38,
+                               edgecolor=color, linewidth=0.4))
+        # the label sits on the band's centre line, half-way along the first bands and further
+        # along the second (clear of the category labels right of the middle nodes)
+        u = 0.5 if ci == 0 else 0.68
+        b0, b1 = (1 - u) ** 3 + 3 * u * (1 - u) ** 2, 3 * u * u * (1 - u) + u**3
+        xm = (x0 + x1) / 2
+        xl = x0 * (1 - u) ** 3 + 3 * xm * u * (1 - u) ** 2 + 3 * xm * u * u * (1 - u) + x1 * u**3
+        ym = b0 * y0t + b1 * y1t - h / 2
+        ax.text(xl, ym, f"{fmt_J(e)} · {fmt_pct(e / total)}", ha="center", va="center", fontsize=8,
+                bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75})
+    for ci, col in enumerate(nodes):
+        for name, (y0, y1, _f, e, color) in col.items():
+            ax.add_patch(Rectangle((xs[ci], y0), width, y1 - y0, facecolor=color, edgecolor="#333333",
+                                   linewidth=0.6))
+            text = f"{name}\n{fmt_J(e)} ({fmt_pct(e / total)})"
+            if ci == 0:
+                ax.text(xs[ci] - 0.015, (y0 + y1) / 2, text, ha="right", va="center", fontsize=9.5)
+            elif ci == 2:
+                ax.text(xs[ci] + width + 0.015, (y0 + y1) / 2, text, ha="left", va="center", fontsize=9.5)
+            else:
+                ax.text(xs[ci] + width + 0.012, (y0 + y1) / 2, text, ha="left", va="center", fontsize=9,
+                        fontweight="bold", bbox={"boxstyle": "round,pad=0.2", "facecolor": "white",
+                                                 "edgecolor": "none", "alpha": 0.85})
+    for ci, head in enumerate(("sources", "categories", "where it ends")):
+        ax.text(xs[ci] + width / 2, 1.06, head, ha="center", va="bottom", fontsize=10.5, color="#555555",
+                style="italic")
+    _save(fig, path)

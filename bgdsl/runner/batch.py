@@ -1,0 +1,141 @@
+"""Batches: variants × parameter sweeps of one model, run unattended, with nothing lost.
+
+Contract: `plan(model, variants, sweeps, uses, out_root, fmt)` checks the model once (front end)
+and returns the jobs — one per variant and sweep point (full factorial over the sweeps) — or raises
+`BatchError` with a message a person can act on (unknown variant, unknown parameter, a sweep value
+whose dimension differs from the parameter's). `run_batch(...)` runs them with an executor and a
+progress display, then writes the study report from the stored job records only.
+
+Sweep syntax (command line and study files): `NAME=START..STOP:N` (N values, linear, ends
+included) or `NAME=a,b,c`; values are .bg expressions with units (`600 rpm..700 rpm:3`,
+`0.5 kg*m^2,0.8 kg*m^2`), converted to SI once.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bgdsl.compiler.units import Quantity
+from bgdsl.runner.jobs import Job, files_hash, point_label
+
+
+class BatchError(Exception):
+    """A batch that cannot start: the message says why and what to do."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    values: tuple[Quantity, ...]
+    text: str
+
+
+def parse_value(text: str) -> Quantity:
+    """A .bg expression with units (constants only) → Quantity in SI."""
+    from bgdsl.compiler.expr import ExprError
+    from bgdsl.compiler.scope import ParamScope
+    from bgdsl.source import SourceFile
+    from bgdsl.syntax.parser import parse_source
+
+    if "\n" in text:
+        raise BatchError(f"sweep value {text!r} spans lines")
+    module, diags = parse_source(SourceFile("<sweep>", f"model sweep\nparam v = {text}\n"))
+    if module is None or any(d.is_error for d in diags):
+        raise BatchError(f"cannot read sweep value {text!r}: write a number with an optional unit, e.g. `600 rpm`")
+    param = module.body[0]
+    try:
+        value = ParamScope({"v": param}).value("v")
+    except ExprError as exc:
+        raise BatchError(f"sweep value {text!r}: {exc.message}") from None
+    if not isinstance(value, Quantity):
+        raise BatchError(f"sweep value {text!r} is not a number")
+    return value
+
+
+def parse_sweep(text: str) -> Sweep:
+    name, sep, rhs = text.partition("=")
+    name = name.strip()
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", name) or not rhs.strip():
+        raise BatchError(f"--sweep {text!r}: write NAME=START..STOP:N or NAME=a,b,c")
+    m = re.fullmatch(r"(.+?)\.\.(.+):\s*(\d+)\s*", rhs)
+    if m:
+        start, stop, n = parse_value(m.group(1).strip()), parse_value(m.group(2).strip()), int(m.group(3))
+        if start.dim != stop.dim:
+            raise BatchError(f"--sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
+        if n < 2:
+            raise BatchError(f"--sweep {text!r}: a range needs N ≥ 2 points")
+        values = tuple(Quantity(float(v), start.dim) for v in np.linspace(start.value, stop.value, n))
+    else:
+        values = tuple(parse_value(v.strip()) for v in rhs.split(",") if v.strip())
+        if not values:
+            raise BatchError(f"--sweep {text!r}: no values")
+    return Sweep(name, values, text)
+
+
+def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Sweep] = (),
+         uses: Sequence[tuple[str, str]] = (), out_root: str | Path = "out", fmt: str = "csv",
+         all_variants: bool = False) -> list[Job]:
+    from bgdsl.compiler.pipeline import front_end
+    from bgdsl.diagnostics import CompileError, render_concise
+
+    model = Path(model).resolve()
+    try:
+        program, _warnings = front_end(model)
+    except CompileError as exc:
+        lines = "\n".join(render_concise(d) for d in exc.diagnostics if d.is_error)
+        raise BatchError(f"{model}: the model has errors; run `bgdsl check` on it\n{lines}") from None
+    if all_variants:
+        names = list(program.variants) or ["default"]
+    else:
+        names = list(variants or ["default"])
+    for v in names:
+        if v != "default" and v not in program.variants:
+            from bgdsl.compiler.names import did_you_mean
+
+            hint = did_you_mean(v, program.variants) or f"its variants: {', '.join(program.variants) or 'none'}"
+            raise BatchError(f"model `{program.name}` has no variant `{v}` ({hint})")
+    from bgdsl.compiler.scope import ParamScope
+
+    scope = ParamScope(dict(program.params))
+    for s in sweeps:
+        if s.name not in program.params:
+            from bgdsl.compiler.names import did_you_mean
+
+            raise BatchError(f"--sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
+                             + (f" ({did_you_mean(s.name, program.params)})"
+                                if did_you_mean(s.name, program.params) else ""))
+        base = scope.value(s.name)
+        if not isinstance(base, Quantity) or any(v.dim != base.dim for v in s.values):
+            raise BatchError(f"--sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
+                             "give the values in a unit of that dimension")
+    digest = files_hash(model)
+    points = list(itertools.product(*[[(s.name, v.value) for v in s.values] for s in sweeps])) or [()]
+    jobs = []
+    for v in names:
+        for point in points:
+            params = tuple(point)
+            jobs.append(Job(str(model), v, params, tuple(uses), str(Path(out_root).resolve()), fmt, program.name,
+                            point_label(params) if params else "", digest))
+    return jobs
+
+
+def run_batch(jobs: Sequence[Job], jobs_n: int = 0, dask: str | None = None, force: bool = False,
+              live: bool | None = None) -> list[dict]:
+    from bgdsl.runner.executors import DaskExecutor, LocalExecutor, run_jobs
+    from bgdsl.runner.progress import BatchProgress
+
+    executor = DaskExecutor(dask) if dask else LocalExecutor(jobs_n)
+    workers = getattr(executor, "workers", 2)
+    with BatchProgress(len(jobs), workers, live=live) as progress:
+        records = run_jobs(jobs, executor, progress, force=force)
+    if jobs:
+        from bgdsl.runner.study_report import write_study_report
+
+        write_study_report(jobs, records)
+    return records

@@ -1,0 +1,179 @@
+"""Executors: where the jobs of a batch run, each isolated in its own process.
+
+Contract: `run_jobs(jobs, executor, on_event)` runs every job and returns one record per job (the
+worker's `job.json` record, or a failure record made here when the job's process died), in job
+order. Every job runs as `python -m bgdsl.runner.worker JOB.json` — a separate process — so a crash
+in a native solver (Exudyn) fails that job only. Executors:
+  LocalExecutor(n)     n worker threads, each supervising one job process at a time (default);
+  DaskExecutor(addr)   a dask.distributed Client on a scheduler address; each task supervises one job
+                       process on its worker. A worker that dies mid-job gives that job a failure
+                       record (KilledWorker, or the scheduler's retry outcome); the batch goes on.
+Ctrl-C: pending jobs are cancelled, running job processes are terminated, and the partial
+results of unfinished jobs are never published (their job.json is not written), so a rerun
+resumes exactly there. `on_event(kind, job, record)` reports "start", "done" and "skip" for the
+progress display.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+
+from bgdsl.runner.jobs import Job, is_done, read_status
+
+Event = Callable[[str, Job, dict | None], None]
+
+#: Environment of job processes: one BLAS thread each, since jobs are the unit of parallelism.
+_JOB_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class _Processes:
+    """The job processes currently running in this interpreter (to terminate them on Ctrl-C)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._procs: set[subprocess.Popen] = set()
+
+    def add(self, p: subprocess.Popen) -> None:
+        with self._lock:
+            self._procs.add(p)
+
+    def remove(self, p: subprocess.Popen) -> None:
+        with self._lock:
+            self._procs.discard(p)
+
+    def terminate_all(self) -> None:
+        with self._lock:
+            procs = list(self._procs)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+RUNNING = _Processes()
+
+
+def run_in_subprocess(job_json: str) -> dict:
+    """Run one job as its own Python process and return its record (a failure record if it died).
+    Top-level and picklable: dask workers call it too."""
+    job = Job.from_json(job_json)
+    fd, path = tempfile.mkstemp(prefix="bgdsl-job-", suffix=".json")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(job_json)
+    env = {**os.environ, **_JOB_ENV}
+    t0 = time.time()
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "bgdsl.runner.worker", path], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env)
+        RUNNING.add(proc)
+        try:
+            out, err = proc.communicate()
+        finally:
+            RUNNING.remove(proc)
+    finally:
+        os.unlink(path)
+    if proc.returncode == 0:
+        for line in reversed(out.strip().splitlines()):
+            try:
+                return json.loads(line)
+            except ValueError:
+                continue
+    tail = (err or "").strip().splitlines()[-3:]
+    signal = -proc.returncode if proc.returncode < 0 else None
+    how = f"killed by signal {signal}" if signal else f"exit code {proc.returncode}"
+    return {"key": job.key(), "job": json.loads(job_json), "status": "failed", "wall_s": time.time() - t0,
+            "error": f"job process died ({how})" + (": " + " | ".join(tail) if tail else "")}
+
+
+@dataclass
+class LocalExecutor:
+    jobs: int = 0  # 0: one per core
+
+    @property
+    def workers(self) -> int:
+        return self.jobs or os.cpu_count() or 1
+
+    def map(self, jobs: Sequence[Job], on_event: Event) -> dict[int, dict]:
+        results: dict[int, dict] = {}
+        pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="bgdsl-job")
+        try:
+            futures = {}
+            for i, job in enumerate(jobs):
+                futures[pool.submit(_supervised, job, on_event)] = i
+            for fut in as_completed(futures):
+                i = futures[fut]
+                results[i] = fut.result()
+                on_event("done", jobs[i], results[i])
+        except KeyboardInterrupt:
+            pool.shutdown(wait=False, cancel_futures=True)
+            RUNNING.terminate_all()
+            raise
+        pool.shutdown(wait=True)
+        return results
+
+
+def _supervised(job: Job, on_event: Event) -> dict:
+    on_event("start", job, None)
+    return run_in_subprocess(job.to_json())
+
+
+@dataclass
+class DaskExecutor:
+    address: str
+
+    def map(self, jobs: Sequence[Job], on_event: Event) -> dict[int, dict]:
+        from dask.distributed import Client, as_completed as dask_completed
+
+        client = Client(self.address, timeout="20s")
+        results: dict[int, dict] = {}
+        try:
+            futures = {}
+            for i, job in enumerate(jobs):
+                fut = client.submit(run_in_subprocess, job.to_json(), key=f"bgdsl-{job.key()[:16]}-{i}",
+                                    pure=False)
+                futures[fut] = i
+                on_event("start", job, None)
+            for fut, res in dask_completed(futures, with_results=True, raise_errors=False):
+                i = futures[fut]
+                if not isinstance(res, dict):  # infrastructure failure: the worker died (KilledWorker), …
+                    exc = res[1] if isinstance(res, tuple) and len(res) > 1 else res
+                    res = {"key": jobs[i].key(), "job": json.loads(jobs[i].to_json()), "status": "failed",
+                           "error": f"worker failure: {type(exc).__name__}: {exc}"}
+                results[i] = res
+                fut.release()
+                on_event("done", jobs[i], res)
+        except KeyboardInterrupt:
+            client.cancel(list(futures))
+            raise
+        finally:
+            client.close()
+        return results
+
+
+def run_jobs(jobs: Sequence[Job], executor, on_event: Event, force: bool = False) -> list[dict]:
+    """Run the jobs not already done (same key, status ok) unless `force`; records in job order."""
+    todo: list[int] = []
+    records: dict[int, dict] = {}
+    for i, job in enumerate(jobs):
+        if not force and is_done(job):
+            records[i] = {**(read_status(job) or {}), "skipped": True}
+            on_event("skip", job, records[i])
+        else:
+            todo.append(i)
+    if todo:
+        ran = executor.map([jobs[i] for i in todo], on_event)
+        for j, i in enumerate(todo):
+            records[i] = ran[j]
+    return [records[i] for i in range(len(jobs))]

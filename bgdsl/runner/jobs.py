@@ -1,0 +1,95 @@
+"""Jobs of a batch: one model variant at one parameter point, with a key that says when to rerun.
+
+Contract: a `Job` is plain, JSON-serialisable data (it crosses process and machine boundaries).
+Its `key()` hashes everything a result depends on — the text of the model file and of every file
+it imports, the variant, the fidelity choices, the parameter values, the output format and the
+bgdsl version — so a rerun skips a job whose `job.json` records the same key and status "ok".
+Each job writes into its own directory; `job.json` is written last and atomically, so its
+presence with status "ok" means the whole result is there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from bgdsl import __version__
+
+
+@dataclass(frozen=True)
+class Job:
+    model: str  # absolute path of the model file
+    variant: str = "default"
+    params: tuple[tuple[str, float], ...] = ()  # sweep point: parameter → SI value
+    uses: tuple[tuple[str, str], ...] = ()  # --use PATTERN=FIDELITY
+    out_root: str = "out"
+    ts_format: str = "csv"
+    model_name: str = ""  # the model's declared name (directory level)
+    point: str = ""  # sweep point label ("" without sweeps)
+    files_hash: str = field(default="", compare=False)
+
+    @property
+    def label(self) -> str:
+        return self.variant + (f" [{self.point}]" if self.point else "")
+
+    @property
+    def directory(self) -> Path:
+        d = Path(self.out_root) / (self.model_name or Path(self.model).stem) / self.variant
+        return d / self.point if self.point else d
+
+    def key(self) -> str:
+        payload = {"files": self.files_hash, "variant": self.variant, "params": list(self.params),
+                   "uses": list(self.uses), "format": self.ts_format, "version": __version__}
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+    @staticmethod
+    def from_json(text: str) -> Job:
+        d = json.loads(text)
+        d["params"] = tuple((str(k), float(v)) for k, v in d.get("params", ()))
+        d["uses"] = tuple((str(k), str(v)) for k, v in d.get("uses", ()))
+        return Job(**d)
+
+
+def point_label(params: tuple[tuple[str, float], ...]) -> str:
+    """A directory-safe label of a sweep point: `wheel_J=0.8,speed=62.83`."""
+    return ",".join(f"{k}={v:.6g}" for k, v in params)
+
+
+def files_hash(model: str | Path) -> str:
+    """sha256 over the text of the model file and every file it imports (in load order)."""
+    from bgdsl.compiler.loader import load
+
+    loaded = load(model)
+    h = hashlib.sha256()
+    if not loaded.modules:
+        h.update(Path(model).read_bytes() if Path(model).is_file() else str(model).encode())
+    for key, module in loaded.modules.items():
+        h.update(key.encode())
+        h.update(module.source.text.encode())
+    return h.hexdigest()
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    from bgdsl.atomic import atomic_path
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True, default=str), encoding="utf-8")
+
+
+def read_status(job: Job) -> dict | None:
+    path = job.directory / "job.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def is_done(job: Job) -> bool:
+    status = read_status(job)
+    return bool(status) and status.get("key") == job.key() and status.get("status") == "ok"

@@ -1,0 +1,138 @@
+"""Study files: a batch described in YAML (`bgdsl batch study.yaml`).
+
+Contract: `load_study(path)` reads the file with `yaml.safe_load` semantics (through
+`yaml.compose`, so that errors can name the line) and returns a validated `Study`, or raises
+`StudyError` whose message reads `study.yaml:LINE: key.path: what is wrong (what to write)`.
+Paths in the study resolve relative to the study file. Schema:
+
+    model: models/loom.bg            # required
+    variants: [baseline, quick]      # or `all`; default: the model as written
+    sweeps:                          # optional; full factorial
+      - {param: wheel_J, start: 0.5 kg*m^2, stop: 1.0 kg*m^2, n: 6}
+      - {param: speed, values: [600 rpm, 700 rpm]}
+    use: {Bearing: skf, "mech_*": kinematic}   # optional fidelity choices
+    output: out/study1                 # default: out
+    format: csv                        # csv | parquet
+    jobs: 2                            # local processes (default: one per core)
+    dask: tcp://127.0.0.1:8786         # optional scheduler address
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from bgdsl.runner.batch import BatchError, Sweep, parse_sweep
+
+KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask"}
+
+
+class StudyError(Exception):
+    pass
+
+
+@dataclass(frozen=True)
+class Study:
+    path: Path
+    model: Path
+    variants: tuple[str, ...] | None
+    all_variants: bool
+    sweeps: tuple[Sweep, ...]
+    uses: tuple[tuple[str, str], ...]
+    output: Path
+    fmt: str = "csv"
+    jobs: int = 0
+    dask: str | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _line(node) -> int:
+    return node.start_mark.line + 1 if node is not None and getattr(node, "start_mark", None) else 0
+
+
+def _mapping(node) -> dict[str, yaml.Node]:
+    return {k.value: v for k, v in node.value} if isinstance(node, yaml.MappingNode) else {}
+
+
+def load_study(path: str | Path) -> Study:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: cannot read the study file ({exc})") from None
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark else str(path)
+        raise StudyError(f"{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+    def fail(node, key: str, msg: str) -> StudyError:
+        return StudyError(f"{path}:{_line(node)}: {key}: {msg}")
+
+    if not isinstance(data, dict):
+        raise StudyError(f"{path}:1: a study is a mapping with at least `model: FILE.bg`")
+    nodes = _mapping(root)
+    for key in data:
+        if key not in KEYS:
+            from bgdsl.compiler.names import did_you_mean
+
+            raise fail(nodes.get(key), str(key), "unknown key" + (f" ({did_you_mean(str(key), KEYS)})"
+                                                                  if did_you_mean(str(key), KEYS) else
+                                                                  f"; the keys are {', '.join(sorted(KEYS))}"))
+    base = path.parent
+    if "model" not in data or not isinstance(data["model"], str):
+        raise fail(root, "model", "required: the path of the .bg model (relative to the study file)")
+    model = (base / data["model"]).resolve()
+    if not model.is_file():
+        raise fail(nodes["model"], "model", f"file not found: {model}")
+    variants, all_variants = None, False
+    v = data.get("variants")
+    if v == "all":
+        all_variants = True
+    elif isinstance(v, list) and all(isinstance(x, str) for x in v) and v:
+        variants = tuple(v)
+    elif v is not None:
+        raise fail(nodes.get("variants"), "variants", "a list of variant names, or `all`")
+    sweeps = []
+    raw = data.get("sweeps") or []
+    if not isinstance(raw, list):
+        raise fail(nodes.get("sweeps"), "sweeps", "a list of {param, start, stop, n} or {param, values}")
+    sweep_nodes = nodes["sweeps"].value if "sweeps" in nodes and isinstance(nodes["sweeps"], yaml.SequenceNode) else []
+    for i, s in enumerate(raw):
+        node = sweep_nodes[i] if i < len(sweep_nodes) else None
+        key = f"sweeps[{i}]"
+        if not isinstance(s, dict) or not isinstance(s.get("param"), str):
+            raise fail(node, key, "needs `param: NAME` and either start/stop/n or values")
+        try:
+            if "values" in s:
+                if not isinstance(s["values"], list) or not s["values"]:
+                    raise fail(node, key + ".values", "a non-empty list of values with units")
+                sweeps.append(parse_sweep(f"{s['param']}={','.join(str(x) for x in s['values'])}"))
+            elif {"start", "stop", "n"} <= set(s):
+                if not isinstance(s["n"], int) or isinstance(s["n"], bool) or s["n"] < 2:
+                    raise fail(node, key + ".n", "an integer ≥ 2")
+                sweeps.append(parse_sweep(f"{s['param']}={s['start']}..{s['stop']}:{s['n']}"))
+            else:
+                raise fail(node, key, "give either `values: [...]` or `start`, `stop` and `n`")
+        except BatchError as exc:
+            raise fail(node, key, str(exc)) from None
+    uses = []
+    u = data.get("use") or {}
+    if not isinstance(u, dict) or not all(isinstance(k, str) and isinstance(x, str) for k, x in u.items()):
+        raise fail(nodes.get("use"), "use", "a mapping PATTERN: FIDELITY")
+    uses = tuple(u.items())
+    fmt = data.get("format", "csv")
+    if fmt not in ("csv", "parquet"):
+        raise fail(nodes.get("format"), "format", "csv or parquet")
+    jobs = data.get("jobs", 0)
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 0:
+        raise fail(nodes.get("jobs"), "jobs", "a non-negative integer (0: one per core)")
+    dask = data.get("dask")
+    if dask is not None and not (isinstance(dask, str) and "://" in dask):
+        raise fail(nodes.get("dask"), "dask", "a scheduler address such as tcp://127.0.0.1:8786")
+    output = (base / str(data.get("output", "out"))).resolve()
+    return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask)

@@ -1,0 +1,93 @@
+"""Running one job, in this process (`execute_job`) or as its own process (`python -m bgdsl.runner.worker`).
+
+Contract: `execute_job(job)` compiles the model variant with the job's fidelity choices and
+parameter values, simulates it, builds the energy ledger, writes the results and reports into the
+job's directory, and finally `job.json` (status, key, timings, error, headline numbers), always
+atomically. It returns that record and never raises for model or solver problems (status
+"model-error" / "failed"). As a process it reads the job (JSON) from the file named on the command
+line, prints the record as one JSON line and exits 0; a native crash (segfault in a solver) shows
+as a non-zero exit to the executor, which records the job as failed — the batch goes on.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from bgdsl.runner.jobs import Job, write_json_atomic
+
+
+def _headline(ledger) -> dict:
+    return {"supplied_J": ledger.balance.supplied_J, "stored_J": ledger.balance.stored_J,
+            "dissipated_J": ledger.balance.dissipated_J, "residual_J": ledger.balance.residual_J,
+            "relative_residual": ledger.balance.relative, "mean_input_power_W": ledger.mean_input_power_W,
+            "dissipated_by_category_J": dict(ledger.by_category), "duration_s": ledger.duration}
+
+
+def execute_job(job: Job) -> dict:
+    from bgdsl.compiler.pipeline import compile_model
+    from bgdsl.diagnostics import CompileError, render_concise
+    from bgdsl.energy.ledger import build_ledger
+    from bgdsl.runner.simulate import run_variant
+
+    started = time.time()
+    record: dict = {"key": job.key(), "job": json.loads(job.to_json()), "started": started}
+    directory = job.directory
+    directory.mkdir(parents=True, exist_ok=True)
+    try:
+        t0 = time.perf_counter()
+        cm = compile_model(job.model, None if job.variant == "default" else job.variant, job.uses,
+                           dict(job.params) or None)
+        record["compile_s"] = time.perf_counter() - t0
+        run = run_variant(cm, None, fmt=job.ts_format, directory=directory)
+        record["simulate_s"] = run.ode.stats.wall_time_s
+        ledger = build_ledger(cm, run.ode, run.table)
+        write_reports(cm, run, ledger, directory)
+        record.update(_headline(ledger))
+        if run.ok:
+            record["status"] = "ok"
+        else:
+            record["status"] = "failed"
+            record["error"] = f"simulation failed: {run.failure_text()}"
+    except CompileError as exc:
+        record["status"] = "model-error"
+        record["error"] = "\n".join(render_concise(d) for d in exc.diagnostics if d.is_error)
+    except Exception as exc:  # a bgdsl bug inside one job must not stop the batch
+        record["status"] = "failed"
+        record["error"] = f"internal error: {type(exc).__name__}: {exc}"
+        record["traceback"] = traceback.format_exc()
+    record["wall_s"] = time.time() - started
+    write_json_atomic(directory / "job.json", record)
+    return record
+
+
+def write_reports(cm, run, ledger, directory: Path) -> None:
+    """The per-variant reports (bgdsl.report), written atomically next to the time series."""
+    try:
+        from bgdsl.report import write_variant_reports
+    except ImportError:  # reports land with the report package; the time series is the result
+        return
+    write_variant_reports(cm, run, ledger, directory)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import signal
+
+    # SIGTERM (the executor cancelling on Ctrl-C) unwinds like an exception, so atomic writes in
+    # progress remove their temporary files instead of leaving them behind.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m bgdsl.runner.worker JOB.json", file=sys.stderr)
+        return 2
+    job = Job.from_json(Path(argv[0]).read_text(encoding="utf-8"))
+    record = execute_job(job)
+    print(json.dumps({k: v for k, v in record.items() if k != "traceback"}, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
