@@ -146,6 +146,29 @@ def bgt_time(python: str, n_units: int, timeout: float) -> str:
     return f"{float(derive):.3f} s ({n_rel} relations; build {float(build):.3f} s)"
 
 
+def rhs_row(n: int, units: int, path: Path, repeat: int) -> str:
+    """One row of table 2: RHS call and whole simulation, generated against hand-written."""
+    cm = compile_model(path, ledger=False)  # the physics only, as the hand-written RHS
+    ref = hand_rhs(units)
+    x = np.random.default_rng(1).normal(size=cm.x0.size)
+    err = np.max(np.abs(cm.rhs(0.3, x) - ref(0.3, x)))
+    assert err < 1e-9 * (1 + np.max(np.abs(ref(0.3, x)))), f"RHS mismatch {err}"
+    calls = max(20, 20000 // units)
+    t_gen = best(lambda: [cm.rhs(0.3, x) for _ in range(calls)], repeat) / calls
+    t_ref = best(lambda: [ref(0.3, x) for _ in range(calls)], repeat) / calls
+    st = SolverSettings(method="LSODA", t_end=1.0 if n <= 1000 else 0.1, output_step=0.01, rtol=1e-6, atol=1e-9)
+    results = {}
+
+    def sim(name, fn):
+        results[name] = integrate(fn, cm.x0, st)
+
+    s_gen = best(lambda: sim("gen", cm.rhs), max(2, repeat))
+    s_ref = best(lambda: sim("ref", ref), max(2, repeat))
+    dx = float(np.max(np.abs(results["gen"].y[:, -1] - results["ref"].y[:, -1])))
+    return (f"| {5 * units + 1} | {cm.x0.size} | {t_gen * 1e6:.1f} µs | {t_ref * 1e6:.1f} µs | "
+            f"{t_gen / t_ref:.2f} | {s_gen:.3f} s | {s_ref:.3f} s | {s_gen / s_ref:.2f} | {dx:.1e} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000], help="elements per model")
@@ -166,7 +189,7 @@ def main() -> int:
     compile_stages(warm)
     print(f"one-time start-up (parser tables, unit registry): {time.perf_counter() - t0:.3f} s")
     rows, prev = [], None
-    print("\n## 1. compile time, text → callable RHS (best of %d)\n" % repeat)
+    print(f"\n## 1. compile time, text → callable RHS (best of {repeat})\n")
     print("| elements | front end | elaborate | causality | equations | codegen | import | total | growth |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in sizes:
@@ -185,30 +208,7 @@ def main() -> int:
           "| ratio | max |Δx| at t_end |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n, units, path in rows:
-        cm = compile_model(path)
-        ref = hand_rhs(units)
-        rng = np.random.default_rng(1)
-        x = rng.normal(size=cm.x0.size)
-        err = np.max(np.abs(cm.rhs(0.3, x) - ref(0.3, x)))
-        assert err < 1e-9 * (1 + np.max(np.abs(ref(0.3, x)))), f"RHS mismatch {err}"
-        calls = max(20, 20000 // units)
-        t_gen = best(lambda: [cm.rhs(0.3, x) for _ in range(calls)], repeat) / calls
-        t_ref = best(lambda: [ref(0.3, x) for _ in range(calls)], repeat) / calls
-        st = SolverSettings(method="LSODA", t_end=1.0 if n <= 1000 else 0.1, output_step=0.01, rtol=1e-6, atol=1e-9)
-        r_gen = r_ref = None
-
-        def sim_gen():
-            nonlocal r_gen
-            r_gen = integrate(cm.rhs, cm.x0, st)
-
-        def sim_ref():
-            nonlocal r_ref
-            r_ref = integrate(ref, cm.x0, st)
-        s_gen = best(sim_gen, max(2, repeat))
-        s_ref = best(sim_ref, max(2, repeat))
-        dx = float(np.max(np.abs(r_gen.y[:, -1] - r_ref.y[:, -1])))
-        print(f"| {5 * units + 1} | {cm.x0.size} | {t_gen * 1e6:.1f} µs | {t_ref * 1e6:.1f} µs | "
-              f"{t_gen / t_ref:.2f} | {s_gen:.3f} s | {s_ref:.3f} s | {s_gen / s_ref:.2f} | {dx:.1e} |")
+        print(rhs_row(n, units, path, repeat))
     print("\n## 3. BondGraphTools equation derivation (symbolic; its simulator does not install here)\n")
     if not args.bgt_python:
         print("skipped: pass --bgt-python PATH (a venv with `pip install bondgraphtools`) or set BGT_PYTHON")

@@ -145,8 +145,11 @@ class _Builder:
         for filt in self.g.filters.values():
             x = var_name("x", filt.name)
             u = self.sub(filt.input)
-            w = C(2 * 3.141592653589793 * filt.fc)
-            self.states.append(State(x, filt.name, "y", 0.0, bg.FBin("*", w, bg.FBin("-", u, bg.FSig(x)))))
+            if filt.kind == "integrator":
+                deriv = u
+            else:
+                deriv = bg.FBin("*", C(2 * 3.141592653589793 * filt.fc), bg.FBin("-", u, bg.FSig(x)))
+            self.states.append(State(x, filt.name, "y", filt.initial, deriv))
             self.assigns[self.signal_var(filt.name)] = Assignment(self.signal_var(filt.name), bg.FSig(x),
                                                                   filt.name, filt.span)
 

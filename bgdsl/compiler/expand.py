@@ -9,7 +9,8 @@ model is a resistor whose law is a function, so its dissipated energy is ∫e·f
 
 Values: `ctx.param(name)` gives the implementation's arguments evaluated in the component's scope
 (floats in SI for quantities, str for strings); `ctx.input(name)` the run-time value of one of the
-component's signal inputs.
+component's signal inputs. Signal states (`ctx.integrator`, `ctx.lowpass`) are the only
+states a built-in may add outside the bond graph: they carry no power, so the ledger ignores them.
 """
 
 from __future__ import annotations
@@ -101,6 +102,19 @@ class ExpandContext:
 
     def law_var(self, v: str) -> bg.FExpr:
         return bg.FLaw(v)
+
+    def integrator(self, local: str, expr: bg.FExpr, initial: float = 0.0) -> bg.FExpr:
+        """A signal state y' = expr, y(0) = initial (a cam angle ∫ω dt, a PI integral); returns y.
+        It adds no bond and no power term, so it cannot change the dynamics it observes."""
+        q = self._q(local)
+        self._el.filters[q] = bg.FlatFilter(q, expr, 0.0, self.span, "integrator", float(initial))
+        return bg.FSig(q)
+
+    def lowpass(self, local: str, expr: bg.FExpr, fc: float, initial: float = 0.0) -> bg.FExpr:
+        """A first-order low-pass state y' = 2π·fc·(expr − y), y(0) = initial; returns y."""
+        q = self._q(local)
+        self._el.filters[q] = bg.FlatFilter(q, expr, float(fc), self.span, "lowpass", float(initial))
+        return bg.FSig(q)
 
 
 def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> CompileError:

@@ -147,7 +147,7 @@ def build_ledger(compiled, ode, table) -> Ledger:
     for name, acc in per_element.items():
         term = by_term_role[name]
         el = graph.elements[name]
-        owner = el.owner if el.kind != "port" else el.owner
+        owner = el.owner
         main = {"supply": acc["supplied"], "dissipate": acc["dissipated"], "store": acc["stored"],
                 "transfer": acc["transferred"]}.get(term.role, 0.0)
         rows.append(ElementEnergy(name, el.kind, term.role, owner or "", _category(graph, owner, term.role),

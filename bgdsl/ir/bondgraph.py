@@ -148,13 +148,18 @@ class FlatSignal:
 
 @dataclass(frozen=True)
 class FlatFilter:
-    """A first-order low-pass on a signal connection (`via lowpass(fc = …)`): a state y with
-    y' = 2π·fc·(u − y), y(0) = 0."""
+    """A signal state y driven by the expression `input` (u):
+      kind "lowpass"     y' = 2π·fc·(u − y)  (`via lowpass(fc = …)`, control.lowpass)
+      kind "integrator"  y' = u, fc unused    (a built-in's own state: a cam angle θ = ∫ω dt, the
+                                               integral of a PI controller) — no bond, no power term
+    with y(0) = `initial`."""
 
     name: str
     input: FExpr
     fc: float
     span: Span
+    kind: str = "lowpass"
+    initial: float = 0.0
 
 
 @dataclass(frozen=True)

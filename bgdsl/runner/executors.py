@@ -134,7 +134,8 @@ class DaskExecutor:
     address: str
 
     def map(self, jobs: Sequence[Job], on_event: Event) -> dict[int, dict]:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
 
         client = Client(self.address, timeout="20s")
         results: dict[int, dict] = {}

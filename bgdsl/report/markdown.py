@@ -1,0 +1,216 @@
+"""report.md of one variant run, from its summary and ledger (stored results only).
+
+Contract: `report_md(summary, ledger, figures)` returns the Markdown text: title, run settings,
+mean input power, the energy share table by category, the top components by dissipation, the
+per-instance ranking within each component type, the activity ranking, the energy balance (global
+and per component, ⚠ where a relative residual exceeds the tolerance) and links to the figures and
+the bond-graph drawing (`figures`: role → file name, only the files that exist).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from bgdsl.energy.ledger import Ledger
+from bgdsl.report.figures import fmt_pct
+
+#: Rows shown in the rankings (the rest are counted in a last line; energy.csv has all).
+TOP_COMPONENTS = 10
+TOP_ACTIVITY = 15
+TOP_INSTANCES = 30
+
+WARN = "⚠"
+
+
+def num(x: float | None, digits: int = 4) -> str:
+    if x is None:
+        return "—"
+    if x == 0:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _table(header: list[str], rows: list[list[str]], align: str = "") -> list[str]:
+    align = align or "l" + "r" * (len(header) - 1)
+    marks = {"l": "---", "r": "---:", "c": ":---:"}
+    return ["| " + " | ".join(header) + " |", "| " + " | ".join(marks[a] for a in align) + " |",
+            *["| " + " | ".join(r) + " |" for r in rows]]
+
+
+def _md(text: str) -> str:
+    """Text safe inside a table cell."""
+    return text.replace("|", "\\|")
+
+
+def _variant_line(v: dict) -> str:
+    if not v["definition"] and not v["extends"]:
+        line = f"`{v['name']}`" + (" (the model as written)" if v["name"] == "default" else "")
+    else:
+        line = f"`{v['name']}`" + (f" extends {', '.join(f'`{e}`' for e in v['extends'])}" if v["extends"] else "")
+        if v["doc"]:
+            line += f" — {_md(v['doc'])}"
+        if v["definition"]:
+            line += ": " + "; ".join(f"`{d['text']}`" for d in v["definition"])
+    if v["cli_use"]:
+        line += "; on the command line: " + ", ".join(f"`--use {u}`" for u in v["cli_use"])
+    return line
+
+
+def _solver_line(s: dict) -> str:
+    atol = num(s["atol"]) if isinstance(s["atol"], int | float) else "per state"
+    text = (f"{s['method']}, rtol {num(s['rtol'])}, atol {atol}, output step {num(s['output_step'])} s; "
+            f"{s['n_steps']} steps, {s['nfev']} rhs calls, {s['wall_time_s']:.3g} s wall time; ")
+    if s["failure"]:
+        f = s["failure"]
+        return text + f"**failed** at t = {num(f['t_reached'])} s ({_md(f['reason'])})"
+    return text + _md(s["message"])
+
+
+def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
+    s = summary
+    label = f"{s['model']['name']} / {s['variant']['name']}"
+    tot = s["totals"]
+    out: list[str] = [f"# Energy report: {label}", ""]
+    if s["model"]["doc"]:
+        out += [f"> {s['model']['doc']}", ""]
+    if s["status"] != "ok":
+        f = s["solver"]["failure"] or {}
+        out += [f"{WARN} **The simulation failed** at t = {num(f.get('t_reached'))} s "
+                f"({_md(str(f.get('reason', '')))}): every number below covers the partial run "
+                f"{num(s['t_start'])} … {num(s['t_end'])} s only.", ""]
+    method_text = {"exact": "exact (energies integrated with the model as extra states)",
+                   "postprocess": "postprocess (Σ P·Δt over the output grid: the balance drifts with the "
+                                  "output step)"}.get(s["ledger"]["method"], s["ledger"]["method"])
+    files = ", ".join(f"`{f['path']}`" for f in s["model"]["files"])
+    out += _table(["", ""], [
+        ["model", f"`{s['model']['name']}` — {files} (sha256 `{s['model']['sha256'][:12]}…`)"],
+        ["variant", _variant_line(s["variant"])],
+        ["time", f"{num(s['t_start'])} … {num(s['t_end'])} s"],
+        ["ledger", method_text],
+        ["solver", _solver_line(s["solver"])],
+        ["bgdsl", s["bgdsl_version"]],
+    ], "ll")
+    out += ["", f"**Mean input power: {num(tot['mean_input_power_W'])} W** "
+            f"({num(tot['supplied_J'])} J supplied over {num(tot['duration_s'])} s).", ""]
+
+    # ---------------------------------------------------------------- shares by category
+    cats = s["by_category"]
+    out += ["## Where the energy goes, by category", "",
+            "Dissipated energy and its share of the total dissipation; the change of stored energy and "
+            "the energy supplied by sources in the category (model-level elements are grouped as "
+            "`sources`, `storage`, `losses` and `transmission`; a component's elements take its category).", ""]
+    rows = [[f"`{c}`", num(v["dissipated_J"]), fmt_pct(v["dissipated_share"]) if v["dissipated_share"] is not None
+             else "—", num(v["stored_J"]), num(v["supplied_J"])] for c, v in cats.items()]
+    rows.append(["**total**", f"**{num(tot['dissipated_J'])}**", "**100 %**" if tot["dissipated_J"] > 0 else "—",
+                 f"**{num(tot['stored_J'])}**", f"**{num(tot['supplied_J'])}**"])
+    out += _table(["category", "dissipated [J]", "share of dissipation", "Δ stored [J]", "supplied [J]"], rows)
+    out += [""]
+    if "energy_share" in figures:
+        out += [f"![relative energy dissipation per category]({figures['energy_share']})", ""]
+
+    # ---------------------------------------------------------------- top components
+    out += ["## Top components by dissipation", "",
+            "Component instances (everything inside them, nested instances included) and model-level "
+            "dissipating elements.", ""]
+    total_d = tot["dissipated_J"]
+    duration = tot["duration_s"] or 1.0
+    ranked = [(c.name, f"{c.type_name} · {c.fidelity}", c.category, c.dissipated_J) for c in ledger.components]
+    ranked += [(e.element, f"{e.kind} (element)", e.category, e.dissipated_J) for e in ledger.elements
+               if e.role == "dissipate" and not e.component]
+    ranked = sorted((r for r in ranked if r[3] > 0), key=lambda r: -r[3])
+    if ranked:
+        rows = [[str(i), f"`{n}`", _md(t), f"`{c}`", num(d), fmt_pct(d / total_d) if total_d > 0 else "—",
+                 num(d / duration)] for i, (n, t, c, d) in enumerate(ranked[:TOP_COMPONENTS], 1)]
+        out += _table(["#", "component", "type · fidelity", "category", "dissipated [J]", "share",
+                       "mean loss power [W]"], rows, "rllllrr")
+        if len(ranked) > TOP_COMPONENTS:
+            out += ["", f"… and {len(ranked) - TOP_COMPONENTS} more (see `energy.csv`)."]
+    else:
+        out += ["Nothing dissipated energy in this run."]
+    out += [""]
+
+    # ---------------------------------------------------------------- per instance
+    out += ["## Instances of each component type", ""]
+    by_type: dict[str, list] = defaultdict(list)
+    for c in ledger.components:
+        by_type[c.type_name].append(c)
+    if not by_type:
+        out += ["The model has no component instances.", ""]
+    for type_name in sorted(by_type, key=lambda t: -sum(c.dissipated_J for c in by_type[t])):
+        insts = sorted(by_type[type_name], key=lambda c: (-c.dissipated_J, c.name))
+        type_total = sum(c.dissipated_J for c in insts)
+        out += [f"### `{type_name}` ({len(insts)} instance{'s' if len(insts) != 1 else ''}, "
+                f"{num(type_total)} J dissipated)", ""]
+        rows = [[str(i), f"`{c.name}`", c.fidelity, num(c.dissipated_J),
+                 fmt_pct(c.dissipated_J / type_total) if type_total > 0 else "—",
+                 fmt_pct(c.dissipated_J / total_d) if total_d > 0 else "—", num(c.activity_J)]
+                for i, c in enumerate(insts[:TOP_INSTANCES], 1)]
+        out += _table(["#", "instance", "fidelity", "dissipated [J]", "share of the type", "share of all",
+                       "activity [J]"], rows, "rllrrrr")
+        if len(insts) > TOP_INSTANCES:
+            out += ["", f"… and {len(insts) - TOP_INSTANCES} more (see `energy.csv`)."]
+        out += [""]
+
+    # ---------------------------------------------------------------- activity
+    out += ["## Activity index", "",
+            "Activity = ∫|P| dt, the energy an element exchanges whichever way it flows (20-sim's "
+            "activity, the metric of activity-based model reduction). Elements with a large share are "
+            "the ones whose models matter most — candidates for a higher fidelity; elements with a tiny "
+            "share can often be simplified. Two-ports count both of their ports.", ""]
+    acts = sorted((e for e in ledger.elements if e.role != "transfer"), key=lambda e: -e.activity_J)
+    total_a = sum(e.activity_J for e in acts)
+    rows = [[str(i), f"`{e.element}`", e.kind, f"`{e.component}`" if e.component else "—", num(e.activity_J),
+             fmt_pct(e.activity_J / total_a) if total_a > 0 else "—"]
+            for i, e in enumerate(acts[:TOP_ACTIVITY], 1)]
+    out += _table(["#", "element", "kind", "component", "activity [J]", "relative activity"], rows, "rlllrr")
+    if len(acts) > TOP_ACTIVITY:
+        out += ["", f"… and {len(acts) - TOP_ACTIVITY} more (see `energy.csv`)."]
+    out += [""]
+
+    # ---------------------------------------------------------------- balance
+    g = s["balance"]["global"]
+    tol = s["ledger"]["balance_tol"]
+    out += ["## Energy balance", "", "supplied = Δ stored + dissipated + residual; relative residual = "
+            "|residual| / max(|supplied|, |Δ stored| + |dissipated|).", ""]
+    out += _table(["", "energy [J]"], [["supplied", num(g["supplied_J"], 10)], ["Δ stored", num(g["stored_J"], 10)],
+                                       ["dissipated", num(g["dissipated_J"], 10)], ["residual", num(g["residual_J"])],
+                                       ["relative residual", f"{num(g['relative'], 3)} (tolerance {num(tol)})"]])
+    out += [""]
+    if not g["ok"]:
+        out += [f"{WARN} **The energy balance does not close**: relative residual {num(g['relative'], 3)} > "
+                f"tolerance {num(tol)}" + (" — a finer `output_step` shrinks it (postprocessed ledger)."
+                                           if s["ledger"]["method"] == "postprocess" else
+                                           " — tighten `rtol`/`atol` in `simulate { … }`."), ""]
+    else:
+        out += [f"The balance closes within the tolerance ({num(g['relative'], 3)} ≤ {num(tol)}).", ""]
+    comps = s["balance"]["components"]
+    if comps:
+        out += ["Per component (supplied includes the energy that entered through its ports; a component "
+                "passes when its relative residual is within the tolerance or its residual is below "
+                "tolerance × the global energy scale):", ""]
+        rows = [[f"`{n}`", num(b["supplied_J"]), num(b["stored_J"]), num(b["dissipated_J"]), num(b["residual_J"], 3),
+                 num(b["relative"], 3), "ok" if b["ok"] else WARN] for n, b in comps.items()]
+        out += _table(["component", "supplied [J]", "Δ stored [J]", "dissipated [J]", "residual [J]", "relative",
+                       ""], rows, "lrrrrrc")
+        bad = [n for n, b in comps.items() if not b["ok"]]
+        if bad:
+            out += ["", f"{WARN} the balance of {', '.join(f'`{n}`' for n in bad)} exceeds the tolerance."]
+        out += [""]
+
+    # ---------------------------------------------------------------- figures
+    out += ["## Figures", ""]
+    captions = {"power": "Power over time: dissipated per category, supplied, into storage",
+                "sankey": "Energy flow from the sources through the categories to losses and storage",
+                "graph": "The bond graph (power half-arrows, causal strokes)"}
+    for key, caption in captions.items():
+        if key in figures:
+            name = figures[key]
+            out += [f"![{caption}]({name})" if name.endswith((".png", ".svg")) else f"- {caption}: [{name}]({name})",
+                    ""]
+    if "graph" not in figures and "graph_dot" in figures:
+        out += [f"- The bond graph as Graphviz source (no renderer was found): [{figures['graph_dot']}]"
+                f"({figures['graph_dot']})", ""]
+    data = [f"[`{n}`]({n})" for n in (figures.get("energy"), figures.get("summary"), figures.get("timeseries")) if n]
+    if data:
+        out += ["Data: " + ", ".join(data) + " (see docs/outputs.md).", ""]
+    return "\n".join(out)
