@@ -137,8 +137,8 @@ class Row:
     check_s: float
 
 
-def _best(fn: Callable[[], object], repeats: int) -> float:
-    """The best wall time of `repeats` calls after one untimed warm-up call.
+def _best(fn: Callable[[], object], repeats: int, clock: Callable[[], float]) -> float:
+    """The best time of `repeats` calls after one untimed warm-up call, by `clock`.
 
     A full collection before each call keeps garbage of the previous call from being charged to
     this one; the collector stays enabled while timing, as in a real run."""
@@ -146,9 +146,9 @@ def _best(fn: Callable[[], object], repeats: int) -> float:
     best = math.inf
     for _ in range(repeats):
         gc.collect()
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
@@ -179,7 +179,7 @@ def one_time_costs() -> tuple[float, float]:
     return t_parser, t_pint
 
 
-def measure(sizes: Sequence[int], repeats: int, workdir: Path) -> list[Row]:
+def measure(sizes: Sequence[int], repeats: int, workdir: Path, clock: Callable[[], float]) -> list[Row]:
     rows = []
     for n in sizes:
         text, elements = generate(n)
@@ -187,8 +187,8 @@ def measure(sizes: Sequence[int], repeats: int, workdir: Path) -> list[Row]:
         path.write_text(text, encoding="utf-8")
         _assert_clean(path)
         source = read_source(path)
-        t_parse = _best(lambda source=source: bg_parser.parse_source(source), repeats)
-        t_check = _best(lambda path=path: check_file(path), repeats)
+        t_parse = _best(lambda source=source: bg_parser.parse_source(source), repeats, clock)
+        t_check = _best(lambda path=path: check_file(path), repeats, clock)
         rows.append(Row(n, elements, len(text.encode("utf-8")), t_parse, t_check))
     return rows
 
@@ -227,8 +227,9 @@ def verdict(rows: Sequence[Row]) -> str | None:
 
 
 def machine() -> str:
+    load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
     return (f"python {platform.python_version()} ({platform.python_implementation()}), "
-            f"{platform.platform()}, {os.cpu_count()} CPUs; lark {lark.__version__}")
+            f"{platform.platform()}, {os.cpu_count()} CPUs{load}; lark {lark.__version__}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -238,6 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="element counts to generate (default: %(default)s)")
     ap.add_argument("--repeats", "-k", type=int, default=3, help="timed runs per size; the best is shown")
     ap.add_argument("--smoke", action="store_true", help="N = 100, one run: does the benchmark work")
+    ap.add_argument("--cpu", action="store_true",
+                    help="time this process's CPU time instead of wall time (steadier on a busy machine)")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="write the generated models here and keep them")
     args = ap.parse_args(argv)
     sizes, repeats = (([100], 1) if args.smoke else (sorted(set(args.sizes)), max(1, args.repeats)))
@@ -249,11 +252,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     t_parser, t_pint = one_time_costs()
     print(f"one-time costs per process: lark parser construction {t_parser:.3f} s, "
           f"pint registry + first unit {t_pint:.3f} s (not included below)")
-    print(f"timings: best of {repeats} after a warm-up; N = elements requested\n")
+    clock = time.process_time if args.cpu else time.perf_counter
+    print(f"timings: {'CPU' if args.cpu else 'wall'} time, best of {repeats} after a warm-up; "
+          "N = elements requested; check_file pauses the cyclic GC while it loads and resolves, "
+          "parse_source alone does not\n")
     with tempfile.TemporaryDirectory(prefix="bgdsl-bench-") as tmp:
         workdir = args.keep or Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
-        rows = measure(sizes, repeats, workdir)
+        rows = measure(sizes, repeats, workdir, clock)
     print(render(rows))
     line = verdict(rows)
     if line:

@@ -12,6 +12,7 @@ import os
 import sys
 import traceback
 from collections.abc import Sequence
+from pathlib import Path
 
 from bgdsl import __version__
 from bgdsl.diagnostics import Diagnostic, render_concise, render_full, render_json, summary_line
@@ -71,16 +72,39 @@ def build_parser() -> argparse.ArgumentParser:
     _add_format(p)
     p.set_defaults(func=cmd_equations)
 
-    p = sub.add_parser("run", help="simulate a model variant and write its results",
-                       description="Compile and simulate; writes DIR/<model>/<variant>/timeseries.csv "
-                       "(see docs/outputs.md). Exit 0 ok, 1 model errors, 2 usage, 3 simulation failure.")
+    p = sub.add_parser("run", help="simulate model variants and write their results and energy reports",
+                       description="Compile and simulate each variant; writes DIR/<model>/<variant>/ with the "
+                       "time series, energy.csv, summary.json, report.md, figures and graph.svg, and "
+                       "DIR/<model>/comparison.md/.csv when several variants ran (see docs/outputs.md). "
+                       "A failing variant does not stop the others. Exit 0 ok, 1 model errors, 2 usage, "
+                       "3 simulation failure of any variant.")
     p.add_argument("model", metavar="MODEL.bg")
-    p.add_argument("--variant", help="the variant to run (default: the model as written, named `default`)")
+    p.add_argument("--variant", action="append", default=None, metavar="NAME",
+                   help="a variant to run (repeatable; default: the model as written, named `default`)")
+    p.add_argument("--all-variants", action="store_true",
+                   help="run every variant the model declares (the model as written if it declares none)")
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
                    help="choose a fidelity for instances or a component type (repeatable)")
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
-    _add_format(p)
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="time-series file format: timeseries.csv (default) or timeseries.parquet")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
+                       description="Draw a model variant's flat bond graph with Graphviz: power half-arrows, "
+                       "causal strokes, elements as KIND:name, components as clusters with category and "
+                       "fidelity. Renders with `dot` if on PATH, else `graphviz-pure`; without either, writes "
+                       "the .dot source. The output format follows the file suffix (.svg, .png, .pdf, .dot).")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to draw (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("-o", "--output", default="graph.svg", metavar="FILE", help="output file (default: graph.svg)")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
+    p.set_defaults(func=cmd_draw)
     p = sub.add_parser("batch", help="run a study file: variants × parameter sweeps, resumable",
                        description="Run the study described in a YAML file (see bgdsl/runner/study.py "
                        "and docs/batch.md). Jobs already done with unchanged inputs are skipped; "
@@ -90,22 +114,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="local processes (overrides the study)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
     p.set_defaults(func=cmd_batch)
+    p = sub.add_parser("components", help="list component types of a library and the built-in implementations",
+                       description="List the component types of a library file (fidelities, ports, signals, "
+                       "parameters) and every registered built-in implementation; TYPE shows one of either.")
+    p.add_argument("type", nargs="?", metavar="TYPE", help="a component type (Bearing) or built-in (gear.mesh)")
+    p.add_argument("--lib", default="models/lib/machine.bg", metavar="FILE",
+                   help="the library file (default: models/lib/machine.bg)")
+    _add_format(p)
+    p.set_defaults(func=cmd_components)
     return parser
 
 
-def cmd_batch(args: argparse.Namespace) -> int:
-    from bgdsl.runner.batch import BatchError, plan, run_batch
-    from bgdsl.runner.study import StudyError, load_study
+def cmd_components(args: argparse.Namespace) -> int:
+    from bgdsl.library.catalog import catalog
 
+    text, diags, found = catalog(args.lib, args.type)
+    emit(diags, args.format)
+    if any(d.is_error for d in diags) and not text:
+        return EXIT_MODEL
+    if not found:
+        print(f"bgdsl: no component type or built-in implementation `{args.type}` (in {args.lib} or the "
+              "registry); run `bgdsl components` for the list", file=sys.stderr)
+        return EXIT_USAGE
+    print(text, end="" if text.endswith("\n") else "\n")
+    return EXIT_MODEL if any(d.is_error for d in diags) else EXIT_OK
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from bgdsl.runner.batch import BatchError, run_batch
+    from bgdsl.runner.study import StudyError, load_study, plan_study
+
+    if args.jobs is not None and args.jobs < 0:
+        raise UsageError(f"--jobs takes a non-negative number of processes (0: one per core), got {args.jobs}")
     try:
         study = load_study(args.study)
-        jobs = plan(study.model, study.variants, study.sweeps, study.uses, study.output, study.fmt,
-                    all_variants=study.all_variants)
+        jobs = plan_study(study)
     except (StudyError, BatchError) as exc:
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_MODEL
-    records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
-                        force=args.force)
+    try:
+        records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
+                            force=args.force)
+    except BatchError as exc:  # the dask scheduler cannot be reached
+        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     failed = [r for r in records if r.get("status") != "ok"]
     print(f"batch: {len(records) - len(failed)} ok, {len(failed)} failed → {study.output}", file=sys.stderr)
     return EXIT_SIM if failed else EXIT_OK
@@ -125,8 +177,9 @@ class UsageError(Exception):
     pass
 
 
-def _compile(args: argparse.Namespace):
-    """Compile or print diagnostics; returns (compiled or None, exit code)."""
+def _compile(args: argparse.Namespace, seen: set[str] | None = None):
+    """Compile or print diagnostics; returns (compiled or None, exit code). Warnings already in
+    `seen` (rendered, from an earlier variant of the same model) are not printed again."""
     from bgdsl.compiler.pipeline import compile_model
     from bgdsl.diagnostics import CompileError
 
@@ -142,7 +195,11 @@ def _compile(args: argparse.Namespace):
     if problems:
         emit(problems, args.format)
         return None, EXIT_MODEL
-    emit(cm.warnings, args.format)
+    warnings = list(cm.warnings)
+    if seen is not None:
+        warnings = [d for d in warnings if render_concise(d) not in seen]
+        seen.update(render_concise(d) for d in warnings)
+    emit(warnings, args.format)
     return cm, EXIT_OK
 
 
@@ -162,24 +219,96 @@ def cmd_equations(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _run_variants(args: argparse.Namespace) -> list[str | None] | None:
+    """The variants `run` was asked for, in order; None after printing a model error."""
+    names: list[str | None] = list(dict.fromkeys(args.variant or []))
+    if args.all_variants:
+        from bgdsl.compiler.check import check_file
+
+        program, diags = check_file(args.model)
+        if program is None or any(d.is_error for d in diags):
+            emit(diags, args.messages)
+            return None
+        names = list(dict.fromkeys([*program.variants, *names])) or ["default"]
+    return names or [None]
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    cm, code = _compile(args)
-    if cm is None:
-        return code
+    from bgdsl.energy.ledger import build_ledger
+    from bgdsl.report import write_comparison, write_variant_reports
     from bgdsl.runner.simulate import run_variant
 
-    run = run_variant(cm, args.output)
-    stats = run.ode.stats
-    where = run.directory / "timeseries.csv" if run.directory else "(not written)"
-    if not run.ok:
-        print(f"bgdsl: simulation of {cm.graph.model}/{cm.graph.variant} failed: {run.failure_text()}",
-              file=sys.stderr)
-        print(f"partial results up to t = {run.ode.failure.t_reached:.9g} s in {where}", file=sys.stderr)
-        return EXIT_SIM
-    print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
-          f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "
-          f"{stats.wall_time_s:.3f} s → {where}")
-    return EXIT_OK
+    variants = _run_variants(args)
+    if variants is None:
+        return EXIT_MODEL
+    uses = _parse_uses(args.use)
+    code, summaries, seen = EXIT_OK, [], set()
+    model_dir = None
+    for variant in variants:
+        cm, _ = _compile(argparse.Namespace(**{**vars(args), "variant": variant, "format": args.messages}), seen)
+        if cm is None:
+            code = EXIT_MODEL
+            continue
+        run = run_variant(cm, args.output, fmt=args.format)
+        ledger = build_ledger(cm, run.ode, run.table)
+        summaries.append(write_variant_reports(cm, run, ledger, run.directory, uses))
+        model_dir = run.directory.parent
+        stats, bal = run.ode.stats, ledger.balance
+        label = f"{cm.graph.model}/{cm.graph.variant}"
+        if not run.ok:
+            print(f"bgdsl: simulation of {label} failed: {run.failure_text()}", file=sys.stderr)
+            print(f"partial results up to t = {run.ode.failure.t_reached:.9g} s in {run.timeseries}",
+                  file=sys.stderr)
+            code = code if code == EXIT_MODEL else EXIT_SIM
+            continue
+        balance = summaries[-1]["balance"]["global"]
+        print(f"{label}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, {cm.system.n_states} states, "
+              f"{stats.n_steps} steps, {stats.nfev} rhs calls, {stats.wall_time_s:.3f} s → {run.timeseries}")
+        print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
+              f"dissipated, {bal.stored_J:.4g} J stored; balance {bal.relative:.2g} "
+              f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
+              f"→ {run.directory / 'report.md'}")
+    if len(summaries) > 1 and model_dir is not None:
+        _csv, md = write_comparison(model_dir, summaries)
+        print(f"comparison of {len(summaries)} variants → {md}")
+    return code
+
+
+def cmd_draw(args: argparse.Namespace) -> int:
+    from bgdsl.compiler.causality import assign_causality
+    from bgdsl.compiler.elaborate import elaborate
+    from bgdsl.compiler.pipeline import front_end
+    from bgdsl.compiler.variants import check_cli_uses
+    from bgdsl.diagnostics import CompileError
+    from bgdsl.report.draw import draw
+
+    uses = _parse_uses(args.use)
+    try:
+        program, warnings = front_end(args.model, args.variant)
+        graph = elaborate(program, args.variant, uses)
+    except CompileError as exc:
+        emit(exc.diagnostics, args.messages)
+        return EXIT_MODEL
+    problems = check_cli_uses(program, graph.instances, uses)
+    if problems:
+        emit(problems, args.messages)
+        return EXIT_MODEL
+    emit(warnings, args.messages)
+    code, recv = EXIT_OK, None
+    try:
+        causal = assign_causality(graph)
+        recv = causal.recv
+        emit(causal.warnings, args.messages)
+    except CompileError as exc:  # still worth a picture: the bonds without strokes
+        emit(exc.diagnostics, args.messages)
+        code = EXIT_MODEL
+    result = draw(graph, recv, args.output)
+    note = "" if recv is not None else " (causality failed: the bonds have no strokes)"
+    if result.image is not None or result.dot == Path(args.output):
+        print(result.message + note)
+    else:  # no renderer: the .dot source instead of the picture, said clearly
+        print(f"bgdsl: {result.message}{note}", file=sys.stderr)
+    return code
 
 
 def cmd_check(args: argparse.Namespace) -> int:

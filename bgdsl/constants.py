@@ -16,6 +16,13 @@ MAX_IMPORT_DEPTH = 64
 LOOP_MAX_ITER = 50
 LOOP_RTOL = 1e-12
 LOOP_FD_STEP = 1.5e-8
+#: Scalar implicit equations solved inside a library function at every RHS call (the motor's shaft
+#: torque T2 = T1 − T_loss(ω, T2)): safeguarded Newton/bisection iterations before the function
+#: returns its last iterate, the relative residual that counts as converged, and how many times the
+#: search for a bracket may double its step before falling back to the least-residual point.
+LOCAL_MAX_ITER = 40
+LOCAL_RTOL = 1e-12
+LOCAL_MAX_EXPAND = 60
 #: Where generated simulation code is cached (overridden by the BGDSL_CACHE environment variable).
 CACHE_DIR_NAME = "bgdsl"
 #: Below this many states the straight-line RHS beats a matrix product (measured with

@@ -228,14 +228,16 @@ class Elaborator:
         self._expand(impl.body, inner)
 
     def _builtin(self, name: str, ref: ast.BuiltinRef, inner: _Ctx, scope: ParamScope) -> None:
-        from bgdsl.compiler.expand import ExpandContext
+        from bgdsl.compiler.expand import ExpandContext, source_dir
         from bgdsl.library.registry import lookup_builtin
 
         impl, _ = lookup_builtin(ref.dotted)
         if impl is None or impl.expand is None:
             raise _fail("ER013", f"built-in `{ref.dotted}` cannot be expanded", ref.span)
         args = {a.name: scope.evaluate(a.value) for a in ref.args if a.name is not None}
-        ctx = ExpandContext(self, name, ref.span, args, inner.ports, inner.inputs, inner.outputs, name)
+        inst = self.instances[name]  # data paths: the instance's file first, then the component's
+        ctx = ExpandContext(self, name, ref.span, args, inner.ports, inner.inputs, inner.outputs, name,
+                            base_dir=source_dir(inst.span), component_dir=source_dir(ref.span))
         impl.expand(ctx)
 
     # ------------------------------------------------------------ connections

@@ -16,6 +16,7 @@ states a built-in may add outside the bond graph: they carry no power, so the le
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 
 from bgdsl.compiler.units import Quantity
 from bgdsl.diagnostics import CompileError, error
@@ -30,7 +31,7 @@ class ExpandError(Exception):
 class ExpandContext:
     def __init__(self, elaborator, name: str, span: Span, params: Mapping[str, object],
                  ports: Mapping[str, str], inputs: Mapping[str, str], outputs: Mapping[str, str],
-                 owner: str):
+                 owner: str, base_dir: Path | None = None, component_dir: Path | None = None):
         self._el = elaborator
         self.name = name
         self.span = span
@@ -39,6 +40,22 @@ class ExpandContext:
         self.inputs = dict(inputs)
         self.outputs = dict(outputs)
         self.owner = owner
+        #: directory of the file that declares the instance, and of the one that declares its
+        #: component (where the fidelity line is); data files given by a relative path are
+        #: looked for there, in this order (`resolve_path`)
+        self.base_dir = base_dir if base_dir is not None else source_dir(span)
+        self.component_dir = component_dir if component_dir is not None else source_dir(span)
+
+    @property
+    def search_dirs(self) -> tuple[Path, ...]:
+        return tuple(dict.fromkeys((self.base_dir, self.component_dir)))
+
+    def resolve_path(self, text: str) -> Path | None:
+        """A data file named by an implementation argument: absolute, or relative to `search_dirs`
+        (the first that has it); None when there is none."""
+        path = Path(text)
+        candidates = [path] if path.is_absolute() else [d / path for d in self.search_dirs]
+        return next((c for c in candidates if c.is_file()), None)
 
     # ------------------------------------------------------------ values
     def param(self, key: str, default: object = None) -> object:
@@ -115,6 +132,13 @@ class ExpandContext:
         q = self._q(local)
         self._el.filters[q] = bg.FlatFilter(q, expr, float(fc), self.span, "lowpass", float(initial))
         return bg.FSig(q)
+
+
+def source_dir(span: Span | None) -> Path:
+    """The directory of the file a span is in (the working directory for text without a file)."""
+    if span is None or not span.path or span.path.startswith("<"):
+        return Path.cwd()
+    return Path(span.path).resolve().parent
 
 
 def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> CompileError:

@@ -31,12 +31,15 @@ Value = Quantity | str
 class ExprError(Exception):
     """An expression problem: `code` (EU…/ER…), message, where, and a help line."""
 
-    def __init__(self, code: str, message: str, span: Span | None, help: str | None = None):
+    def __init__(self, code: str, message: str, span: Span | None, help: str | None = None,
+                 cycle: frozenset[str] = frozenset()):
         super().__init__(message)
         self.code = code
         self.message = message
         self.span = span
         self.help = help
+        #: For EU004: the parameters on the cycle (whose message depends on where it was entered).
+        self.cycle = cycle
 
 
 @dataclass(frozen=True)

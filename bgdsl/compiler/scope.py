@@ -40,6 +40,7 @@ class ParamScope:
     _values: dict[str, Value] = field(default_factory=dict, repr=False)
     _base: dict[str, Value] = field(default_factory=dict, repr=False)
     _active: list[str] = field(default_factory=list, repr=False)
+    _errors: dict[str, ExprError] = field(default_factory=dict, repr=False)
     _warming: bool = field(default=False, repr=False)
 
     def names(self) -> list[str]:
@@ -66,6 +67,8 @@ class ParamScope:
     def value(self, name: str, ref: ast.Ref | None = None) -> Value:
         if name in self._values:
             return self._values[name]
+        if name in self._errors:
+            raise self._errors[name].with_traceback(None)  # a fresh traceback, not one grown per raise
         if name not in self.params:
             if self.parent is not None and self.parent.has(name):
                 return self.parent.value(name, ref)
@@ -74,59 +77,79 @@ class ParamScope:
                             help=did_you_mean(name, self.names()) or f"declare it: `param {name} = …`")
         if name in self._active:
             decl = self.params[name]
-            cycle = " → ".join([*self._active[self._active.index(name):], name])
+            members = self._active[self._active.index(name):]
+            cycle = " → ".join([*members, name])
             raise ExprError("EU004", f"parameter `{name}` is defined in terms of itself ({cycle})",
-                            decl.name_span, help="give one of them a value that does not depend on the others")
+                            decl.name_span, help="give one of them a value that does not depend on the others",
+                            cycle=frozenset(members))
         if not self._active and not self._warming:
             self._dependencies_first(name)
         self._active.append(name)
         try:
             override = self.overrides.get(name)
             result = self._evaluate_override(name, override) if override is not None else self.base_value(name)
+        except ExprError as exc:
+            # A failure is remembered like a value, so that a long chain of parameters depending on
+            # a broken one does not evaluate it again and again; but not on the cycle of an EU004,
+            # whose message depends on where the cycle was entered.
+            if name not in exc.cycle:
+                self._errors[name] = exc
+            raise
         except RecursionError:
             if len(self._active) > 1:  # let it unwind to the outermost parameter, then report it once
                 raise
-            raise ExprError("EU003", f"parameter `{name}` depends on a chain of parameters too deep to "
-                            "evaluate", self.params[name].name_span,
-                            help="shorten the chain of parameters defined in terms of each other") from None
+            exc = _TooDeep("EU003", f"parameter `{name}` depends on a chain of parameters too deep to "
+                           "evaluate", self.params[name].name_span,
+                           help="shorten the chain of parameters defined in terms of each other")
+            self._errors[name] = exc
+            raise exc from None
         finally:
             self._active.pop()
         self._values[name] = result
         return result
 
     def _dependencies(self, name: str) -> list[str]:
-        """The parameters of this scope that the expression of `name` refers to."""
+        """The parameters of this scope that evaluating `name` refers to."""
         override = self.overrides.get(name)
-        if override is not None:
-            if override.values is not None or (override.scope is not None and override.scope is not self):
-                return []
-            expr = override.expr
-        else:
-            expr = self.params[name].value
-        if expr is None:
+        if override is not None and override.values is not None:
             return []
-        return [r.parts[0] for r in references(expr) if len(r.parts) == 1 and r.parts[0] in self.params]
+        exprs = [self.params[name].value]  # an override is checked against the declared value too
+        if override is not None and (override.scope is None or override.scope is self):
+            exprs.insert(0, override.expr)
+        return [r.parts[0] for e in exprs if e is not None for r in references(e)
+                if len(r.parts) == 1 and r.parts[0] in self.params and r.parts[0] != name]
 
     def _dependencies_first(self, name: str) -> None:
         """Evaluate what `name` depends on in this scope, deepest first (an iterative walk), so that
         `value(name)` finds it computed: its recursion then stays shallow however long a chain of
-        parameters is (`p0 = p1`, `p1 = p2`, …, generated models have hundreds). Errors are left to
-        the evaluation of `name`, which reports them where they belong."""
+        parameters is (`p0 = p1`, `p1 = p2`, …; generated models have hundreds). Parameters that
+        reach a cycle are left out (their EU004 message depends on where the cycle is entered), and
+        so are errors: the evaluation of `name` reports them where they belong."""
         order: list[str] = []
-        seen = {name}
+        on_path, done, cyclic = {name}, set(), set()
         stack = [(name, iter(self._dependencies(name)))]
         while stack:
             node, deps = stack[-1]
             dep = next(deps, None)
             if dep is None:
                 stack.pop()
+                on_path.discard(node)
+                done.add(node)
                 order.append(node)
-            elif dep not in seen and dep not in self._values:
-                seen.add(dep)
+                if node in cyclic and stack:
+                    cyclic.add(stack[-1][0])  # whoever depends on a cycle reaches it too
+            elif dep in self._values or dep in self._errors:
+                continue
+            elif dep in on_path or (dep in done and dep in cyclic):
+                cyclic.add(node)
+            elif dep not in done:
+                on_path.add(dep)
                 stack.append((dep, iter(self._dependencies(dep))))
         self._warming = True
         try:
             for dep in order[:-1]:
+                if dep in cyclic:
+                    continue
                 with contextlib.suppress(ExprError):
                     self.value(dep)
         finally:
@@ -171,6 +194,10 @@ class ParamScope:
 
     def evaluate(self, expr: ast.Expr) -> Value:
         return evaluate(expr, self.lookup)
+
+
+class _TooDeep(ExprError):
+    """A chain of parameters (or a cycle around many of them) deeper than Python's recursion."""
 
 
 def _same_kind(name: str, base: Value, value: Value, expr: ast.Expr) -> None:

@@ -92,14 +92,10 @@ def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> 
             out.append(error("EV001", f"variant `{v.name}` extends an unknown variant `{v.extends}`",
                              v.extends_span, help=did_you_mean(v.extends, variants)
                              or (f"the variants are {', '.join(variants)}" if variants else None)))
-    for v in variants.values():  # cycles: follow extends from each variant
-        seen: list[str] = []
-        cur: str | None = v.name
-        while cur is not None and cur in variants and cur not in seen:
-            seen.append(cur)
-            cur = variants[cur].extends
-        if cur is not None and cur == v.name:
-            chain = " → ".join([*seen, v.name])
+    cycles = _extends_cycles(variants)
+    for v in variants.values():
+        if v.name in cycles:
+            chain = " → ".join([*cycles[v.name], v.name])
             out.append(error("EV002", f"variant inheritance cycle: {chain}", v.extends_span,
                              help="a variant cannot extend itself, directly or through others"))
     types = {c.name: c for c in program.components.values()}
@@ -110,6 +106,28 @@ def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> 
             else:
                 out.extend(_check_set(item, program, instances))
     return out
+
+
+def _extends_cycles(variants: Mapping[str, ast.Variant]) -> dict[str, list[str]]:
+    """Each variant on an `extends` cycle → the cycle read from it (`a → b → a`: a → [a, b]).
+    Linear: each variant is walked once (following the chain from every variant, with a list for
+    what was seen, took seconds for a few hundred generated variants)."""
+    state: dict[str, str] = {}  # "walking" (on the current walk) or "done"
+    cycles: dict[str, list[str]] = {}
+    for start in variants:
+        walk: list[str] = []
+        cur: str | None = start
+        while cur is not None and cur in variants and cur not in state:
+            state[cur] = "walking"
+            walk.append(cur)
+            cur = variants[cur].extends
+        if cur is not None and state.get(cur) == "walking":  # this walk closed a new cycle
+            ring = walk[walk.index(cur):]
+            for i, name in enumerate(ring):
+                cycles[name] = ring[i:] + ring[:i]
+        for name in walk:
+            state[name] = "done"
+    return cycles
 
 
 def _check_use(use: ast.Use, instances: Mapping[str, ComponentType],

@@ -11,7 +11,10 @@ Per element: supplied (sources: −∫P), stored (Δ over the run), dissipated (
 (component ports: into the component), activity (∫|P|). Balance, globally and per component:
   supplied = Δstored + dissipated + residual
 where, for a component, supplied includes what entered through its ports. Relative residual =
-|residual| / max(supplied, |Δstored| + dissipated, tiny).
+|residual| / max(|supplied|, |Δstored| + |dissipated|, ½·throughput, tiny), throughput = Σ ∫|P| dt
+of the sources, resistors and storages (and, for a component, its ports): the normaliser of Powertrain
+Blockset's energy-balance check. Without it a lossless free oscillator (supplied = Δstored =
+dissipated ≈ 0) would show a relative residual of 1 from round-off alone.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from bgdsl.energy.terms import PowerTerm, power_terms
 from bgdsl.ir import bondgraph as bg
 
 TINY = 1e-300
+#: Terms whose ∫|P| dt make up the throughput that normalises the balance (not the lossless two-ports,
+#: which pass power on; a component adds its ports).
+THROUGHPUT_ROLES = ("supply", "dissipate", "store")
 MODEL_CATEGORIES = {"supply": "sources", "store": "storage", "dissipate": "losses", "lossless": "transmission"}
 
 
@@ -52,9 +58,9 @@ class Balance:
     relative: float
 
     @staticmethod
-    def of(supplied: float, stored: float, dissipated: float) -> Balance:
+    def of(supplied: float, stored: float, dissipated: float, throughput: float = 0.0) -> Balance:
         residual = supplied - stored - dissipated
-        scale = max(abs(supplied), abs(stored) + abs(dissipated), TINY)
+        scale = max(abs(supplied), abs(stored) + abs(dissipated), 0.5 * throughput, TINY)
         return Balance(supplied, stored, dissipated, residual, abs(residual) / scale)
 
 
@@ -161,8 +167,9 @@ def build_ledger(compiled, ode, table) -> Ledger:
     for r in rows:
         if r.dissipated_J:
             cats[r.category] += r.dissipated_J
+    throughput = sum(r.activity_J for r in rows if r.role in THROUGHPUT_ROLES)
     return Ledger("exact" if exact else "postprocess", t0, t1, tuple(rows), tuple(components),
-                  Balance.of(supplied, stored, dissipated), dict(cats))
+                  Balance.of(supplied, stored, dissipated, throughput), dict(cats))
 
 
 def _col(term: PowerTerm, what: str) -> str:
@@ -179,11 +186,14 @@ def _components(graph: bg.BondGraph, rows: list[ElementEnergy]) -> list[Componen
     for name, inst in graph.instances.items():
         prefix = name + "."
         inside = [r for r in rows if r.element.startswith(prefix) and r.role != "transfer"]
-        ports_in = sum(r.transferred_J for r in rows if r.role == "transfer" and r.component == name)
+        ports = [r for r in rows if r.role == "transfer" and r.component == name]
+        ports_in = sum(r.transferred_J for r in ports)
+        throughput = sum(r.activity_J for r in ports) + sum(r.activity_J for r in inside
+                                                            if r.role in THROUGHPUT_ROLES)
         supplied = ports_in + sum(r.supplied_J for r in inside)
         stored = sum(r.stored_J for r in inside)
         dissipated = sum(r.dissipated_J for r in inside)
         activity = sum(r.activity_J for r in inside)
         out.append(ComponentEnergy(name, inst.type_name, inst.category, inst.fidelity, supplied, stored,
-                                   dissipated, activity, Balance.of(supplied, stored, dissipated)))
+                                   dissipated, activity, Balance.of(supplied, stored, dissipated, throughput)))
     return out

@@ -17,7 +17,7 @@ from bgdsl.compiler.units import DIMENSIONLESS, Dim, Quantity
 _MISSING = object()
 
 
-def number(ctx: ExpandContext, name: str, default: float | None | object = _MISSING, dim: Dim | None = None,
+def number(ctx: ExpandContext, name: str, default: float | object | None = _MISSING, dim: Dim | None = None,
            *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
            hi_open: bool = False) -> float:
     """The argument `name` as an SI float (`default` when it is not given; required without one)."""

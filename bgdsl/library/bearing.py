@@ -58,9 +58,10 @@ Readings taken where the reference leaves a choice (and why):
     (cylindrical roller with cage); μ_EHL = 0.05 (mineral oil), 0.02 for cylindrical rollers.
 
 The run-time callable (`skf_torque`, bound once per bearing by the generated code) precomputes
-every load-independent constant; per call it costs one log, four exp, two or three powers of the
-loads and a tanh, in plain `math`. `skf_moment` is the readable reference implementation of the
-same model (SI in and out); the tests hold the two together.
+every load-independent constant; per call it costs one log, four exp, a few powers of the loads
+and a tanh, in plain `math` (≈ 0.5–0.9 µs on the development machine: benchmarks/bearing.py).
+`skf_moment` is the readable reference implementation of the same model (SI in and out); the
+tests hold the two together.
 
 `bearing.map`: a loss table T(|ω|, |Fr|, |Fa|) from a CSV file (format: `load_loss_table`),
 interpolated trilinearly, clamped to the grid outside it (the edge value is held: no
@@ -80,6 +81,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bgdsl.ir import bondgraph as bg
+from bgdsl.library.args import choice, number, text
 from bgdsl.library.registry import Implementation, PortSpec
 
 ROT = PortSpec("rotational")
@@ -466,6 +468,9 @@ def skf_torque(*, kind: float, d: float, D: float, C0: float, R1: float, R2: flo
     drag = da > 0 or db > 0
     kind_i = int(kind)
 
+    # The speed terms, shared by the three closures below (each inlines them: a nested call
+    # would cost as much as the loads themselves):
+    #   M = G_rr·ν^0.6·n^0.6·φ_rs/(1 + c_ish·n^1.28) + G_sl·(μ_EHL + (μ_bl − μ_EHL)·φ_bl) + M_seal + drag
     if kind_i == DGBB:
         g_rr = R1 * dm**1.96
         g_sl0 = S1 * dm**-0.26
@@ -475,41 +480,76 @@ def skf_torque(*, kind: float, d: float, D: float, C0: float, R1: float, R2: flo
         alpha = math.radians(24.6)
         third, five_thirds = 1.0 / 3.0, 5.0 / 3.0
 
-        def loads(n: float, Fr: float, Fa: float) -> tuple[float, float]:
+        def torque(w: float, Fr: float, Fa: float) -> float:
+            if Fr < 0.0:
+                Fr = -Fr
             if Fa == 0.0:
-                return g_rr * Fr**0.54, g_sl0 * Fr**five_thirds
-            s = sin(alpha * (Fa * inv_c0) ** 0.24)
-            fa2 = Fa * Fa
-            return g_rr * (Fr + R2 / s * Fa) ** 0.54, g_sl1 * (Fr**5 + s2 / s * fa2 * fa2) ** third
+                G_rr = g_rr * Fr**0.54
+                G_sl = g_sl0 * Fr**five_thirds
+            else:
+                if Fa < 0.0:
+                    Fa = -Fa
+                s = sin(alpha * (Fa * inv_c0) ** 0.24)
+                fa2 = Fa * Fa
+                G_rr = g_rr * (Fr + R2 / s * Fa) ** 0.54
+                G_sl = g_sl1 * (Fr**5 + s2 / s * fa2 * fa2) ** third
+            n = (w if w >= 0.0 else -w) * k_n
+            if n > 0.0:
+                ln = log(n)
+                M = (G_rr * nu06 * exp(0.6 * ln - c_rs * n) / (1.0 + c_ish * exp(1.28 * ln))
+                     + G_sl * (sl_ehl + sl_d * exp(-c_bl * exp(1.4 * ln))) + seal)
+                if drag:
+                    M += da * n * n + db * exp(0.621 * ln)
+            else:
+                M = G_sl * sl_bl + seal
+            return M * tanh(w * inv_eps)
+
     elif kind_i == ACBB:
         g_rr = R1 * dm**1.97
         g_sl = S1 * dm**0.26
         fg_rr, fg_sl = R3 * dm**4, S3 * dm**4
         four_thirds = 4.0 / 3.0
 
-        def loads(n: float, Fr: float, Fa: float) -> tuple[float, float]:
+        def torque(w: float, Fr: float, Fa: float) -> float:
+            if Fr < 0.0:
+                Fr = -Fr
+            if Fa < 0.0:
+                Fa = -Fa
+            n = (w if w >= 0.0 else -w) * k_n
             n2 = n * n
-            return (g_rr * (Fr + fg_rr * n2 + R2 * Fa) ** 0.54,
-                    g_sl * ((Fr + fg_sl * n2) ** four_thirds + S2 * Fa**four_thirds))
+            G_rr = g_rr * (Fr + fg_rr * n2 + R2 * Fa) ** 0.54
+            G_sl = g_sl * ((Fr + fg_sl * n2) ** four_thirds + S2 * Fa**four_thirds)
+            if n > 0.0:
+                ln = log(n)
+                M = (G_rr * nu06 * exp(0.6 * ln - c_rs * n) / (1.0 + c_ish * exp(1.28 * ln))
+                     + G_sl * (sl_ehl + sl_d * exp(-c_bl * exp(1.4 * ln))) + seal)
+                if drag:
+                    M += da * n2 + db * exp(0.621 * ln)
+            else:
+                M = G_sl * sl_bl + seal
+            return M * tanh(w * inv_eps)
+
     else:
         g_rr = R1 * dm**2.41
         sa, sr = S1 * dm**0.9, S2 * dm
 
-        def loads(n: float, Fr: float, Fa: float) -> tuple[float, float]:
-            return g_rr * Fr**0.31, sa * Fa + sr * Fr
-
-    def torque(w: float, Fr: float, Fa: float) -> float:
-        n = (w if w >= 0.0 else -w) * k_n
-        G_rr, G_sl = loads(n, Fr if Fr >= 0.0 else -Fr, Fa if Fa >= 0.0 else -Fa)
-        if n > 0.0:
-            ln = log(n)
-            M = (G_rr * nu06 * exp(0.6 * ln - c_rs * n) / (1.0 + c_ish * exp(1.28 * ln))
-                 + G_sl * (sl_ehl + sl_d * exp(-c_bl * exp(1.4 * ln))) + seal)
-            if drag:
-                M += da * n * n + db * exp(0.621 * ln)
-        else:
-            M = G_sl * sl_bl + seal
-        return M * tanh(w * inv_eps)
+        def torque(w: float, Fr: float, Fa: float) -> float:
+            if Fr < 0.0:
+                Fr = -Fr
+            if Fa < 0.0:
+                Fa = -Fa
+            G_rr = g_rr * Fr**0.31
+            G_sl = sa * Fa + sr * Fr
+            n = (w if w >= 0.0 else -w) * k_n
+            if n > 0.0:
+                ln = log(n)
+                M = (G_rr * nu06 * exp(0.6 * ln - c_rs * n) / (1.0 + c_ish * exp(1.28 * ln))
+                     + G_sl * (sl_ehl + sl_d * exp(-c_bl * exp(1.4 * ln))) + seal)
+                if drag:
+                    M += da * n * n + db * exp(0.621 * ln)
+            else:
+                M = G_sl * sl_bl + seal
+            return M * tanh(w * inv_eps)
 
     return torque
 
@@ -567,12 +607,12 @@ def load_loss_table(path: str | Path) -> LossTable:
     from bgdsl.compiler.units import UnitError, parse_unit
 
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        content = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise TableError(f"cannot read the file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
         raise TableError("the file is not UTF-8 text") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+    lines = [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 3:
         raise TableError("a loss table needs a header row, a unit row and at least one data row")
     (hl, header), (ul, units) = lines[0], lines[1]
@@ -613,8 +653,8 @@ def load_loss_table(path: str | Path) -> LossTable:
                 raise TableError(f"column {name}: {cell} is negative (the table holds |omega|, |Fr|, "
                                  "|Fa| and the loss magnitude)", r, ln)
             vals.append(v * factor)
-        get = lambda n: vals[col[n]] if n in col else 0.0  # noqa: E731
-        rows.append((get("omega"), get("Fr"), get("Fa"), vals[col["T"]], r, ln))
+        w, fr, fa = (vals[col[n]] if n in col else 0.0 for n in ("omega", "Fr", "Fa"))
+        rows.append((w, fr, fa, vals[col["T"]], r, ln))
     if len(rows) > MAP_MAX_POINTS:
         raise TableError(f"{len(rows)} grid points; at most {MAP_MAX_POINTS} (coarsen the table)")
     # axis sizes from the leading runs: Fa fastest, then Fr, then omega
@@ -728,12 +768,18 @@ def _load(ctx, name: str) -> bg.FExpr:
 
 
 def _eps(ctx) -> float:
-    eps = _num(ctx, "eps", EPS_SPEED, "rad/s")
-    if not eps > 0 or not math.isfinite(eps):
-        raise ctx.fail(f"`eps` must be a positive speed, got {eps}",
-                       help="ε is the speed below which the friction torque is smoothed to zero, "
-                            f"e.g. eps = {EPS_SPEED:g} rad/s")
-    return float(eps)
+    return number(ctx, "eps", EPS_SPEED, _dim("rad/s"), lo=0.0, lo_open=True)
+
+
+def _dim(unit: str):
+    from bgdsl.compiler.units import parse_unit
+
+    return parse_unit(unit)[1]
+
+
+def _opt(ctx, key: str, unit: str = "1") -> float | None:
+    """An optional number ≥ 0 in SI (None when not given: the model's default applies)."""
+    return number(ctx, key, None, _dim(unit), lo=0.0) if key in ctx.params else None
 
 
 def _resistor(ctx, law: bg.FExpr) -> None:
@@ -748,47 +794,15 @@ def _ideal(ctx) -> None:
     _resistor(ctx, bg.FBin("*", bg.FConst(0.0), ctx.law_var("f")))
 
 
-def _str(ctx, key: str, default: str) -> str:
-    value = ctx.param(key, default)
-    if not isinstance(value, str):
-        raise ctx.fail(f"`{key}` must be a string, got {value!r}")
-    return value
-
-
-def _num(ctx, key: str, default: float | None, unit: str = "1") -> float | None:
-    """A numeric parameter in SI, its dimension checked against `unit` (as the model wrote it)."""
-    from bgdsl.compiler.units import Quantity, parse_unit
-
-    raw = ctx.params.get(key)
-    value = ctx.param(key, default)
-    if value is not None and not isinstance(value, float | int):
-        raise ctx.fail(f"`{key}` must be a number, got \"{value}\"")
-    want = parse_unit(unit)[1]
-    if isinstance(raw, Quantity) and raw.dim != want:
-        raise ctx.fail(f"dimension mismatch: `{key}` is in {raw.dim}; it needs {want} (e.g. {unit})")
-    return None if value is None else float(value)
-
-
 def _skf(ctx) -> None:
-    from bgdsl.compiler.expand import fail_unknown
-
-    series = _str(ctx, "series", "")
-    lubrication = _str(ctx, "lubrication", "grease")
-    if lubrication not in K_RS:
-        raise fail_unknown(ctx, "lubrication", lubrication, K_RS)
-    seal = _str(ctx, "seal", "auto")
-    if seal not in SEAL_CHOICES:
-        raise fail_unknown(ctx, "seal", seal, SEAL_CHOICES)
+    series = text(ctx, "series") or ""
+    lubrication = choice(ctx, "lubrication", "grease", K_RS)
+    seal = choice(ctx, "seal", "auto", SEAL_CHOICES)
     try:
-        data = bearing_data(series)
-    except BearingError as exc:
-        raise ctx.fail(str(exc)) from None
-    try:
-        setup = skf_setup(data, _num(ctx, "nu", None, "m^2/s") or 0.0, lubrication=lubrication,
-                          K_rs=_num(ctx, "K_rs", None), seal=seal, d_s=_num(ctx, "d_s", None, "m"),
-                          oil_level=_num(ctx, "oil_level", 0.0, "m"),
-                          mu_bl=_num(ctx, "mu_bl", MU_BL), mu_EHL=_num(ctx, "mu_EHL", None),
-                          K_Z=_num(ctx, "K_Z", None))
+        setup = skf_setup(bearing_data(series), number(ctx, "nu", None, _dim("m^2/s"), lo=0.0, lo_open=True),
+                          lubrication=lubrication, K_rs=_opt(ctx, "K_rs"), seal=seal, d_s=_opt(ctx, "d_s", "m"),
+                          oil_level=_opt(ctx, "oil_level", "m") or 0.0, mu_bl=number(ctx, "mu_bl", MU_BL, lo=0.0),
+                          mu_EHL=_opt(ctx, "mu_EHL"), K_Z=_opt(ctx, "K_Z"))
     except BearingError as exc:
         raise ctx.fail(str(exc)) from None
     law = ctx.ext(f"{_MODULE}:skf_torque", setup.factory_params(_eps(ctx)), ctx.law_var("f"),
@@ -797,20 +811,20 @@ def _skf(ctx) -> None:
 
 
 def _map(ctx) -> None:
-    text = _str(ctx, "table", "")
-    if not text:
+    name = text(ctx, "table") or ""
+    if not name:
         raise ctx.fail("`bearing.map` needs `table`, the path of a loss table (CSV)")
-    path = ctx.resolve_path(text)
+    path = ctx.resolve_path(name)
     if path is None:
-        tried = ", ".join(str(d / text) for d in ctx.search_dirs)
-        raise ctx.fail(f"loss table `{text}` not found (looked for {tried})",
+        tried = ", ".join(str(d / name) for d in ctx.search_dirs)
+        raise ctx.fail(f"loss table `{name}` not found (looked for {tried})",
                        help="a relative path starts at the folder of the model file that declares the "
                             "instance, then at that of the file that declares the component")
     try:
         table = load_loss_table(path)
     except TableError as exc:
         where = exc.where()
-        raise ctx.fail(f"loss table `{text}`{', ' + where if where else ''}: {exc.message}",
+        raise ctx.fail(f"loss table `{name}`{', ' + where if where else ''}: {exc.message}",
                        help=f"file {path}; format: see `bgdsl.library.bearing.load_loss_table`") from None
     law = ctx.ext(f"{_MODULE}:map_torque", table.factory_params(_eps(ctx)), ctx.law_var("f"),
                   _load(ctx, "Fr"), _load(ctx, "Fa"))

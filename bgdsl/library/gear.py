@@ -1,22 +1,60 @@
-"""Gear stages: `gear.ideal` (a transformer) — see loss-models.md §6 for the lossy fidelities.
+"""Gear stages: `gear.ideal`, `gear.efficiency` and `gear.mesh` (loss-models.md §6).
 
 Interface of every gear implementation: ports `a` (input shaft) and `b` (output shaft), both
 rotational with free causality; parameter `ratio` = ω_a / ω_b (so T_b = ratio·T_a for an ideal
-stage). Bond-graph convention (bgdsl.compiler.primitives): TF(n) has e1 = n·e2, f2 = n·f1; with
-port 1 on shaft b… we bond b-side as port 1: T_b = ratio·T_a and ω_a = ratio·ω_b.
+stage). Bond-graph convention (bgdsl.compiler.primitives): TF(n) has e1 = n·e2, f2 = n·f1 with
+port 1 on shaft a, so n = 1/ratio.
+
+Lossy stages: TF + a loss resistor on the a side
+------------------------------------------------
+    a → s(1) → g : TF(1/ratio) → b          s → loss : R(e = T_loss(ω_a, T_r))
+
+The 1-junction s carries the shaft-a speed ω_a; its efforts balance T_a = T_loss + T_g (T_a on the
+bond a→s, T_g on the bond s→g, the mesh torque that reaches the TF). A constant efficiency η on |P|
+in either power direction needs:
+  a drives (P > 0):  T_g·ω_a = η·T_a·ω_a   →  T_loss = (1−η)·T_a      = (1−η)/η·T_g
+  b drives (P < 0):  T_a·ω_a = η·T_g·ω_a   →  T_loss = −(1−η)/η·T_a   = −(1−η)·T_g
+i.e. with the torque T_r that the law reads and P = T_r·ω_a (same sign as the power through the
+stage in both cases):
+  T_loss = T_r · sgn(P) · (k_fwd·w + k_rev·(1 − w)),     w = (1 + sgn(P))/2 (weight of "a drives")
+where sgn is smoothed: sgn(P) ≈ tanh(P/P_eps). Then T_loss·ω_a = P·tanh(P/P_eps)·k ≥ 0 for every
+P (k_fwd, k_rev > 0): the resistor is passive, smooth, and has no division — at standstill (ω_a = 0,
+P = 0) it gives T_loss = 0. For |P| ≫ P_eps the efficiency is exact (tanh(3) = 0.995, so |P| > 3·P_eps
+keeps the loss within 0.5 % of (1−η)|P|; below that the loss fades out smoothly).
+
+Algebraic loops. The junction s has one bond that imposes its torque, and which one depends on the
+rest of the model: `a_side = "torque"` (default) reads T_r = T_a — loop-free when shaft a is driven
+by an effort (a motor torque source, a torsional spring on shaft a; the loom's motor → gearbox →
+cam-shaft inertia); `a_side = "speed"` reads T_r = T_g — loop-free when shaft a is driven by an
+inertia and shaft b by an effort (rotor inertia on a, compliant output shaft on b). With the other
+choice the model still runs: the law closes a scalar nonlinear loop T_g = T_a − T_loss(T_g) that
+the equations solve by Newton (warning WC001). That loop is well posed: d/dT_g of the right-hand
+side is −k·(tanh x + x·sech²x) − … with k ≤ (1−η)/η, so the map is a contraction for η > 0.55.
 """
 
 from __future__ import annotations
 
+import math
+
+from bgdsl.compiler.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
+from bgdsl.library.args import choice, number
 from bgdsl.library.registry import Implementation, PortSpec
 
 ROT = PortSpec("rotational")
+ANGULAR_VELOCITY = Dim(time=-1)
+VISCOUS = TORQUE * Dim(time=1)
+VISCOSITY = Dim(mass=1, length=-1, time=-1)
+
+
+def _ratio(ctx) -> float:
+    ratio = number(ctx, "ratio", dim=DIMENSIONLESS)
+    if ratio <= 0:
+        raise ctx.fail(f"gear ratio must be positive, got {ratio:g}")
+    return ratio
 
 
 def _ideal(ctx) -> None:
-    ratio = float(ctx.param("ratio"))
-    if ratio <= 0:
-        raise ctx.fail(f"gear ratio must be positive, got {ratio:g}")
+    ratio = _ratio(ctx)
     # TF(n): e1 = n·e2, f2 = n·f1 with port 1 = shaft a (input), port 2 = shaft b.
     # With n = 1/ratio: T_a = T_b/ratio and ω_b = ω_a/ratio, i.e. ω_a/ω_b = ratio.
     ctx.element("g", "TF", 1.0 / ratio)
@@ -24,8 +62,184 @@ def _ideal(ctx) -> None:
     ctx.bond("g", "b")
 
 
+def _lossy_structure(ctx, ratio: float) -> None:
+    """a → s → g(TF) → b with the resistor `loss` on s. Bond order matters: the first bond made at
+    an element names its `e`/`f` (ctx.var), so `s.e` is T_a (bond a→s) and `g.e` is T_g (s→g)."""
+    ctx.element("s", "1")
+    ctx.element("g", "TF", 1.0 / ratio)
+    ctx.bond("a", "s")
+    ctx.bond("s", "loss")
+    ctx.bond("s", "g")
+    ctx.bond("g", "b")
+
+
+def _read_torque(ctx) -> tuple[str, object]:
+    side = choice(ctx, "a_side", "torque", ("torque", "speed"))
+    return side, (ctx.var("s", "e") if side == "torque" else ctx.var("g", "e"))
+
+
+def _efficiency(ctx) -> None:
+    ratio = _ratio(ctx)
+    eta = number(ctx, "eta", 0.99, DIMENSIONLESS, lo=0.55, hi=1.0, lo_open=True)
+    p_eps = number(ctx, "p_eps", 1.0, POWER, lo=0.0, lo_open=True)
+    side, t_read = _read_torque(ctx)
+    fwd, rev = (1.0 - eta) / eta, 1.0 - eta  # k when a drives / when b drives, reading T_g
+    if side == "torque":
+        fwd, rev = rev, fwd  # reading T_a: (1−η)·T_a when a drives, (1−η)/η·|T_a| when b drives
+    _lossy_structure(ctx, ratio)
+    law = ctx.ext("bgdsl.library.gear:efficiency_loss", {"k_fwd": fwd, "k_rev": rev, "p_eps": p_eps},
+                  ctx.law_var("f"), t_read)
+    ctx.element("loss", "R", law=("e", "f", law))
+
+
+def efficiency_loss(k_fwd: float, k_rev: float, p_eps: float):
+    """T_loss(ω, T_r) = T_r·s·(k_fwd·(1+s)/2 + k_rev·(1−s)/2), s = tanh(T_r·ω/p_eps)."""
+    half_sum, half_diff, inv = 0.5 * (k_fwd + k_rev), 0.5 * (k_fwd - k_rev), 1.0 / p_eps
+    tanh = math.tanh
+
+    def loss(w: float, torque: float) -> float:
+        s = tanh(torque * w * inv)
+        return torque * s * (half_sum + half_diff * s)
+
+    return loss
+
+
+# ---------------------------------------------------------------- ISO/TR 14179-2 style mesh loss
+
+
+def _inv(alpha: float) -> float:
+    return math.tan(alpha) - alpha
+
+
+def _inv_inverse(target: float) -> float:
+    """α with tan α − α = target (Newton from a cube-root start; converges in a few steps)."""
+    alpha = (3.0 * target) ** (1.0 / 3.0) if target > 0 else 0.0
+    for _ in range(50):
+        f = _inv(alpha) - target
+        d = math.tan(alpha) ** 2
+        if d == 0.0:
+            break
+        step = f / d
+        alpha -= step
+        if abs(step) < 1e-15:
+            break
+    return alpha
+
+
+def mesh_geometry(z1: float, z2: float, m_n: float, alpha_n: float = math.radians(20.0), beta: float = 0.0,
+                  x1: float = 0.0, x2: float = 0.0) -> dict[str, float]:
+    """Contact geometry of an external cylindrical gear pair (lengths in m, angles in rad):
+    transverse pressure angle α_t, working pressure angle α_wt (from inv α_wt = inv α_t +
+    2·tan α_n·(x1 + x2)/(z1 + z2)), addendum contact ratios ε1, ε2 (tip radius r_a = r + m_n·(1 + x),
+    no tip shortening), ε_α = ε1 + ε2, and Ohlendorf's gear loss factor
+      H_V = π·(u + 1)/(z1·u·cos β_b)·(1 − ε_α + ε1² + ε2²),   u = z2/z1."""
+    cos_b = math.cos(beta)
+    alpha_t = math.atan(math.tan(alpha_n) / cos_b)
+    alpha_wt = _inv_inverse(_inv(alpha_t) + 2.0 * math.tan(alpha_n) * (x1 + x2) / (z1 + z2))
+    m_t = m_n / cos_b
+    r1, r2 = 0.5 * m_t * z1, 0.5 * m_t * z2
+    rb1, rb2 = r1 * math.cos(alpha_t), r2 * math.cos(alpha_t)
+    ra1, ra2 = r1 + m_n * (1.0 + x1), r2 + m_n * (1.0 + x2)
+    p_bt = math.pi * m_t * math.cos(alpha_t)
+    eps1 = (math.sqrt(ra1 * ra1 - rb1 * rb1) - rb1 * math.tan(alpha_wt)) / p_bt
+    eps2 = (math.sqrt(ra2 * ra2 - rb2 * rb2) - rb2 * math.tan(alpha_wt)) / p_bt
+    eps_a = eps1 + eps2
+    beta_b = math.atan(math.tan(beta) * math.cos(alpha_t))
+    u = z2 / z1
+    h_v = math.pi * (u + 1.0) / (z1 * u * math.cos(beta_b)) * (1.0 - eps_a + eps1 ** 2 + eps2 ** 2)
+    r_w1 = rb1 / math.cos(alpha_wt)
+    return {"alpha_t": alpha_t, "alpha_wt": alpha_wt, "eps1": eps1, "eps2": eps2, "eps_alpha": eps_a,
+            "H_V": h_v, "r_w1": r_w1, "cos_beta_b": math.cos(beta_b), "u": u}
+
+
+def mesh_mu(geom: dict[str, float], b: float, eta_oil: float, ra: float, x_l: float) -> tuple[float, float, float]:
+    """Constants of Schlenk's mean mesh friction coefficient for `mesh_loss`:
+      μ_mZ = 0.048·((F_bt/b)/(v_sumC·ρ_redC))^0.2·η_oil^−0.05·Ra^0.25·X_L
+    (F_bt/b in N/mm, v_sumC in m/s, ρ_redC in mm, η_oil in mPa·s, Ra in µm), with
+    F_bt = T_a/(r_w1·cos α_wt), v_sumC = 2·ω_a·r_w1·sin α_wt, ρ_redC = 0.5·d_w1·sin α_wt·u/((u+1)·cos β_b).
+    Returns (c_mu, k_f, k_v): μ = c_mu·(k_f·|T_a|/v_sumC)^0.2, F_bt/b/ρ = k_f·|T_a|, v_sumC = k_v·|ω_a|."""
+    sin_w = math.sin(geom["alpha_wt"])
+    u = geom["u"]
+    rho_mm = 0.5 * (2e3 * geom["r_w1"]) * sin_w * u / ((u + 1.0) * geom["cos_beta_b"])
+    k_f = 1.0 / (geom["r_w1"] * math.cos(geom["alpha_wt"]) * (b * 1e3) * rho_mm)
+    k_v = 2.0 * geom["r_w1"] * sin_w
+    c_mu = 0.048 * (eta_oil * 1e3) ** -0.05 * (ra * 1e6) ** 0.25 * x_l
+    return c_mu, k_f, k_v
+
+
+def _mesh(ctx) -> None:
+    z1 = number(ctx, "z1", 20.0, DIMENSIONLESS, lo=5.0)
+    z2 = number(ctx, "z2", 40.0, DIMENSIONLESS, lo=5.0)
+    m_n = number(ctx, "m_n", 3e-3, LENGTH, lo=0.0, lo_open=True)
+    b = number(ctx, "width", 30e-3, LENGTH, lo=0.0, lo_open=True)
+    alpha_n = number(ctx, "alpha_n", math.radians(20.0), DIMENSIONLESS, lo=0.1, hi=0.6)
+    beta = number(ctx, "beta", 0.0, DIMENSIONLESS, lo=0.0, hi=0.8)
+    x1 = number(ctx, "x1", 0.0, DIMENSIONLESS, lo=-1.0, hi=1.0)
+    x2 = number(ctx, "x2", 0.0, DIMENSIONLESS, lo=-1.0, hi=1.0)
+    eta_oil = number(ctx, "eta_oil", 17.2e-3, VISCOSITY, lo=0.0, lo_open=True)
+    ra = number(ctx, "Ra", 0.5e-6, LENGTH, lo=0.0, lo_open=True)
+    x_l = number(ctx, "X_L", 1.0, DIMENSIONLESS, lo=0.0, lo_open=True)
+    v_eps = number(ctx, "v_eps", 0.1, Dim(length=1, time=-1), lo=0.0, lo_open=True)
+    p_eps = number(ctx, "p_eps", 1.0, POWER, lo=0.0, lo_open=True)
+    t0 = number(ctx, "T0", 0.0, TORQUE, lo=0.0)
+    c0 = number(ctx, "c0", 0.0, VISCOUS, lo=0.0)
+    w_eps = number(ctx, "w_eps", 0.1, ANGULAR_VELOCITY, lo=0.0, lo_open=True)
+    geom = mesh_geometry(z1, z2, m_n, alpha_n, beta, x1, x2)
+    if not (1.0 <= geom["eps_alpha"] < 3.0) or geom["eps1"] <= 0 or geom["eps2"] <= 0:
+        raise ctx.fail(f"the gear pair has a transverse contact ratio ε_α = {geom['eps_alpha']:.3f}; "
+                       "a working spur/helical mesh needs 1 ≤ ε_α < 3", help="check z1, z2, m_n, x1, x2")
+    c_mu, k_f, k_v = mesh_mu(geom, b, eta_oil, ra, x_l)
+    side, t_read = _read_torque(ctx)
+    _lossy_structure(ctx, z2 / z1)
+    params = {"H_V": geom["H_V"], "c_mu": c_mu, "k_f": k_f, "k_v": k_v, "v_eps": v_eps, "p_eps": p_eps,
+              "T0": t0, "c0": c0, "w_eps": w_eps, "reads_input": 1.0 if side == "torque" else 0.0}
+    law = ctx.ext("bgdsl.library.gear:mesh_loss", params, ctx.law_var("f"), t_read)
+    ctx.element("loss", "R", law=("e", "f", law))
+
+
+def mesh_loss(H_V: float, c_mu: float, k_f: float, k_v: float, v_eps: float, p_eps: float, T0: float,
+              c0: float, w_eps: float, reads_input: float):
+    """T_loss(ω_a, T_r): the load-dependent mesh loss P_VZP = P_in·μ_mZ·H_V as the loss fraction
+    k = μ_mZ(|T_r|, ω_a)·H_V of the efficiency law above (η = 1 − k, both power directions), plus a
+    no-load drag T0·ω/√(ω² + w_eps²) + c0·ω (the reference gives no P_VZ0 formula: a measured or
+    estimated no-load torque goes here). v_sumC is regularised as √(v² + v_eps²) so μ stays finite at
+    standstill (μ ∝ v^−0.2); the loss itself → 0 there, as T·ω."""
+    inv_p, v_eps2, w_eps2 = 1.0 / p_eps, v_eps * v_eps, w_eps * w_eps
+    tanh, sqrt = math.tanh, math.sqrt
+    reads = reads_input > 0.5
+
+    def loss(w: float, torque: float) -> float:
+        v = k_v * w
+        mu = c_mu * (k_f * abs(torque) / sqrt(v * v + v_eps2)) ** 0.2
+        k = min(mu * H_V, 0.5)
+        k_mesh, k_in = k / (1.0 - k), k  # coefficient on the mesh torque T_g / on the input torque
+        fwd, rev = (k_in, k_mesh) if reads else (k_mesh, k_in)
+        s = tanh(torque * w * inv_p)
+        out = torque * s * (0.5 * (fwd + rev) + 0.5 * (fwd - rev) * s)
+        if T0 or c0:
+            out += T0 * w / sqrt(w * w + w_eps2) + c0 * w
+        return out
+
+    return loss
+
+
+_RATIO = ("ratio",)
 IMPLEMENTATIONS = (
-    Implementation("gear.ideal", {"a": ROT, "b": ROT}, params=("ratio",), required=("ratio",),
+    Implementation("gear.ideal", {"a": ROT, "b": ROT}, params=_RATIO, required=_RATIO,
                    doc="lossless gear stage: ω_a = ratio·ω_b, T_b = ratio·T_a", expand=_ideal,
                    power_terms=("lossless",)),
+    Implementation("gear.efficiency", {"a": ROT, "b": ROT}, params=("ratio", "eta", "p_eps", "a_side"),
+                   required=_RATIO,
+                   doc="gear stage with constant efficiency eta on |P| in both power directions: "
+                       "TF + loss resistor on shaft a, T_loss = T·tanh(P/p_eps)·k (no division); "
+                       "a_side = \"torque\" (shaft a driven by a torque, default) or \"speed\" picks the "
+                       "loop-free formulation",
+                   expand=_efficiency, power_terms=("lossless", "dissipate")),
+    Implementation("gear.mesh", {"a": ROT, "b": ROT},
+                   params=("z1", "z2", "m_n", "width", "alpha_n", "beta", "x1", "x2", "eta_oil", "Ra", "X_L",
+                           "v_eps", "p_eps", "T0", "c0", "w_eps", "a_side"),
+                   doc="load-dependent spur/helical mesh loss (ISO/TR 14179-2 style: Ohlendorf H_V × "
+                       "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
+                       "defaults = the loss-models.md §6.2 example",
+                   expand=_mesh, power_terms=("lossless", "dissipate")),
 )

@@ -97,7 +97,9 @@ class Implementation:
         return out
 
 
-_BUILTIN_MODULES: tuple[str, ...] = ("bgdsl.library.gear",)
+_BUILTIN_MODULES: tuple[str, ...] = ("bgdsl.library.gear", "bgdsl.library.bearing", "bgdsl.library.seal",
+                                     "bgdsl.library.motor", "bgdsl.library.cam", "bgdsl.library.control",
+                                     "bgdsl.library.shaft")
 _EXTERN_MODULES: set[str] = set()
 
 

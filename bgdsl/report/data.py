@@ -116,6 +116,15 @@ def _finite(x):
     return x
 
 
+def json_safe(obj):
+    """A copy of `obj` with inf/nan (which JSON lacks) replaced by None."""
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return _finite(obj)
+
+
 def solver_dict(settings, ode) -> dict:
     s, f = ode.stats, ode.failure
     method = settings.method if isinstance(settings.method, str) else settings.method.__name__

@@ -18,6 +18,7 @@ from matplotlib.patches import PathPatch, Rectangle
 from matplotlib.path import Path as MPath
 
 from bgdsl.atomic import atomic_path
+from bgdsl.report.fmt import fmt_J, fmt_pct
 
 DPI = 120
 #: At most this many points per curve in power.png (longer series are thinned evenly).
@@ -41,22 +42,6 @@ def category_colors(categories) -> dict[str, str]:
     return out
 
 
-def fmt_J(x: float) -> str:
-    """Energy with an SI prefix and 3 significant digits."""
-    ax = abs(x)
-    for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k"), (1, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n")):
-        if ax >= factor:
-            return f"{x / factor:.3g} {prefix}J"
-    return f"{x:.3g} J" if ax else "0 J"
-
-
-def fmt_pct(share: float) -> str:
-    p = 100 * share
-    if p == 0:
-        return "0 %"
-    return f"{p:.1f} %" if abs(p) >= 0.1 else f"{p:.2g} %"
-
-
 def _save(fig: Figure, path: Path) -> None:
     FigureCanvasAgg(fig)
     with atomic_path(path) as tmp:
@@ -64,8 +49,10 @@ def _save(fig: Figure, path: Path) -> None:
 
 
 def _title(fig: Figure, title: str, subtitle: str) -> None:
-    fig.suptitle(title, fontsize=13, fontweight="bold", x=0.02, ha="left")
-    fig.text(0.02, 0.905, subtitle, fontsize=9.5, color="#444444", ha="left", va="top")
+    """Title and subtitle at fixed distances (in inches) from the top, whatever the figure's height."""
+    h = fig.get_figheight()
+    fig.text(0.02, 1 - 0.12 / h, title, fontsize=13, fontweight="bold", ha="left", va="top")
+    fig.text(0.02, 1 - 0.45 / h, subtitle, fontsize=9.5, color="#444444", ha="left", va="top")
 
 
 # ------------------------------------------------------------------ energy share
@@ -75,11 +62,13 @@ def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str
     items = [(c, v["dissipated_J"], v["dissipated_share"]) for c, v in cats.items() if v["dissipated_J"] > 0]
     colors = category_colors(cats)
     n = max(len(items), 1)
-    fig = Figure(figsize=(8.5, 1.9 + 0.55 * n))
+    top, bottom = 1.0, 0.6  # inches above and below the bars
+    h = top + bottom + 0.5 * n + 0.3
+    fig = Figure(figsize=(8.5, h))
     _title(fig, f"Relative energy dissipation per category — {label}",
            f"{fmt_J(totals['dissipated_J'])} dissipated of {fmt_J(totals['supplied_J'])} supplied; "
            f"net change of stored energy {fmt_J(totals['stored_J'])}")
-    ax = fig.add_axes((0.22, 0.22 if n > 2 else 0.3, 0.64, 0.52 if n > 2 else 0.38))
+    ax = fig.add_axes((0.22, bottom / h, 0.64, 1 - (top + bottom) / h))
     if not items:
         ax.set_axis_off()
         ax.text(0.5, 0.5, "no energy was dissipated", ha="center", va="center", fontsize=12, transform=ax.transAxes)
@@ -244,6 +233,7 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str) -> None:
     nodes = [layout(col) for col in (left, middle, right)]
     out_free = [{k: v[1] for k, v in col.items()} for col in nodes]  # stacking cursors, top down
     in_free = [{k: v[1] for k, v in col.items()} for col in nodes]
+    band_labels: list[list[list]] = [[], []]
     for a, b, e, color in flows:
         ci = 0 if a in nodes[0] else 1
         h = max(e * scale, 0.0008)
@@ -254,15 +244,23 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str) -> None:
         x0, x1 = xs[ci] + width, xs[ci + 1]
         ax.add_patch(PathPatch(_band(x0, (y0t - h, y0t), x1, (y1t - h, y1t)), facecolor=color, alpha=0.38,
                                edgecolor=color, linewidth=0.4))
-        # the label sits on the band's centre line, half-way along the first bands and further
-        # along the second (clear of the category labels right of the middle nodes)
-        u = 0.5 if ci == 0 else 0.68
+        # the label sits on the band's centre line near its end, where the bands into one node lie
+        # side by side (the first bands end left of the middle nodes, whose labels are on their right)
+        u = 0.8 if ci == 0 else 0.7
         b0, b1 = (1 - u) ** 3 + 3 * u * (1 - u) ** 2, 3 * u * u * (1 - u) + u**3
         xm = (x0 + x1) / 2
         xl = x0 * (1 - u) ** 3 + 3 * xm * u * (1 - u) ** 2 + 3 * xm * u * u * (1 - u) + x1 * u**3
-        ym = b0 * y0t + b1 * y1t - h / 2
-        ax.text(xl, ym, f"{fmt_J(e)} · {fmt_pct(e / total)}", ha="center", va="center", fontsize=8,
-                bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75})
+        band_labels[ci].append([xl, b0 * y0t + b1 * y1t - h / 2, f"{fmt_J(e)} · {fmt_pct(e / total)}"])
+    # labels of thin neighbouring bands would overlap: push them apart, keeping their order
+    axis_h_in = fig.get_figheight() * 0.8 / (1.09 + 0.02)
+    spacing = 8 * 1.45 / 72 / axis_h_in
+    for group in band_labels:
+        group.sort(key=lambda lab: -lab[1])
+        for prev, lab in zip(group, group[1:]):
+            lab[1] = min(lab[1], prev[1] - spacing)
+        for x, y, text in group:
+            ax.text(x, y, text, ha="center", va="center", fontsize=8,
+                    bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     for ci, col in enumerate(nodes):
         for name, (y0, y1, _f, e, color) in col.items():
             ax.add_patch(Rectangle((xs[ci], y0), width, y1 - y0, facecolor=color, edgecolor="#333333",

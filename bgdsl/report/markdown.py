@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 
 from bgdsl.energy.ledger import Ledger
-from bgdsl.report.figures import fmt_pct
+from bgdsl.report.fmt import fmt_pct, num
 
 #: Rows shown in the rankings (the rest are counted in a last line; energy.csv has all).
 TOP_COMPONENTS = 10
@@ -20,14 +20,6 @@ TOP_ACTIVITY = 15
 TOP_INSTANCES = 30
 
 WARN = "⚠"
-
-
-def num(x: float | None, digits: int = 4) -> str:
-    if x is None:
-        return "—"
-    if x == 0:
-        return "0"
-    return f"{x:.{digits}g}"
 
 
 def _table(header: list[str], rows: list[list[str]], align: str = "") -> list[str]:
@@ -122,7 +114,7 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
         rows = [[str(i), f"`{n}`", _md(t), f"`{c}`", num(d), fmt_pct(d / total_d) if total_d > 0 else "—",
                  num(d / duration)] for i, (n, t, c, d) in enumerate(ranked[:TOP_COMPONENTS], 1)]
         out += _table(["#", "component", "type · fidelity", "category", "dissipated [J]", "share",
-                       "mean loss power [W]"], rows, "rllllrr")
+                       "mean loss power [W]"], rows, "rlllrrr")
         if len(ranked) > TOP_COMPONENTS:
             out += ["", f"… and {len(ranked) - TOP_COMPONENTS} more (see `energy.csv`)."]
     else:

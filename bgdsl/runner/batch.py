@@ -26,7 +26,12 @@ from bgdsl.runner.jobs import Job, files_hash, point_label
 
 
 class BatchError(Exception):
-    """A batch that cannot start: the message says why and what to do."""
+    """A batch that cannot start: the message says why and what to do. `key` names the part of the
+    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
 
 
 @dataclass(frozen=True)
@@ -62,19 +67,19 @@ def parse_sweep(text: str) -> Sweep:
     name, sep, rhs = text.partition("=")
     name = name.strip()
     if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", name) or not rhs.strip():
-        raise BatchError(f"--sweep {text!r}: write NAME=START..STOP:N or NAME=a,b,c")
+        raise BatchError(f"sweep {text!r}: write NAME=START..STOP:N or NAME=a,b,c")
     m = re.fullmatch(r"(.+?)\.\.(.+):\s*(\d+)\s*", rhs)
     if m:
         start, stop, n = parse_value(m.group(1).strip()), parse_value(m.group(2).strip()), int(m.group(3))
         if start.dim != stop.dim:
-            raise BatchError(f"--sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
+            raise BatchError(f"sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
         if n < 2:
-            raise BatchError(f"--sweep {text!r}: a range needs N ≥ 2 points")
+            raise BatchError(f"sweep {text!r}: a range needs N ≥ 2 points")
         values = tuple(Quantity(float(v), start.dim) for v in np.linspace(start.value, stop.value, n))
     else:
         values = tuple(parse_value(v.strip()) for v in rhs.split(",") if v.strip())
         if not values:
-            raise BatchError(f"--sweep {text!r}: no values")
+            raise BatchError(f"sweep {text!r}: no values")
     return Sweep(name, values, text)
 
 
@@ -89,7 +94,7 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         program, _warnings = front_end(model)
     except CompileError as exc:
         lines = "\n".join(render_concise(d) for d in exc.diagnostics if d.is_error)
-        raise BatchError(f"{model}: the model has errors; run `bgdsl check` on it\n{lines}") from None
+        raise BatchError(f"{model}: the model has errors; run `bgdsl check` on it\n{lines}", "model") from None
     if all_variants:
         names = list(program.variants) or ["default"]
     else:
@@ -99,29 +104,40 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
             from bgdsl.compiler.names import did_you_mean
 
             hint = did_you_mean(v, program.variants) or f"its variants: {', '.join(program.variants) or 'none'}"
-            raise BatchError(f"model `{program.name}` has no variant `{v}` ({hint})")
+            raise BatchError(f"model `{program.name}` has no variant `{v}` ({hint})", "variants")
+        if names.count(v) > 1:
+            raise BatchError(f"variant `{v}` is listed twice", "variants")
     from bgdsl.compiler.scope import ParamScope
 
     scope = ParamScope(dict(program.params))
-    for s in sweeps:
+    for i, s in enumerate(sweeps):
         if s.name not in program.params:
             from bgdsl.compiler.names import did_you_mean
 
-            raise BatchError(f"--sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
+            raise BatchError(f"sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
                              + (f" ({did_you_mean(s.name, program.params)})"
-                                if did_you_mean(s.name, program.params) else ""))
+                                if did_you_mean(s.name, program.params) else ""), f"sweeps[{i}]")
+        if any(t.name == s.name for t in sweeps[:i]):
+            raise BatchError(f"sweep {s.text!r}: `{s.name}` is swept twice; give all its values in one sweep",
+                             f"sweeps[{i}]")
         base = scope.value(s.name)
         if not isinstance(base, Quantity) or any(v.dim != base.dim for v in s.values):
-            raise BatchError(f"--sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
-                             "give the values in a unit of that dimension")
+            raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
+                             "give the values in a unit of that dimension", f"sweeps[{i}]")
     digest = files_hash(model)
     points = list(itertools.product(*[[(s.name, v.value) for v in s.values] for s in sweeps])) or [()]
+    if len(set(points)) < len(points):
+        raise BatchError("the sweeps give the same point more than once (a value listed twice?)",
+                         "sweeps[0]" if len(sweeps) == 1 else "sweeps")
+    for digits in (6, 9, 12, 17):  # the shortest labels that keep every point's directory distinct
+        labels = [point_label(p, digits) if p else "" for p in points]
+        if len(set(labels)) == len(labels):
+            break
     jobs = []
     for v in names:
-        for point in points:
-            params = tuple(point)
-            jobs.append(Job(str(model), v, params, tuple(uses), str(Path(out_root).resolve()), fmt, program.name,
-                            point_label(params) if params else "", digest))
+        for point, label in zip(points, labels):
+            jobs.append(Job(str(model), v, tuple(point), tuple(uses), str(Path(out_root).resolve()), fmt,
+                            program.name, label, digest))
     return jobs
 
 

@@ -41,10 +41,23 @@ class _Processes:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._procs: set[subprocess.Popen] = set()
+        self._closed = False  # after terminate_all: a job process started late is stopped at once
 
-    def add(self, p: subprocess.Popen) -> None:
+    def open(self) -> None:
         with self._lock:
+            self._closed = False
+
+    def add(self, p: subprocess.Popen) -> bool:
+        """Register a started job process; False (the caller stops it) once terminate_all ran."""
+        with self._lock:
+            if self._closed:
+                return False
             self._procs.add(p)
+            return True
+
+    def snapshot(self) -> list[subprocess.Popen]:
+        with self._lock:
+            return list(self._procs)
 
     def remove(self, p: subprocess.Popen) -> None:
         with self._lock:
@@ -52,6 +65,7 @@ class _Processes:
 
     def terminate_all(self) -> None:
         with self._lock:
+            self._closed = True
             procs = list(self._procs)
         for p in procs:
             p.terminate()
@@ -77,7 +91,8 @@ def run_in_subprocess(job_json: str) -> dict:
     try:
         proc = subprocess.Popen([sys.executable, "-m", "bgdsl.runner.worker", path], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=env)
-        RUNNING.add(proc)
+        if not RUNNING.add(proc):  # Ctrl-C came while this thread was starting its next job
+            proc.terminate()
         try:
             out, err = proc.communicate()
         finally:
@@ -107,6 +122,7 @@ class LocalExecutor:
 
     def map(self, jobs: Sequence[Job], on_event: Event) -> dict[int, dict]:
         results: dict[int, dict] = {}
+        RUNNING.open()
         pool = ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="bgdsl-job")
         try:
             futures = {}
@@ -137,7 +153,13 @@ class DaskExecutor:
         from dask.distributed import Client
         from dask.distributed import as_completed as dask_completed
 
-        client = Client(self.address, timeout="20s")
+        try:
+            client = Client(self.address, timeout="20s")
+        except (OSError, ValueError) as exc:  # unreachable, refused, or not an address
+            from bgdsl.runner.batch import BatchError
+
+            raise BatchError(f"cannot reach the dask scheduler at {self.address} ({exc}); start one with "
+                             "`dask scheduler` and workers with `dask worker ADDRESS` (docs/batch.md)") from None
         results: dict[int, dict] = {}
         try:
             futures = {}

@@ -55,9 +55,9 @@ class Job:
         return Job(**d)
 
 
-def point_label(params: tuple[tuple[str, float], ...]) -> str:
-    """A directory-safe label of a sweep point: `wheel_J=0.8,speed=62.83`."""
-    return ",".join(f"{k}={v:.6g}" for k, v in params)
+def point_label(params: tuple[tuple[str, float], ...], digits: int = 6) -> str:
+    """A directory-safe label of a sweep point: `wheel_J=0.8,speed=62.8319` (`digits` significant)."""
+    return ",".join(f"{k}={v:.{digits}g}" for k, v in params)
 
 
 def files_hash(model: str | Path) -> str:

@@ -27,6 +27,7 @@ import yaml
 from bgdsl.runner.batch import BatchError, Sweep, parse_sweep
 
 KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask"}
+SWEEP_KEYS = {"param", "start", "stop", "n", "values"}
 
 
 class StudyError(Exception):
@@ -84,8 +85,10 @@ def load_study(path: str | Path) -> Study:
                                                                   if did_you_mean(str(key), KEYS) else
                                                                   f"; the keys are {', '.join(sorted(KEYS))}"))
     base = path.parent
-    if "model" not in data or not isinstance(data["model"], str):
+    if "model" not in data:
         raise fail(root, "model", "required: the path of the .bg model (relative to the study file)")
+    if not isinstance(data["model"], str):
+        raise fail(nodes.get("model"), "model", "the path of the .bg model (relative to the study file)")
     model = (base / data["model"]).resolve()
     if not model.is_file():
         raise fail(nodes["model"], "model", f"file not found: {model}")
@@ -107,6 +110,12 @@ def load_study(path: str | Path) -> Study:
         key = f"sweeps[{i}]"
         if not isinstance(s, dict) or not isinstance(s.get("param"), str):
             raise fail(node, key, "needs `param: NAME` and either start/stop/n or values")
+        for k in s:
+            if k not in SWEEP_KEYS:
+                from bgdsl.compiler.names import did_you_mean
+
+                hint = did_you_mean(str(k), SWEEP_KEYS) or f"a sweep has {', '.join(sorted(SWEEP_KEYS))}"
+                raise fail(_mapping(node).get(k, node), f"{key}.{k}", f"unknown key ({hint})")
         try:
             if "values" in s:
                 if not isinstance(s["values"], list) or not s["values"]:
@@ -135,4 +144,22 @@ def load_study(path: str | Path) -> Study:
     if dask is not None and not (isinstance(dask, str) and "://" in dask):
         raise fail(nodes.get("dask"), "dask", "a scheduler address such as tcp://127.0.0.1:8786")
     output = (base / str(data.get("output", "out"))).resolve()
-    return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask)
+    lines = {"model": _line(nodes.get("model")), "variants": _line(nodes.get("variants")) or _line(root),
+             "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
+    return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
+                 {"lines": lines})
+
+
+def plan_study(study: Study) -> list:
+    """The jobs of a study (`bgdsl.runner.batch.plan`); a `BatchError` about a part of the study
+    (unknown variant or parameter, a sweep in the wrong unit) becomes a `StudyError` at its line."""
+    from bgdsl.runner.batch import plan
+
+    try:
+        return plan(study.model, study.variants, study.sweeps, study.uses, study.output, study.fmt,
+                    all_variants=study.all_variants)
+    except BatchError as exc:
+        lines = study.extra.get("lines", {})
+        if exc.key is None or exc.key not in lines:
+            raise
+        raise StudyError(f"{study.path}:{lines[exc.key] or 1}: {exc.key}: {exc}") from None

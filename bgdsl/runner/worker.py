@@ -37,12 +37,17 @@ def execute_job(job: Job) -> dict:
     record: dict = {"key": job.key(), "job": json.loads(job.to_json()), "started": started}
     directory = job.directory
     directory.mkdir(parents=True, exist_ok=True)
+    # Unpublish an earlier result first: from here on the directory's files change, and a job.json
+    # left behind (same key, status ok after `--force`) would vouch for an interrupted rerun's files.
+    (directory / "job.json").unlink(missing_ok=True)
     try:
         t0 = time.perf_counter()
         cm = compile_model(job.model, None if job.variant == "default" else job.variant, job.uses,
                            dict(job.params) or None)
         record["compile_s"] = time.perf_counter() - t0
         run = run_variant(cm, None, fmt=job.ts_format, directory=directory)
+        if run.ode.failure is not None and run.ode.failure.reason == "interrupted":
+            raise KeyboardInterrupt  # the solver returns partial results on Ctrl-C: not a result of this job
         record["simulate_s"] = run.ode.stats.wall_time_s
         ledger = build_ledger(cm, run.ode, run.table)
         write_reports(cm, run, ledger, directory)
@@ -73,12 +78,30 @@ def write_reports(cm, run, ledger, directory: Path) -> None:
     write_variant_reports(cm, run, ledger, directory)
 
 
+def _exit_with_parent() -> None:
+    """Stop (as on SIGTERM) when the supervising process dies — a dask worker killed, `bgdsl batch`
+    killed: an orphaned job would keep a core busy, and race the rerun of the same job elsewhere."""
+    import os
+    import signal
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="bgdsl-parent-watch", daemon=True).start()
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
 
     # SIGTERM (the executor cancelling on Ctrl-C) unwinds like an exception, so atomic writes in
     # progress remove their temporary files instead of leaving them behind.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    _exit_with_parent()
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
         print("usage: python -m bgdsl.runner.worker JOB.json", file=sys.stderr)

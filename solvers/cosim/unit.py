@@ -34,8 +34,8 @@ Methods
     do_step(t, h, inputs) -> None
         Advance from t (the unit's current time, the last communication point) to t + h. ``inputs``
         maps every input name to an `InputPoly`, the input over the step as a polynomial in the local
-        time τ = t' − t ∈ [0, h]: u(t + τ) = c0 + c1·τ + c2·τ². The mapping and polynomials must not
-        be kept beyond the call. Any exception means the step failed; the master stops and reports
+        time τ = t' − t ∈ [0, h]: u(t + τ) = c0 + c1·τ + c2·τ². The polynomials are immutable and
+        may be kept; the mapping must not be (nor modified). Any exception means the step failed; the master stops and reports
         it with the last communication point reached (it never propagates). Raise `UnitStepError`
         with ``t_reached`` to say how far the unit's own integration got.
     get_outputs() -> dict[str, float]
@@ -249,7 +249,8 @@ class OdeUnit(CosimUnit):
         self._energy = energy
         # Validated once here; the per-step settings only differ in t_end (see _settings).
         self._settings_proto = SolverSettings(method=method, rtol=rtol, atol=atol, max_step=max_step)
-        self._settings_cache: dict[float, SolverSettings] = {}
+        self._settings_cache: dict[tuple[float, float | None], SolverSettings] = {}
+        self._h_internal: float | None = None  # largest internal step of the last macro step
         self._t = 0.0
         self._x = self._x0.copy()
         self._u = np.zeros(len(self.inputs))
@@ -271,19 +272,34 @@ class OdeUnit(CosimUnit):
     def initialize(self, t0: float, inputs: Mapping[str, float]) -> dict[str, float]:
         self._t = float(t0)
         self._x = self._x0.copy()
+        self._h_internal = None
         self._u = np.array([float(inputs[i]) for i in self.inputs], dtype=float)
         return self.get_outputs()
 
     def _settings(self, h: float) -> SolverSettings:
-        # The ODE is integrated in the local time τ ∈ [0, h], so the settings depend on h only: with a
-        # fixed macro step they are built (and validated) once instead of at every step.
-        s = self._settings_cache.get(h)
+        # The ODE is integrated in the local time τ ∈ [0, h], so the settings depend on h and the
+        # first step only: with a fixed macro step they are built (and validated) once, not every step.
+        # The first internal step is twice the previous macro step's largest accepted one (so that it
+        # can grow back after scipy's cautious initial guess), rounded down to h/2^j so that the cache
+        # still hits. It skips scipy's initial-step selection, and when the macro step is shorter than
+        # what the tolerance allows, the common case in co-simulation, every macro step is one
+        # internal step (DOP853: 12 rhs calls instead of 25). A first step that is too large is only
+        # rejected and shrunk by the solver, so this costs no accuracy.
+        first: float | None = None
+        if self._h_internal is not None and self._h_internal > 0:
+            target = 2.0 * self._h_internal
+            first = h if target >= h else h / 2 ** math.ceil(math.log2(h / target))
+        key = (h, first)
+        s = self._settings_cache.get(key)
         if s is None:
             if len(self._settings_cache) > 64:  # variable steps: every h is new, keep the cache small
                 self._settings_cache.clear()
             p = self._settings_proto
-            s = SolverSettings(method=p.method, rtol=p.rtol, atol=p.atol, max_step=p.max_step, t_start=0.0, t_end=h)
-            self._settings_cache[h] = s
+            s = SolverSettings(
+                method=p.method, rtol=p.rtol, atol=p.atol, max_step=p.max_step, first_step=first,
+                t_start=0.0, t_end=h,
+            )
+            self._settings_cache[key] = s
         return s
 
     def do_step(self, t: float, h: float, inputs: Mapping[str, InputPoly]) -> None:
@@ -306,6 +322,8 @@ class OdeUnit(CosimUnit):
                 t_reached=t + res.failure.t_reached,
             )
         self._x = res.y[:, -1].copy()
+        if res.t.size > 1:
+            self._h_internal = float(np.max(np.diff(res.t)))
         self._t = t + h
         self._u = c0 + h * (c1 + h * c2)
 

@@ -1,0 +1,87 @@
+"""Shaft seals: `seal.ideal`, `seal.viscous` (T = c·ω), `seal.lip` (radial lip seal, ISO/TR 14179-2).
+
+Interface of every seal implementation: port `shaft` (rotational, free causality; flow = shaft
+speed ω [rad/s] relative to the housing, effort = friction torque T [N·m], power into the seal
+T·ω ≥ 0), optional output `T_loss` [N·m] when the component declares it. Each fidelity is one
+resistor `r` with a law `e = T(f)` (flow in, effort out), so swapping fidelities keeps the states
+and the causality, and the ledger counts ∫T·ω dt as the seal's dissipation.
+
+`seal.lip` (loss-models.md §7.2, ISO/TR 14179-2 as implemented in the public MATLAB gearbox model
+"Dichtungsverluste nach ISO 14179-2"):
+
+    P_VD [W] = 7.69e-6 · d_sh² [mm²] · n [r/min]
+    ⇒ M = P/ω = 7.69e-6 · 60/(2π) · d_sh² = 7.3434e-5 · d_sh² [N·m, d_sh in mm], independent of speed
+
+Reading taken: the formula gives a power proportional to n, i.e. a speed-independent (Coulomb-like)
+moment, so the seal is modelled as T = M·tanh(ω/ε) (as the bearings, bgdsl.library.bearing; ε =
+`eps`, default `EPS_SPEED` = 0.1 rad/s) instead of P/ω, which would divide by zero at standstill
+(loss-models.md §4.6). Above a few ε the power is the ISO value. The formula is per seal lip
+contact; `count` seals on one shaft multiply it. It has no pressure, temperature or lubricant
+dependence (the ISO/TR method has none); for a seal whose loss dominates, use a measured map.
+"""
+
+from __future__ import annotations
+
+from bgdsl.compiler.units import parse_unit
+from bgdsl.ir import bondgraph as bg
+from bgdsl.library.args import number
+from bgdsl.library.bearing import EPS_SPEED, RPM_PER_RAD_S
+from bgdsl.library.registry import Implementation, PortSpec
+
+ROT = PortSpec("rotational")
+#: ISO/TR 14179-2 seal loss coefficient: P [W] = ISO_LIP_COEFF · d² [mm²] · n [r/min]
+ISO_LIP_COEFF = 7.69e-6
+
+
+def lip_seal_moment(d: float) -> float:
+    """Friction moment [N·m] of one radial lip seal on a shaft of diameter d [m] (ISO/TR 14179-2)."""
+    d_mm = d * 1e3
+    return ISO_LIP_COEFF * RPM_PER_RAD_S * d_mm * d_mm
+
+
+def lip_seal_power(d: float, omega: float) -> float:
+    """The ISO/TR 14179-2 power loss [W] of one lip seal at speed omega [rad/s] (|omega|·M)."""
+    return ISO_LIP_COEFF * (d * 1e3) ** 2 * abs(omega) * RPM_PER_RAD_S
+
+
+def _resistor(ctx, law: bg.FExpr) -> None:
+    ctx.element("r", "R", law=("e", "f", law))
+    ctx.bond("shaft", "r")
+    if "T_loss" in ctx.outputs:
+        ctx.output("T_loss", ctx.var("r", "e"))
+
+
+def _ideal(ctx) -> None:
+    # e = 0·f: no loss, with the same causality as the lossy fidelities
+    _resistor(ctx, bg.FBin("*", bg.FConst(0.0), ctx.law_var("f")))
+
+
+def _viscous(ctx) -> None:
+    c = number(ctx, "c", None, parse_unit("N*m*s")[1], lo=0.0)
+    _resistor(ctx, bg.FBin("*", bg.FConst(c), ctx.law_var("f")))
+
+
+def _lip(ctx) -> None:
+    d = number(ctx, "d", None, parse_unit("m")[1], lo=0.0, lo_open=True)
+    if d > 2.0:
+        raise ctx.fail(f"shaft diameter d = {d:g} m is not plausible for a lip seal",
+                       help="give the diameter with its unit, e.g. d = 30 mm")
+    count = number(ctx, "count", 1.0, lo=0.0)
+    eps = number(ctx, "eps", EPS_SPEED, parse_unit("rad/s")[1], lo=0.0, lo_open=True)
+    m0 = count * lip_seal_moment(d)
+    # T = M0·tanh(ω/ε): an expression, so the generated code inlines it
+    law = bg.FBin("*", bg.FConst(m0), bg.FCall("tanh", (bg.FBin("/", ctx.law_var("f"), bg.FConst(eps)),)))
+    _resistor(ctx, law)
+
+
+_PORTS = {"shaft": ROT}
+
+IMPLEMENTATIONS = (
+    Implementation("seal.ideal", _PORTS, outputs=("T_loss",), doc="lossless seal: a resistor with T = 0",
+                   expand=_ideal, power_terms=("dissipate",)),
+    Implementation("seal.viscous", _PORTS, outputs=("T_loss",), params=("c",), required=("c",),
+                   doc="viscous seal drag T = c·ω", expand=_viscous, power_terms=("dissipate",)),
+    Implementation("seal.lip", _PORTS, outputs=("T_loss",), params=("d", "count", "eps"), required=("d",),
+                   doc="radial lip seal, ISO/TR 14179-2: T = 7.343e-5·d[mm]²·count·tanh(ω/eps) N·m",
+                   expand=_lip, power_terms=("dissipate",)),
+)

@@ -1,0 +1,68 @@
+"""Energy reports of a run, made from stored results only (the ledger and the time series).
+
+Contract: `write_variant_reports(compiled, run, ledger, directory)` writes, atomically, into the
+variant's directory:
+  energy.csv        one row per element (columns `ENERGY_COLUMNS`)
+  summary.json      totals, balance, ledger method, solver statistics, provenance (`SUMMARY_KEYS`)
+  report.md         the readable report, linking the figures and the drawing
+  energy_share.png  relative dissipation per category (the seed paper's fig. 11)
+  power.png         power per category over time
+  sankey.png        energy flow from sources through categories to losses and storage
+  graph.svg         the bond graph (graph.dot too; only graph.dot when no Graphviz renderer exists)
+and returns the summary dict. `write_comparison(model_dir, summaries)` writes comparison.csv and
+comparison.md across variants. Nothing here re-simulates. docs/outputs.md documents every file.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from bgdsl.atomic import write_csv, write_text
+from bgdsl.report.compare import comparison_frame, write_comparison
+from bgdsl.report.data import ENERGY_COLUMNS, SUMMARY_KEYS, energy_frame, json_safe, summary
+
+FIGURES = {"energy_share": "energy_share.png", "power": "power.png", "sankey": "sankey.png"}
+
+
+def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Sequence[tuple[str, str]] = (),
+                          draw_graph: bool = True) -> dict:
+    from bgdsl.report import figures as fig
+    from bgdsl.report.markdown import report_md
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    files: dict[str, str] = {"energy": "energy.csv", "summary": "summary.json", "report": "report.md"}
+    if getattr(run, "timeseries", None) is not None:
+        files["timeseries"] = Path(run.timeseries).name
+    write_csv(energy_frame(ledger), directory / files["energy"])
+    doc = summary(run, ledger, uses)
+    label = f"{compiled.graph.model} / {compiled.graph.variant}"
+    cats, totals = doc["by_category"], doc["totals"]
+    fig.energy_share_png(directory / FIGURES["energy_share"], cats, totals, label)
+    fig.power_png(directory / FIGURES["power"], ledger, run.table, cats, label)
+    fig.sankey_png(directory / FIGURES["sankey"], ledger, cats, label)
+    files.update(FIGURES)
+    drawing_note = None
+    if draw_graph:
+        from bgdsl.report.draw import draw
+
+        result = draw(compiled.graph, compiled.causal.recv, directory / "graph.svg", keep_dot=True, title=label)
+        if result.image is not None:
+            files["graph"] = result.image.name
+        if result.dot is not None:
+            files["graph_dot"] = result.dot.name
+        if result.image is None:
+            drawing_note = result.message
+    doc["files"] = files
+    if drawing_note:
+        doc["drawing"] = drawing_note
+    text = json.dumps(json_safe(doc), indent=2, ensure_ascii=False, allow_nan=False)
+    write_text(text + "\n", directory / files["summary"])
+    write_text(report_md(doc, ledger, files), directory / files["report"])
+    return doc
+
+
+__all__ = ["ENERGY_COLUMNS", "SUMMARY_KEYS", "comparison_frame", "energy_frame", "summary", "write_comparison",
+           "write_variant_reports"]

@@ -1,0 +1,550 @@
+"""`RigidMechanismUnit`: the RSSR rapier drive as a rigid multibody model in Exudyn, as a co-simulation unit.
+
+Contract
+--------
+A `solvers.cosim.unit.CosimUnit`. The mechanism of `solvers.exudyn.geometry` (ground, crank, coupler,
+rocker; six joints) is built with the Exudyn helpers and advanced with the route of
+exudyn-notes.md §8: one `exu.MainSolverImplicitSecondOrder` (generalized-α, ρ∞ = 0.9 by default)
+initialised once per `initialize`, then `SolveSteps` to each new end time. It never prints (Exudyn
+is silenced, no solution files) and must not import from ``bgdsl``.
+
+Ports (j = 1…6, the joints of `solvers.exudyn.geometry.JOINTS`)
+
+inputs
+    ``T_crank``   drive torque on the crank about +u_a (from the main shaft) [N·m]
+    ``T_rocker``  torque on the rocker about +u_b from outside (the rapier-wheel shaft at joint 6) [N·m]
+    ``Tf_j``      friction torque of joint j [N·m], acting *against* the relative rotation
+                  (action on the marker-1 body, reaction on the marker-0 body), so Tf_j > 0 with
+                  w_j > 0 decelerates the relative rotation and dissipates Tf_j·w_j; a Coulomb law
+                  from the 1-D side is Tf_j = M_j(F)·sign(w_j) (regularised).
+                  Bearings 1, 2, 5, 6: a `LoadTorqueVector` −Tf_j·n̂ on the shaft body, n̂ = u_a
+                  (1, 2) or u_b (5, 6); the ground takes the reaction.
+                  Ball joints 3, 4 (Tf_j ≥ 0; negative values count as 0): an isotropic rotational
+                  damper between coupler and crank/rocker (`ObjectConnectorRigidBodySpringDamper`,
+                  no stiffness) with the secant coefficient d_j = Tf_j / max(|ω_rel|,
+                  ``ball_speed_eps``) set at the start of each internal step, ω_rel = ω_body1 −
+                  ω_coupler. Its torque d_j·ω_rel opposes the *current* relative rotation (the solver
+                  treats it implicitly) and equals Tf_j at the step start. A torque vector held over
+                  the step is unstable here: the coupler's idle spin about its own axis has a tiny
+                  inertia (m s²/6 ≈ 4e-5 kg·m²), and a held friction torque of tens of N·m
+                  overturns it within one step (seen: w₃ → 6e5 rad/s after 40 ms at 1 ms steps).
+outputs
+    ``omega_crank``  θ̇ = ω_crank·u_a [rad/s];  ``theta_crank`` θ, continuous (not wrapped) [rad]
+    ``omega_rocker`` ψ̇ [rad/s];  ``psi_rocker`` ψ ∈ (−π, π] [rad]
+    ``Fr_j``, ``Fa_j``  radial √(Fx² + Fy²) and axial |Fz| load of joint j in its local frame J0
+                  [N], where z is the joint axis: the shaft axis for the bearings (ground-fixed
+                  frame), the coupler axis for the ball joints (coupler-fixed frame; Fa = rod force,
+                  Fr = transverse). J0 is the frame of marker 0 (ground, resp. coupler); Exudyn's
+                  ``ForceLocal`` is the force on the marker-0 body (exudyn-notes.md §2, tested).
+                  The axial shaft loads are split between the two bearings of a shaft by
+                  ``geometry.axial_split_crank`` / ``axial_split_rocker`` (default: all on the
+                  locating bearings 1 and 6; see `solvers.exudyn.geometry` for why a rigid model
+                  cannot decide this).
+    ``w_j``       relative angular velocity of joint j [rad/s]: signed about the shaft axis for
+                  the bearings (w₁ = w₂ = θ̇, w₅ = w₆ = ψ̇), the magnitude |ω_rel| for the ball joints.
+    ``KE``, ``PE`` kinetic energy of all bodies and gravity potential V = −Σ m g·r_G [J].
+
+Feedthrough: the joint loads depend on the accelerations, hence directly on every input torque;
+all (input, Fr_j/Fa_j) pairs are declared. The loop it makes with a load-dependent friction model is
+weak (∂Tf/∂F ≈ μ·r_bearing, ∂F/∂Tf ≈ 1/lever arm, gain ≈ μ r / ℓ ≪ 1). The loads reported after a
+step belong to the input held over the last internal step (not to u(t + h)).
+
+Inputs over a step (``input_hold = "mid"``): the macro step h is split into ``substeps`` internal
+steps; over each the torques are held at the input polynomial's value at the internal step's
+midpoint (exact impulse for linear inputs).
+
+Energy (`energy()`, accumulated per internal step from the held torques and the state)
+
+    W_drive  = Σ T_crank·Δθ          W_rocker = Σ T_rocker·Δψ            (exact for held torques)
+    W_f,j    = Σ Tf_j·Δθ (j = 1, 2), Σ Tf_j·Δψ (j = 5, 6),  Σ d_j·½(|ω_rel,0|² + |ω_rel,1|²)·h_i (3, 4)
+    balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping, flexible) + residual
+
+``residual`` is what generalized-α (numerical dissipation, ρ∞ < 1) and the trapezoidal rule for
+the ball-joint work leave; it shrinks with the internal step (tests: < 0.5 % of W_drive at 1 ms).
+
+Rollback: with ``integrator="trapezoidal"`` (Exudyn's index-2 Newmark/trapezoidal rule) a restored
+state repeats a step bit-identically and ``can_rollback`` is True. With generalized-α the solver
+keeps algorithmic accelerations that cannot be restored, so ``can_rollback`` is False
+(exudyn-notes.md §3, "Repeating a macro step"). The trapezoidal rule drifts in position over long
+runs (notes §7), so it is not the default.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from solvers.cosim.unit import CosimUnit, InputPoly, UnitStepError
+from solvers.exudyn import kinematics
+from solvers.exudyn.geometry import JOINTS, MechanismGeometry
+
+import exudyn as exu
+from exudyn.utilities import (
+    LoadTorqueVector,
+    MarkerBodyRigid,
+    ObjectConnectorRigidBodySpringDamper,
+    ObjectJointRevoluteZ,
+    ObjectJointSpherical,
+    RigidBodyInertia,
+    VObjectConnectorRigidBodySpringDamper,
+    VObjectJointRevoluteZ,
+    VObjectJointSpherical,
+)
+
+__all__ = ["MechanismUnitBase", "RigidMechanismUnit"]
+
+exu.config.printToConsole = False
+OVT = exu.OutputVariableType
+
+_INTEGRATORS = ("generalized_alpha", "trapezoidal")
+_REVOLUTE = (1, 2, 5, 6)
+_BALL = (3, 4)
+
+
+def _port_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    inputs = ("T_crank", "T_rocker", *(f"Tf_{j}" for j in JOINTS))
+    outputs = ("omega_crank", "theta_crank", "omega_rocker", "psi_rocker",
+               *(f"Fr_{j}" for j in JOINTS), *(f"Fa_{j}" for j in JOINTS), *(f"w_{j}" for j in JOINTS),
+               "KE", "PE")
+    return inputs, outputs
+
+
+ENERGY_KEYS = ("kinetic", "potential", "strain", "stored", "drive_work", "rocker_work",
+               *(f"friction_work_{j}" for j in JOINTS), "damping_work", "supplied", "dissipated", "residual")
+
+
+def _value(u: Any, tau: float) -> float:
+    """An input over the step: an `InputPoly` (evaluated at τ) or a plain number (held)."""
+    return float(u(tau)) if callable(u) else float(u)
+
+
+@dataclass
+class _Items:
+    """Exudyn indices of the built model (filled by `MechanismUnitBase._build`)."""
+
+    ground: Any = None
+    crank: Any = None
+    rocker: Any = None
+    coupler_bodies: tuple = ()  # rigid coupler body, or the FFRF object
+    joints: dict | None = None  # j -> ObjectIndex
+    markers: dict | None = None  # 'crank', 'A', 'B', 'rocker' -> MarkerIndex (coupler side at A, B)
+    loads: dict | None = None  # 'crank', 'rocker' -> LoadIndex (drive and bearing friction torques)
+    dampers: dict | None = None  # 3, 4 -> ObjectIndex (ball-joint friction)
+
+
+class MechanismUnitBase(CosimUnit):
+    """Everything the rigid and the flexible mechanism share; subclasses add the coupler.
+
+    Parameters
+    ----------
+    name : unit name (no ``"."``).
+    geometry : `MechanismGeometry` (default: the reference estimates); ``geometry.check()`` is run.
+    theta0, omega0 : initial crank angle [rad] and speed [rad/s]; all bodies start with the
+        consistent velocities of `kinematics.body_states` (flexible coordinates at rest).
+    gravity : gravity vector in the mechanism frame [m/s²] (default −9.81 along y, see
+        `kinematics.DEFAULT_GRAVITY`; (0, 0, 0) switches it off).
+    substeps : internal Exudyn steps per macro step (h_i = h / substeps).
+    integrator : ``"generalized_alpha"`` (default) or ``"trapezoidal"`` (exact rollback).
+    spectral_radius : ρ∞ of generalized-α (1: no numerical dissipation, 0.9 Exudyn's default).
+    modified_newton : Exudyn's modified Newton (default; full Newton is ~2× slower).
+    ball_speed_eps : below this |ω_rel| [rad/s] the ball-joint damper coefficient stays at Tf/eps.
+    """
+
+    input_hold = "mid"
+
+    def __init__(self, name: str = "rapier_drive", geometry: MechanismGeometry | None = None, *,
+                 theta0: float = 0.0, omega0: float = 0.0,
+                 gravity: tuple[float, float, float] = kinematics.DEFAULT_GRAVITY,
+                 substeps: int = 1, integrator: str = "generalized_alpha", spectral_radius: float = 0.9,
+                 modified_newton: bool = True, ball_speed_eps: float = 0.1) -> None:
+        if not isinstance(name, str) or not name or "." in name:
+            raise ValueError(f"unit name must be a non-empty string without '.', got {name!r}")
+        if integrator not in _INTEGRATORS:
+            raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {integrator!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.name = name
+        self.geometry = geometry if geometry is not None else MechanismGeometry()
+        self.linkage = self.geometry.check()
+        self.theta0, self.omega0 = float(theta0), float(omega0)
+        self.gravity = tuple(float(x) for x in gravity)
+        self.substeps = int(substeps)
+        self.integrator = integrator
+        self.spectral_radius = float(spectral_radius)
+        self.modified_newton = bool(modified_newton)
+        self.ball_speed_eps = float(ball_speed_eps)
+        self.inputs, self.outputs = _port_names()
+        self.feedthrough = frozenset((i, o) for i in self.inputs for o in self.outputs
+                                     if o.startswith(("Fr_", "Fa_")))
+        self._ua = self.geometry.crank_frame[:, 2].copy()
+        self._ub = self.geometry.rocker_frame[:, 2].copy()
+        self.mbs: Any = None
+        self.solver: Any = None
+        self.settings: Any = None
+        self._built = False
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def can_rollback(self) -> bool:
+        return self.integrator == "trapezoidal"
+
+    def initialize(self, t0: float, inputs: Mapping[str, float]) -> dict[str, float]:
+        self._build()
+        self._t = float(t0)
+        self._t_exu = 0.0
+        self._theta, self._psi = self.theta0, float(kinematics.rocker_angle(self.geometry, self.theta0)[0])
+        self._read_speeds()
+        self._work = dict.fromkeys(("drive", "rocker", "damping", *JOINTS), 0.0)
+        self._damping: dict[int, float] = {}
+        self._apply({k: float(inputs[k]) for k in self.inputs})
+        s = self.settings
+        self.solver = exu.MainSolverImplicitSecondOrder()
+        self.solver.InitializeSolver(self.mbs, s)  # consistent initial accelerations with these loads
+        self._after_initialize()
+        self._stored0 = self._stored_energies()
+        self._out = self._read_outputs()
+        return dict(self._out)
+
+    def do_step(self, t: float, h: float, inputs: Mapping[str, InputPoly]) -> None:
+        if self.solver is None:
+            raise RuntimeError(f"unit {self.name!r}: initialize() before do_step()")
+        if abs(t - self._t) > 1e-9 * max(1.0, abs(t), h):
+            raise ValueError(f"unit {self.name!r} is at t = {self._t!r}, asked to step from t = {t!r}")
+        hi = h / self.substeps
+        for k in range(self.substeps):
+            tau = (k + 0.5) * hi
+            u = {name: _value(inputs[name], tau) for name in self.inputs}
+            damping = self._apply(u)
+            w2_0 = np.einsum("ij,ij->i", self._w_rel, self._w_rel)
+            theta0, psi0 = self._theta, self._psi
+            self.solver.it.endTime = self._t_exu + hi
+            try:
+                ok = self.solver.SolveSteps(self.mbs, self.settings)
+            except Exception as exc:  # Exudyn raises for some failures (e.g. a singular iteration matrix)
+                raise UnitStepError(f"unit {self.name!r}: Exudyn step failed at t = {t + k * hi:.9g} s: {exc}",
+                                    t_reached=t + k * hi) from exc
+            if not ok:
+                raise UnitStepError(f"unit {self.name!r}: Exudyn step failed at t = {t + k * hi:.9g} s: "
+                                    f"{self.solver.GetErrorString()}", t_reached=t + k * hi)
+            self._t_exu += hi
+            self._read_speeds()
+            d_theta, d_psi = self._theta - theta0, self._psi - psi0
+            self._work["drive"] += u["T_crank"] * d_theta
+            self._work["rocker"] += u["T_rocker"] * d_psi
+            for j in (1, 2):
+                self._work[j] += u[f"Tf_{j}"] * d_theta
+            for j in (5, 6):
+                self._work[j] += u[f"Tf_{j}"] * d_psi
+            w2_1 = np.einsum("ij,ij->i", self._w_rel, self._w_rel)
+            for i, j in enumerate(_BALL):
+                self._work[j] += damping[j] * 0.5 * (w2_0[i] + w2_1[i]) * hi
+            self._work["damping"] += self._damping_power_step(hi)
+        self._t = t + h
+        self._out = self._read_outputs()
+
+    def get_outputs(self) -> dict[str, float]:
+        return dict(self._out)
+
+    def energy(self) -> dict[str, float]:
+        ke, pe, ue = self._stored_energies()
+        stored = ke + pe + ue
+        supplied = self._work["drive"] + self._work["rocker"]
+        fr = {j: self._work[j] for j in JOINTS}
+        dissipated = sum(fr.values()) + self._work["damping"]
+        e = {"kinetic": ke, "potential": pe, "strain": ue, "stored": stored, "drive_work": self._work["drive"],
+             "rocker_work": self._work["rocker"], **{f"friction_work_{j}": fr[j] for j in JOINTS},
+             "damping_work": self._work["damping"], "supplied": supplied, "dissipated": dissipated,
+             "residual": supplied - dissipated - (stored - sum(self._stored0))}
+        return {k: float(e[k]) for k in ENERGY_KEYS}
+
+    def get_state(self) -> tuple:
+        if not self.can_rollback:
+            return super().get_state()
+        sd = self.mbs.systemData
+        return (self._t, self._t_exu, self._theta, self._psi, dict(self._work), dict(self._out),
+                sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()))
+
+    def set_state(self, state: tuple) -> None:
+        if not self.can_rollback:
+            super().set_state(state)
+            return
+        t, t_exu, theta, psi, work, out, sys_state, q_tt = state
+        sd = self.mbs.systemData
+        sd.SetSystemState(sys_state)
+        sd.SetODE2Coordinates_tt(list(q_tt))
+        sd.SetTime(t_exu)
+        self.solver.it.currentTime = t_exu
+        self._t, self._t_exu, self._theta, self._psi = t, t_exu, theta, psi
+        self._work, self._out = dict(work), dict(out)
+        self._damping = {}  # the damper coefficients live in the model, not in the state: set them anew
+        self._read_speeds(unwrap=False)
+
+    # ------------------------------------------------------------------ building
+    def _make_settings(self) -> Any:
+        s = exu.SimulationSettings()
+        ti = s.timeIntegration
+        ti.endTime = 1.0  # with numberOfSteps = 1: the largest internal step; SolveSteps shortens it
+        ti.numberOfSteps = 1
+        ti.verboseMode = 0
+        ti.newton.useModifiedNewton = self.modified_newton
+        ti.generalizedAlpha.spectralRadius = self.spectral_radius
+        if self.integrator == "trapezoidal":
+            ti.generalizedAlpha.useNewmark = True
+            ti.generalizedAlpha.useIndex2Constraints = True
+        s.solution.file.write = False
+        s.solution.sensors.active = False
+        return s
+
+    def _body_inertia(self, mass: float, com: Any, principal: Any, extra_axial: float = 0.0) -> Any:
+        """RigidBodyInertia with the COM at ``com`` (body frame) and principal moments about it; an
+        ``extra_axial`` inertia about the body z axis (the reflected rapier wheel) is added after
+        construction, because Exudyn's constructor warns (prints) for a tensor that breaks the triangle
+        rule — which a massless geared inertia does; on a body turning about a fixed z axis it is exact."""
+        iner = RigidBodyInertia(mass=mass, inertiaTensor=np.diag(principal), com=list(com), inertiaTensorAtCOM=True)
+        if extra_axial:
+            iner.inertiaTensor = iner.inertiaTensor + extra_axial * np.diag([0.0, 0.0, 1.0])
+        return iner
+
+    def _build(self) -> None:
+        g = self.geometry
+        self._sc = exu.SystemContainer()
+        mbs = self.mbs = self._sc.AddSystem()
+        st = kinematics.body_states(g, self.theta0, self.omega0)
+        grav = list(self.gravity)
+        it = _Items()
+        it.ground = mbs.CreateGround()
+        c, r = st["crank"], st["rocker"]
+        it.crank = mbs.CreateRigidBody(
+            inertia=self._body_inertia(g.crank_mass, g.crank_com, g.crank_inertia),
+            referencePosition=list(c.position), referenceRotationMatrix=c.rotation,
+            initialVelocity=list(c.velocity), initialAngularVelocity=list(c.angular_velocity),
+            gravity=grav, show=False)
+        it.rocker = mbs.CreateRigidBody(
+            inertia=self._body_inertia(g.rocker_mass, g.rocker_com, g.rocker_inertia, g.output_inertia),
+            referencePosition=list(r.position), referenceRotationMatrix=r.rotation,
+            initialVelocity=list(r.velocity), initialAngularVelocity=list(r.angular_velocity),
+            gravity=grav, show=False)
+        k = kinematics.linkage_state(g, self.theta0)
+        # the coupler: rigid markers on it at the ball-joint centres A and B
+        m_a, m_b = self._add_coupler(mbs, it, st["coupler"], k.A[0], k.B[0])
+
+        def marker(body: Any, local: Any) -> Any:
+            return mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=list(local)))
+
+        pts = g.bearing_points()
+        m_crank, m_rocker = marker(it.crank, [0.0, 0.0, 0.0]), marker(it.rocker, [0.0, 0.0, 0.0])
+        m_pin_a = marker(it.crank, [g.crank_radius, 0.0, 0.0])  # body x points at the crank pin
+        m_pin_b = marker(it.rocker, [g.rocker_length, 0.0, 0.0])
+        # one revolute joint per shaft, at the locating bearing; joint frame J0 = (e1, e2, u) fixed in
+        # ground, given to both markers as their localHT (the frame seen from the shaft at the start)
+        def frame_marker(body: Any, origin: np.ndarray, rot: np.ndarray, point: np.ndarray, axes: np.ndarray) -> Any:
+            ht = exu.HT(rotation=rot.T @ axes, translation=list(rot.T @ (point - origin)))
+            return mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=ht))
+
+        ef, ff, eye, zero = g.crank_frame, g.rocker_frame, np.eye(3), np.zeros(3)
+        it.joints = {
+            "crank": mbs.AddObject(ObjectJointRevoluteZ(
+                markerNumbers=[frame_marker(it.ground, zero, eye, pts[1], ef),
+                               frame_marker(it.crank, c.position, c.rotation, pts[1], ef)],
+                visualization=VObjectJointRevoluteZ(show=False))),
+            "rocker": mbs.AddObject(ObjectJointRevoluteZ(
+                markerNumbers=[frame_marker(it.ground, zero, eye, pts[6], ff),
+                               frame_marker(it.rocker, r.position, r.rotation, pts[6], ff)],
+                visualization=VObjectJointRevoluteZ(show=False))),
+            3: mbs.AddObject(ObjectJointSpherical(markerNumbers=[m_a, m_pin_a],
+                                                  visualization=VObjectJointSpherical(show=False))),
+            4: mbs.AddObject(ObjectJointSpherical(markerNumbers=[m_b, m_pin_b],
+                                                  visualization=VObjectJointSpherical(show=False))),
+        }
+        it.markers = {"crank": m_crank, "A": m_a, "B": m_b, "rocker": m_rocker}
+        it.loads = {key: mbs.AddLoad(LoadTorqueVector(markerNumber=it.markers[key], loadVector=[0.0, 0.0, 0.0],
+                                                      bodyFixed=False)) for key in ("crank", "rocker")}
+        zero6 = np.zeros((6, 6))
+        it.dampers = {j: mbs.AddObject(ObjectConnectorRigidBodySpringDamper(
+            markerNumbers=[m0, m1], stiffness=zero6, damping=zero6,
+            visualization=VObjectConnectorRigidBodySpringDamper(show=False)))
+            for j, (m0, m1) in ((3, (m_a, m_crank)), (4, (m_b, m_rocker)))}
+        self.items = it
+        mbs.Assemble()
+        self.settings = self._make_settings()
+
+    def degrees_of_freedom(self) -> dict:
+        """Exudyn's ``ComputeSystemDegreeOfFreedom`` of a freshly built model (expected: 2 DOF — the
+        crank angle and the idle spin of the coupler — plus the modal coordinates of a flexible
+        coupler, and 0 redundant constraints). It runs on a separate build, because calling it after
+        ``InitializeSolver`` was seen to change the subsequent integration."""
+        saved = (self._sc, self.mbs, self.items, self.settings) if self.mbs is not None else None
+        self._build()
+        dof = dict(self.mbs.ComputeSystemDegreeOfFreedom())
+        if saved is not None:
+            self._sc, self.mbs, self.items, self.settings = saved
+        return dof
+
+    # to be provided by subclasses -----------------------------------------------------------------
+    _coupler_rigid = True  # both coupler markers turn alike (one angular-velocity read)
+
+    def _add_coupler(self, mbs: Any, it: _Items, state: kinematics.BodyState, A: np.ndarray,
+                     B: np.ndarray) -> tuple[Any, Any]:
+        """Add the coupler at its initial ``state``; return rigid markers (position and orientation)
+        on it at the ball-joint centres A and B."""
+        raise NotImplementedError
+
+    def _coupler_energies(self) -> tuple[float, float, float]:
+        """(kinetic, gravity potential, strain energy) of the coupler."""
+        raise NotImplementedError
+
+    def _damping_power_step(self, hi: float) -> float:
+        """Energy dissipated by internal damping over the internal step just taken [J]."""
+        return 0.0
+
+    def _after_initialize(self) -> None:
+        """Hook after the solver is initialised (subclasses reset their own bookkeeping)."""
+
+    # ------------------------------------------------------------------ exchange
+    def _apply(self, u: Mapping[str, float]) -> dict[int, float]:
+        """Set the shaft torque loads and the ball-joint damper coefficients from the input values
+        (held over the next internal step); returns the damper coefficients d_j [N·m·s]."""
+        ua, ub = self._ua, self._ub
+        mbs, it = self.mbs, self.items
+        t_crank = (u["T_crank"] - u["Tf_1"] - u["Tf_2"]) * ua
+        t_rocker = (u["T_rocker"] - u["Tf_5"] - u["Tf_6"]) * ub
+        mbs.SetLoadParameter(it.loads["crank"], "loadVector", t_crank.tolist())
+        mbs.SetLoadParameter(it.loads["rocker"], "loadVector", t_rocker.tolist())
+        damping = {}
+        for i, j in enumerate(_BALL):
+            d = max(u[f"Tf_{j}"], 0.0) / max(float(np.linalg.norm(self._w_rel[i])), self.ball_speed_eps)
+            if d != self._damping.get(j):
+                mbs.SetObjectParameter(it.dampers[j], "damping", np.diag([0.0, 0.0, 0.0, d, d, d]))
+            damping[j] = d
+        self._damping = damping
+        return damping
+
+    def _read_speeds(self, unwrap: bool = True) -> None:
+        """Angular velocities, and θ, ψ continued from their previous values (|Δ| < π per step)."""
+        mbs, it = self.mbs, self.items
+        e1, e2, _ = self.geometry.crank_frame.T
+        f1, f2, _ = self.geometry.rocker_frame.T
+        rc = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.RotationMatrix)).reshape(3, 3)
+        rr = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.RotationMatrix)).reshape(3, 3)
+        th = math.atan2(rc[:, 0] @ e2, rc[:, 0] @ e1)
+        ps = math.atan2(rr[:, 0] @ f2, rr[:, 0] @ f1)
+        g = self.geometry
+        self._pin_a = np.asarray(g.crank_axis_point) + g.crank_radius * rc[:, 0]
+        self._pin_b = np.asarray(g.rocker_axis_point) + g.rocker_length * rr[:, 0]
+        self._theta += math.remainder(th - self._theta, 2 * math.pi)
+        self._psi = ps if not unwrap else self._psi + math.remainder(ps - self._psi, 2 * math.pi)
+        self._w_crank = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.AngularVelocity))
+        self._w_rocker = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.AngularVelocity))
+        wa = np.asarray(mbs.GetMarkerOutput(it.markers["A"], OVT.AngularVelocity))
+        wb = wa if self._coupler_rigid else np.asarray(mbs.GetMarkerOutput(it.markers["B"], OVT.AngularVelocity))
+        self._w_rel = np.array([self._w_crank - wa, self._w_rocker - wb])
+
+    def _stored_energies(self) -> tuple[float, float, float]:
+        mbs, it, g = self.mbs, self.items, self.geometry
+        gv = np.asarray(self.gravity)
+        ke = float(mbs.GetObjectOutputBody(it.crank, OVT.KineticEnergy)) + float(
+            mbs.GetObjectOutputBody(it.rocker, OVT.KineticEnergy))
+        pe = 0.0
+        for body, m, com in ((it.crank, g.crank_mass, g.crank_com), (it.rocker, g.rocker_mass, g.rocker_com)):
+            pe -= m * float(np.asarray(mbs.GetObjectOutputBody(body, OVT.Position, localPosition=list(com))) @ gv)
+        kc, pc, uc = self._coupler_energies()
+        return ke + kc, pe + pc, uc
+
+    def _bearing_loads(self) -> dict[int, np.ndarray]:
+        """Forces on the ground of the four shaft bearings, in the ground-fixed frames (e1, e2, u)
+        resp. (f1, f2, u_b), from the one revolute joint per shaft.
+
+        The revolute joint sits at the locating bearing P_L; ``ForceLocal`` is the force F on the
+        ground (marker 0) in J0. Its ``TorqueLocal`` T is *not* the moment itself but the pair of
+        rotation-constraint multipliers, T = e_z × M with M the moment on the ground about P_L in J0
+        (Exudyn 1.13.6, verified with a hanging mass in five orientations and against the
+        Newton–Euler model in the tests), so M = (T_y, −T_x, 0). Two point bearings, the locating one
+        at P_L (force F_L, 3-D) and the non-locating one at P_N = P_L + s·u (force F_N ⟂ u), give
+        the same resultant iff F_L + F_N = F and s·u × F_N = M, i.e.
+
+            F_N = (M × u)/s = (M_y, −M_x, 0)/s = −(T_x, T_y, 0)/s,     F_L = F − F_N.
+        """
+        g, mbs, jt = self.geometry, self.mbs, self.items.joints
+        s1, s2 = g.crank_bearing_offsets
+        s5, s6 = g.rocker_bearing_offsets
+        out = {}
+        for key, loc, non, s in (("crank", 1, 2, s2 - s1), ("rocker", 6, 5, s5 - s6)):
+            f = np.asarray(mbs.GetObjectOutput(jt[key], OVT.ForceLocal))
+            m = np.asarray(mbs.GetObjectOutput(jt[key], OVT.TorqueLocal))
+            f_n = np.array([-m[0], -m[1], 0.0]) / s
+            out[loc], out[non] = f - f_n, f_n
+        return out
+
+    def joint_forces(self) -> dict[int, np.ndarray]:
+        """Force on the marker-0 body of every joint [N]: bearings 1, 2, 5, 6 in their ground-fixed
+        frames (z = shaft axis, x = e1 resp. f1); ball joints 3, 4 in global axes (force on the
+        coupler)."""
+        f = self._bearing_loads()
+        for j in _BALL:
+            f[j] = np.asarray(self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force))
+        return dict(sorted(f.items()))
+
+    def _read_outputs(self) -> dict[str, float]:
+        g = self.geometry
+        f = self._bearing_loads()
+        fr = {j: math.hypot(v[0], v[1]) for j, v in f.items()}
+        fa_c, fa_r = abs(f[1][2]), abs(f[6][2])  # the locating bearings carry a shaft's axial load
+        fa = {1: g.axial_split_crank * fa_c, 2: (1 - g.axial_split_crank) * fa_c,
+              5: (1 - g.axial_split_rocker) * fa_r, 6: g.axial_split_rocker * fa_r}
+        # ball joints: axial = along the chord e = (B − A)/|B − A| between the two ball centres
+        e = self._pin_b - self._pin_a
+        e /= np.linalg.norm(e)
+        for j in _BALL:
+            v = np.asarray(self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force))
+            a = float(v @ e)
+            fa[j], fr[j] = abs(a), float(np.linalg.norm(v - a * e))
+        wc, wr = float(self._w_crank @ self._ua), float(self._w_rocker @ self._ub)
+        w = {1: wc, 2: wc, 3: float(np.linalg.norm(self._w_rel[0])), 4: float(np.linalg.norm(self._w_rel[1])),
+             5: wr, 6: wr}
+        ke, pe, _ = self._stored_energies()
+        out = {"omega_crank": wc, "theta_crank": self._theta, "omega_rocker": wr, "psi_rocker": self._psi}
+        out.update({f"Fr_{j}": float(fr[j]) for j in JOINTS})
+        out.update({f"Fa_{j}": float(fa[j]) for j in JOINTS})
+        out.update({f"w_{j}": float(w[j]) for j in JOINTS})
+        out["KE"], out["PE"] = ke, pe
+        return out
+
+    # ------------------------------------------------------------------ helpers for tests/benchmarks
+    def finalize(self) -> None:
+        """Release the solver (optional; a new `initialize` starts afresh anyway)."""
+        if self.solver is not None:
+            self.solver.FinalizeSolver(self.mbs, self.settings)
+            self.solver = None
+
+
+class RigidMechanismUnit(MechanismUnitBase):
+    """The rapier drive with a rigid coupler (a square steel bar, `MechanismGeometry.coupler_*`).
+
+    Constructor arguments: see `MechanismUnitBase`. Degrees of freedom in Exudyn: 2 (the crank angle
+    and the idle spin of the coupler about its own axis, which the axisymmetric coupler never
+    excites), no redundant constraints: each shaft is a locating (3 constraints) plus a
+    non-locating (2) point bearing, each ball joint 3."""
+
+    def _add_coupler(self, mbs: Any, it: _Items, state: kinematics.BodyState, A: np.ndarray,
+                     B: np.ndarray) -> tuple[Any, Any]:
+        g = self.geometry
+        i_ax, i_tr = g.coupler_inertia
+        body = mbs.CreateRigidBody(
+            inertia=self._body_inertia(g.coupler_mass, [0.0, 0.0, 0.0], [i_ax, i_tr, i_tr]),
+            referencePosition=list(state.position), referenceRotationMatrix=state.rotation,
+            initialVelocity=list(state.velocity), initialAngularVelocity=list(state.angular_velocity),
+            gravity=list(self.gravity), show=False)
+        it.coupler_bodies = (body,)
+        half = 0.5 * g.coupler_length  # body x runs from A (−b/2) to B (+b/2)
+        return (mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[-half, 0.0, 0.0])),
+                mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[half, 0.0, 0.0])))
+
+    def _coupler_energies(self) -> tuple[float, float, float]:
+        body = self.items.coupler_bodies[0]
+        ke = float(self.mbs.GetObjectOutputBody(body, OVT.KineticEnergy))
+        pos = np.asarray(self.mbs.GetObjectOutputBody(body, OVT.Position))
+        return ke, -self.geometry.coupler_mass * float(pos @ np.asarray(self.gravity)), 0.0
