@@ -114,16 +114,21 @@ def accuracy(steps: list[float]) -> None:
                 print(f"{label:<12} {k:>2} {h:>9.3g} {e1s[-1]:>11.3e} {e2s[-1]:>11.3e} {p1} {p2} "
                       f"{r.energy['bond'].residual[-1]:>11.3e} {rate:>8.0f}")
             if len(e1s) >= 2:
-                hs = np.log(steps[: len(e1s)])
-                f1 = float(np.polyfit(hs, np.log(e1s), 1)[0])
-                f2 = float(np.polyfit(hs, np.log(e2s), 1)[0])
-                summary.append((label, k, f1, f2))
-                print(f"{'':<12} {'':>2} {'fitted':>9} {'order':>11} {f1:>11.2f} {f2:>11.2f}")
-    print("\nFitted orders (least squares over all H; expected k + 1):")
-    print(f"{'scheme':<12} " + " ".join(f"{'k=' + str(k) + ' x1/x2':>13}" for k in (0, 1, 2)))
+                fits = [_fit(steps[: len(e1s)], e) for e in (e1s, e2s)]
+                fine = [_fit(steps[: len(e1s)][-3:], e[-3:]) for e in (e1s, e2s)]
+                summary.append((label, k, *fits, *fine))
+                print(f"{'':<12} {'':>2} {'fitted':>9} {'(all H)':>11} {fits[0]:>11.2f} {fits[1]:>11.2f}")
+    print("\nFitted orders x1 / x2, least squares; expected k + 1. For k = 1 the error at exactly t = 1 s")
+    print("converges late (H² coefficient small there), so the fit over the 3 finest H is the telling one.")
+    print(f"{'scheme':<12} " + " ".join(f"{'k=' + str(k) + ' all H':>13} {'3 finest':>13}" for k in (0, 1, 2)))
     for label in SCHEMES:
-        cells = [f"{f1:5.2f} / {f2:5.2f}" for (lab, _k, f1, f2) in summary if lab == label]
-        print(f"{label:<12} " + " ".join(f"{c:>13}" for c in cells))
+        cells = [f"{a:5.2f} / {b:5.2f} {c:5.2f} / {d:5.2f}" for (lab, _k, a, b, c, d) in summary if lab == label]
+        print(f"{label:<12} " + " ".join(f"{c:>27}" for c in cells))
+
+
+def _fit(h: list[float], err: list[float]) -> float:
+    """Slope of log(err) against log(H)."""
+    return float(np.polyfit(np.log(h), np.log(err), 1)[0])
 
 
 def overhead(n_steps: int) -> None:

@@ -218,6 +218,50 @@ def test_naive_start_caps_quadratic_extrapolation_at_order_2() -> None:
     assert abs(orders["ramp"] - 3.0) <= 0.1
 
 
+class HeldInputs(CosimUnit):
+    """Wraps an `OdeUnit` and holds every input constant over the step, the way a unit that cannot
+    take a polynomial would; feedthrough outputs use u(h) (``end_outputs``) or the held value."""
+
+    def __init__(self, inner: OdeUnit, hold: str, end_outputs: bool = True) -> None:
+        self.inner, self.hold, self.end_outputs = inner, hold, end_outputs
+        self.name, self.inputs, self.outputs = inner.name, inner.inputs, inner.outputs
+        self.feedthrough, self.input_hold = inner.feedthrough, hold
+
+    def initialize(self, t0, inputs):
+        return self.inner.initialize(t0, inputs)
+
+    def do_step(self, t, h, inputs):
+        held = {n: InputPoly(p.mid(h) if self.hold == "mid" else p.start()) for n, p in inputs.items()}
+        self.inner.do_step(t, h, held)
+        if self.end_outputs:  # outputs with feedthrough evaluated with u(t + h), as the contract asks
+            end = self.inner.get_state()
+            self.inner.set_state((end[0], end[1], np.array([inputs[n](h) for n in self.inner.inputs])))
+
+    def get_outputs(self):
+        return self.inner.get_outputs()
+
+
+def test_input_hold_orders_match_the_contract() -> None:
+    """k = 1 (order 2 with polynomials): a mid-step hold keeps order 2, a start hold gives 1, and a
+    feedthrough output evaluated with the held mid value instead of u(h) also drops to 1."""
+    steps = (1e-2, 5e-3, 2.5e-3)
+    cases = {"mid": ("mid", True), "start": ("start", True), "mid, stale feedthrough": ("mid", False)}
+    orders = {}
+    for label, (hold, end) in cases.items():
+        emax = []
+        for h in steps:
+            s1, s2 = lim_units()
+            r = Master([HeldInputs(s1, hold, end), HeldInputs(s2, hold)], CONNECTIONS, scheme="jacobi",
+                       extrapolation=1).run(0.0, 0.25, FixedStep(h))
+            assert r.ok and r.input_hold == {"S1": hold, "S2": hold}
+            emax.append(float(np.max(np.abs(r.signals["S2.x2"] - exact(r.t)[1]))))
+        orders[label] = fitted_order(steps, emax)
+    print("k=1, order of max |x2 error| by input hold: " + ", ".join(f"{k} {v:.2f}" for k, v in orders.items()))
+    assert abs(orders["mid"] - 2.0) <= 0.1
+    assert abs(orders["start"] - 1.0) <= 0.15
+    assert abs(orders["mid, stale feedthrough"] - 1.0) <= 0.15
+
+
 # --- variable macro step -------------------------------------------------------------------------
 
 # The undamped oscillator keeps both modes for ever, so its time scale never changes and a controller
@@ -355,6 +399,31 @@ def test_non_finite_output_is_a_failure() -> None:
     r = Master([s1, Bad(s2)], CONNECTIONS).run(0.0, 1.0, FixedStep(1e-2))
     assert r.failure is not None and r.failure.reason == "non-finite output" and r.failure.unit == "S2"
     assert r.t[-1] == pytest.approx(0.05)
+
+
+def test_failing_energy_or_bad_output_ends_the_run_consistently() -> None:
+    class BadEnergy(NoRollback):
+        def energy(self):
+            if self.inner.t > 0.05:
+                raise KeyError("no such body")
+            return {"stored": 1.0}
+
+    class TextOutput(NoRollback):
+        def get_outputs(self):
+            out = super().get_outputs()
+            if self.inner.t > 0.05:
+                out["x2"] = "n/a"
+            return out
+
+    for wrapper, phase, reason in ((BadEnergy, "energy", "raised KeyError"), (TextOutput, "do_step", "bad outputs")):
+        s1, s2 = lim_units()
+        r = Master([s1, wrapper(s2)], CONNECTIONS, power_bonds=[BOND]).run(0.0, 1.0, FixedStep(1e-2))
+        assert r.failure is not None and (r.failure.phase, r.failure.reason) == (phase, reason)
+        assert r.failure.t_reached == pytest.approx(0.05) and r.t[-1] == pytest.approx(0.05)
+        n = len(r.t)
+        assert len(r.h) == n - 1 and all(len(v) == n for v in r.signals.values())
+        assert len(r.energy["coupling"].e_a) == n
+        assert all(len(v) == n for d in r.unit_energy.values() for v in d.values())
 
 
 def test_usage_errors() -> None:

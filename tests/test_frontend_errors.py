@@ -192,17 +192,19 @@ def test_syntax_errors_are_capped(tmp_path: Path):
 
 
 @pytest.mark.parametrize(("text", "hinted"), [
-    ("model m\nparam y = (1\n", True),
-    ("model m\nM : I(1 kg\nparam z = 3\n", True),
-    ("model m\nparam x = 1 \"kg\"\n", False),  # `)` is a lookahead of that parser state, yet no `(` is open
-    ("model m\nparam x = max(1, 2) \"kg\"\n", False),
+    ("model m\nparam y = (1\n", [True]),
+    ("model m\nM : I(1 kg\nparam z = 3\n", [True]),
+    ("model m\nparam x = 1 \"kg\"\n", [False]),  # `)` is a lookahead of that parser state, yet no `(` is open
+    ("model m\nparam x = max(1, 2) \"kg\"\n", [False]),
+    # the second error comes after recovery blanked the first statement, whose `(` is not open any more
+    ("model m\nM : I(1 kg\nparam z = 3\nparam y = 1 2\n", [True, False]),
 ])
-def test_open_paren_hint_only_when_a_paren_is_open(text: str, hinted: bool, tmp_path: Path):
+def test_open_paren_hint_only_when_a_paren_is_open(text: str, hinted: list[bool], tmp_path: Path):
     path = tmp_path / "paren.bg"
     path.write_text(text, encoding="utf-8")
     _, diags = check_file(path)
-    assert [d.code for d in diags] == ["ES001"]
-    assert ("`(` left open" in (diags[0].help or "")) is hinted, diags[0].help
+    assert [d.code for d in diags] == ["ES001"] * len(hinted)
+    assert [("`(` left open" in (d.help or "")) for d in diags] == hinted, [d.help for d in diags]
 
 
 # ---------------------------------------------------------------- scale: long chains, many variants

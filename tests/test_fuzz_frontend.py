@@ -249,11 +249,31 @@ comments = st.sampled_from(["", "", "  # a comment", " # é ü → Ω"])
 
 
 @st.composite
+def bulk(draw: st.DrawFn) -> str:
+    """Many statements of one kind, linked: long chains and rings are where recursion and
+    quadratic walks show (a chain of ~200 parameters once crashed the front end)."""
+    n = draw(st.integers(100, 400))
+    kind = draw(st.sampled_from(["param_chain", "param_ring", "variant_chain", "variant_ring", "bonds"]))
+    if kind == "param_chain":
+        op = draw(st.sampled_from(["", "2 * ", "1 kg + ", "-"]))
+        return "".join(f"param q{i} = {op}q{i + 1}\n" for i in range(n)) + f"param q{n} = {draw(quantities)}"
+    if kind == "param_ring":
+        return "\n".join(f"param q{i} = q{(i + 1) % n}" for i in range(n))
+    if kind.startswith("variant"):
+        nxt = (lambda i: (i + 1) % n) if kind == "variant_ring" else (lambda i: i + 1)
+        return "\n".join(f"variant u{i} extends u{nxt(i)}\n  set q0 = 1\nend" for i in range(n))
+    return "\n".join([*(f"j{i} : {i % 2}" for i in range(n)), *(f"j{i} -> j{i + 1}" for i in range(n - 1)),
+                      "M : I(1 kg)", f"j{n - 1} -> M"])
+
+
+@st.composite
 def generated_models(draw: st.DrawFn) -> bytes:
-    """A plausible model; sometimes further corrupted by a few mutations."""
+    """A plausible model; sometimes with a bulk block, sometimes corrupted by a few mutations."""
     lines = [draw(headers) + draw(comments)]
     for stmt in draw(st.lists(statements, max_size=14)):
         lines.append(stmt + draw(comments))
+    if draw(st.integers(0, 15)) == 0:
+        lines.insert(draw(st.integers(1, len(lines))), draw(bulk()))
     text = "\n".join(lines) + draw(st.sampled_from(["\n", "", "\n\n", "\r\n"]))
     data = text.encode("utf-8")
     if draw(st.integers(0, 5)) == 0:

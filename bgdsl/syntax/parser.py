@@ -82,8 +82,9 @@ def _keyword_of(value: str) -> bool:
     return value in KEYWORDS
 
 
-def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput) -> Diagnostic:
-    """Turn one lark error into a named diagnostic with a hint."""
+def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput, parsed: str | None = None) -> Diagnostic:
+    """Turn one lark error into a named diagnostic with a hint. `parsed` is the text that was
+    parsed (the source with statements already reported blanked out; same offsets)."""
     text = source.text
     if isinstance(exc, UnexpectedCharacters):
         pos = exc.pos_in_stream
@@ -123,7 +124,7 @@ def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput) -> Diagnostic:
                          help=f"rename it, e.g. `{tok.value}_`")
         return error("ES001", f"unexpected {_describe(tok)}", span,
                      label=f"expected {_expected(expected)}" if expected else None,
-                     help=_hint_for(tok, expected, _paren_open(text, start)))
+                     help=_hint_for(tok, expected, _paren_open(parsed or text, start)))
     return error("ES001", f"syntax error: {exc}", None)
 
 
@@ -259,7 +260,7 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
         try:
             module = builder.parse(parser, text)
         except UnexpectedInput as exc:
-            diag = _syntax_diagnostic(source, exc)
+            diag = _syntax_diagnostic(source, exc, text)
             diags.append(diag)
             if diag.code == "ES002" or len(diags) >= MAX_SYNTAX_ERRORS or diag.span is None:
                 return None, diags

@@ -334,6 +334,15 @@ class _Input:
     source_pos: int  # position of the source unit in the sequence
 
 
+@dataclass(frozen=True)
+class _Bond:
+    label: str
+    flow_to_a: int  # index of the connection that brings B's flow to A
+    effort_to_b: int  # index of the connection that brings A's effort to B
+    effort: str  # "unit.port" of the effort output (on A)
+    flow: str  # "unit.port" of the flow output (on B)
+
+
 def _strongly_connected(nodes: Sequence[str], edges: Mapping[str, Sequence[str]]) -> list[list[str]]:
     """Tarjan's algorithm, iterative (a coupling graph can be deep); returns SCCs with a cycle."""
     index: dict[str, int] = {}
@@ -490,7 +499,7 @@ class Master:
 
         # Power bonds: find the connection that carries each side's signal to the other side.
         self.power_bonds = tuple(power_bonds)
-        self._bonds: list[tuple[str, int, int, int, int, str, str]] = []
+        self._bonds: list[_Bond] = []
         for b in self.power_bonds:
             (ua, ea), (ub, fb) = b.effort, b.flow
             if ua not in pos or ea not in by_name[ua].outputs:
@@ -504,9 +513,8 @@ class Master:
                     f"power bond {b.label}: needs exactly one connection {_key(b.effort)} -> {ub}.* "
                     f"and one {_key(b.flow)} -> {ua}.* (found {len(to_b)} and {len(to_a)})"
                 )
-            # (label, pos A, pos B, conn f→A, conn e→B, key e, key f)
-            self._bonds.append((b.label, pos[ua], pos[ub], to_a[0], to_b[0], _key(b.effort), _key(b.flow)))
-        labels = [b[0] for b in self._bonds]
+            self._bonds.append(_Bond(b.label, to_a[0], to_b[0], _key(b.effort), _key(b.flow)))
+        labels = [b.label for b in self._bonds]
         if len(set(labels)) != len(labels):
             raise ValueError(f"power bond names are not unique: {labels}")
 
@@ -572,6 +580,16 @@ class Master:
                 )
             values[o] = v
         return values
+
+    def _energies(self, unit_energy: Mapping[str, Mapping[str, Any]], t: float) -> dict[str, dict[str, float]]:
+        """Energies of the units that report them, with the keys they reported at t0 (NaN if gone)."""
+        out: dict[str, dict[str, float]] = {}
+        for ui, u in enumerate(self._units):
+            if u.name in unit_energy:
+                e = self._call(ui, "energy", t, u.energy)
+                e = e if isinstance(e, Mapping) else {}
+                out[u.name] = {key: float(e.get(key, math.nan)) for key in unit_energy[u.name]}
+        return out
 
     def _init_unit(self, ui: int, t0: float, inputs: dict[str, float]) -> dict[str, float]:
         out = self._call(ui, "initialize", t0, self._units[ui].initialize, t0, inputs)
@@ -670,15 +688,6 @@ class Master:
         atol_of = (lambda key: float(atol.get(key, C.DEFAULT_ATOL))) if isinstance(atol, Mapping) else (
             lambda key, a=float(atol): a
         )
-
-        def record_energy(t: float) -> None:
-            for ui, u in enumerate(units):
-                if u.name not in unit_energy:
-                    continue
-                e = self._call(ui, "energy", t, u.energy)
-                for key, series in unit_energy[u.name].items():
-                    v = e.get(key, math.nan) if isinstance(e, Mapping) else math.nan
-                    series.append(float(v))
 
         tn = t0
         ramp: list[float] = []
@@ -783,11 +792,14 @@ class Master:
                     break
 
                 # Accept: energies of the power bonds (trapezoid with each side's own view).
-                for bi, (_, _pa, _pb, c_fa, c_eb, key_e, key_f) in enumerate(self._bonds):
-                    fa, eb = polys[c_fa], polys[c_eb]
+                # The units' own energies are read first: if that fails, nothing of this step is
+                # recorded and the result ends consistently at tn.
+                energies = self._energies(unit_energy, tn1)
+                for bi, bond in enumerate(self._bonds):
+                    fa, eb = polys[bond.flow_to_a], polys[bond.effort_to_b]
                     assert fa is not None and eb is not None
-                    e0, e1 = values[key_e], fresh[key_e]
-                    f0, f1 = values[key_f], fresh[key_f]
+                    e0, e1 = values[bond.effort], fresh[bond.effort]
+                    f0, f1 = values[bond.flow], fresh[bond.flow]
                     bond_a[bi].append(bond_a[bi][-1] + 0.5 * hn * (e0 * fa(0.0) + e1 * fa(hn)))
                     bond_b[bi].append(bond_b[bi][-1] + 0.5 * hn * (eb(0.0) * f0 + eb(hn) * f1))
                 for ci, poly in enumerate(polys):
@@ -807,7 +819,9 @@ class Master:
                     hy = hist_y[key]
                     hy.insert(0, fresh[key])
                     del hy[k + 1 :]
-                record_energy(tn)
+                for name, e in energies.items():
+                    for key, series in unit_energy[name].items():
+                        series.append(e[key])
 
                 if in_ramp:
                     ramp_i += 1
@@ -869,7 +883,7 @@ class Master:
             degree=np.array(degree_list[:n_acc], dtype=int),
             rejected=tuple(rejected),
             energy={
-                b[0]: BondEnergy(b[0], np.array(bond_a[bi][:n_pts]), np.array(bond_b[bi][:n_pts]))
+                b.label: BondEnergy(b.label, np.array(bond_a[bi][:n_pts]), np.array(bond_b[bi][:n_pts]))
                 for bi, b in enumerate(self._bonds)
             },
             unit_energy={u: {key: np.array(s[:n_pts]) for key, s in d.items()} for u, d in unit_energy.items()},

@@ -20,9 +20,12 @@ Attributes
         only report a loop that is not one); omitting a real one is not.
     input_hold : str
         How `do_step` uses the input polynomials; informational, recorded in the results:
-        ``"poly"`` evaluates u(τ) at every internal time (full order k + 1), ``"mid"`` holds the
-        mid-step value u(H/2) (error O(H²) at best whatever k is, since a constant misses the
-        curvature), ``"start"`` holds c0 = u(0) (zero-order hold, order 1 at best).
+        ``"poly"`` evaluates u(τ) at every internal time (global order k + 1), ``"mid"`` holds the
+        mid-step value u(h/2) (global order 2 at most whatever k is: the held value has the right
+        impulse to O(h²) but misses the curvature), ``"start"`` holds c0 = u(0) (order 1 at most).
+        Whatever the hold, outputs with feedthrough must be evaluated with the *end* value
+        u(t + h) = poly(h) (see `get_outputs`): evaluated with the held mid value they lag by h/2
+        and the coupling drops to order 1 (measured on the LIM oscillator, tests/test_cosim.py).
 
 Methods
     initialize(t0, inputs) -> dict[str, float]
@@ -35,13 +38,15 @@ Methods
         Advance from t (the unit's current time, the last communication point) to t + h. ``inputs``
         maps every input name to an `InputPoly`, the input over the step as a polynomial in the local
         time τ = t' − t ∈ [0, h]: u(t + τ) = c0 + c1·τ + c2·τ². The polynomials are immutable and
-        may be kept; the mapping must not be (nor modified). Any exception means the step failed; the master stops and reports
-        it with the last communication point reached (it never propagates). Raise `UnitStepError`
-        with ``t_reached`` to say how far the unit's own integration got.
+        may be kept; the mapping must not be (nor modified). Any exception means the step failed:
+        the master stops and reports it with the last communication point reached (it never
+        propagates). Raise `UnitStepError` with ``t_reached`` to say how far the unit's own
+        integration got.
     get_outputs() -> dict[str, float]
         Every output at the unit's current time (after `initialize` or the last `do_step`). Outputs
         with feedthrough are evaluated with the input at the end of the step, u(t + h) = poly(h)
-        (the FMI co-simulation convention; the master never re-evaluates them).
+        (the FMI co-simulation convention; the master never re-evaluates them), also by a unit
+        that held its inputs constant during the step.
     can_rollback : bool (property)
         True if `get_state`/`set_state` work. The variable-step master then rejects steps whose error
         estimate is too large: it saves every unit's state before a step and restores it to retry.

@@ -50,7 +50,8 @@ def elasticity_matrix(E: float, nu: float) -> np.ndarray:
     return c
 
 
-def hex8_box_matrices(dx: float, dy: float, dz: float, E: float, nu: float, rho: float) -> tuple[np.ndarray, np.ndarray]:
+def hex8_box_matrices(dx: float, dy: float, dz: float, E: float, nu: float,
+                      rho: float) -> tuple[np.ndarray, np.ndarray]:
     """(M_e, K_e): consistent mass ∫ρ NᵀN dV and stiffness ∫BᵀCB dV of a dx × dy × dz box element.
 
     Shape functions N_i = ⅛(1 + ξ_i ξ)(1 + η_i η)(1 + ζ_i ζ); the Jacobian of a box is constant,
@@ -116,7 +117,8 @@ def brick_fem(L: float, W: float, T: float, nx: int, ny: int, nz: int, E: float 
     fem.nodes = {"Position": nodes}
     fem.elements = [{"Name": "brick", "Hex8": conn}]
     fem.massMatrix, fem.stiffnessMatrix = m, k
-    fem.metaData = {"source": f"solvers.exudyn.brick_fem: structured Hex8 {nx}x{ny}x{nz}, E={E:g}, nu={nu:g}, rho={rho:g}"}
+    fem.metaData = {"source": f"solvers.exudyn.brick_fem: structured Hex8 {nx}x{ny}x{nz}, "
+                              f"E={E:g}, nu={nu:g}, rho={rho:g}"}
     fem.VolumeToSurfaceElements()  # fem.surface (graphics, area weights)
     return fem
 

@@ -62,6 +62,9 @@ class FlexibleMechanismUnit(MechanismUnitBase):
         fully integrated Hex8 is too stiff in bending on coarse meshes (see `brick_fem`), which is
         acceptable for an interface-load model, not for stresses.
     stiffness_damping : Rayleigh β [s] (D = β K_r).
+    spectral_radius : as for the rigid unit, but 0.7 by default: the coupler modes (kHz) are not
+        resolved at a 1 ms step, and ρ∞ = 0.9 leaves them ringing in the joint loads (1.3 % off a
+        0.05 ms reference at 1 ms, 0.4 % with ρ∞ = 0.7; the speeds agree to 2e-4 either way).
     """
 
     _coupler_rigid = False
@@ -70,6 +73,7 @@ class FlexibleMechanismUnit(MechanismUnitBase):
                  youngs_modulus: float = 2.1e11, poissons_ratio: float = 0.3, n_modes: int = 4,
                  mesh: tuple[int, int, int] = (20, 2, 2), stiffness_damping: float = 1e-5,
                  **kwargs: Any) -> None:
+        kwargs.setdefault("spectral_radius", 0.7)
         super().__init__(name, geometry, **kwargs)
         from exudyn.FEM import HCBstaticModeSelection
 
@@ -142,5 +146,5 @@ class FlexibleMechanismUnit(MechanismUnitBase):
         _, qd = self._modal()
         return self.stiffness_damping * float(qd @ self._k_red @ qd)
 
-    def _after_initialize(self) -> None:
+    def _reset_step_bookkeeping(self) -> None:
         self._damping_power = self._modal_damping_power()

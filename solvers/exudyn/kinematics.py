@@ -123,8 +123,8 @@ def linkage_state(g: MechanismGeometry, theta: float | np.ndarray) -> _Kin:
     from solvers.exudyn.geometry import LinkageError
 
     th = np.atleast_1d(np.asarray(theta, dtype=float))
-    e1, e2, ua = g.crank_frame.T
-    f1, f2, ub = g.rocker_frame.T
+    e1, e2, _ = g.crank_frame.T
+    f1, f2, _ = g.rocker_frame.T
     a, b, c = g.crank_radius, g.coupler_length, g.rocker_length
     ct, st = np.cos(th)[:, None], np.sin(th)[:, None]
     xa = ct * e1 + st * e2

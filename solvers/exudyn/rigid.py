@@ -3,10 +3,19 @@
 Contract
 --------
 A `solvers.cosim.unit.CosimUnit`. The mechanism of `solvers.exudyn.geometry` (ground, crank, coupler,
-rocker; six joints) is built with the Exudyn helpers and advanced with the route of
-exudyn-notes.md §8: one `exu.MainSolverImplicitSecondOrder` (generalized-α, ρ∞ = 0.9 by default)
-initialised once per `initialize`, then `SolveSteps` to each new end time. It never prints (Exudyn
-is silenced, no solution files) and must not import from ``bgdsl``.
+rocker; six joints) is built in Exudyn and advanced with the route of exudyn-notes.md §8: one
+`exu.MainSolverImplicitSecondOrder` (generalized-α, ρ∞ = 0.9 by default) initialised once per
+`initialize`, then `SolveSteps` to each new end time. It never prints (``exu.config.printToConsole``
+is switched off on import, no solution files, no sensors) and must not import from ``bgdsl``.
+
+Exudyn model. Bodies: `CreateRigidBody` (Euler parameters) for crank, coupler and rocker, the
+rapier wheel and band reflected onto the rocker (`MechanismGeometry.output_inertia`). Joints: each
+shaft is one `ObjectJointRevoluteZ` at its locating bearing (joint 1, resp. 6) — five constraints,
+exactly the locating (3) + non-locating (2) point-bearing pair, so the radial loads of both bearings
+follow by the lever rule from the joint's force and moment (`_bearing_loads`), and no constraint is
+redundant; the ball joints 3, 4 are `ObjectJointSpherical` (marker 0 on the coupler). Exudyn counts
+2 DOF: the crank angle and the idle spin of the coupler about its own axis (not excited by the
+axisymmetric coupler; damped by ball-joint friction).
 
 Ports (j = 1…6, the joints of `solvers.exudyn.geometry.JOINTS`)
 
@@ -31,12 +40,14 @@ inputs
 outputs
     ``omega_crank``  θ̇ = ω_crank·u_a [rad/s];  ``theta_crank`` θ, continuous (not wrapped) [rad]
     ``omega_rocker`` ψ̇ [rad/s];  ``psi_rocker`` ψ ∈ (−π, π] [rad]
-    ``Fr_j``, ``Fa_j``  radial √(Fx² + Fy²) and axial |Fz| load of joint j in its local frame J0
-                  [N], where z is the joint axis: the shaft axis for the bearings (ground-fixed
-                  frame), the coupler axis for the ball joints (coupler-fixed frame; Fa = rod force,
-                  Fr = transverse). J0 is the frame of marker 0 (ground, resp. coupler); Exudyn's
-                  ``ForceLocal`` is the force on the marker-0 body (exudyn-notes.md §2, tested).
-                  The axial shaft loads are split between the two bearings of a shaft by
+    ``Fr_j``, ``Fa_j``  radial and axial load of joint j [N], magnitudes of the force components
+                  in the joint's local frame with z = the joint axis: Fr = √(Fx² + Fy²), Fa = |Fz|.
+                  Bearings 1, 2, 5, 6: the ground-fixed frames (e₁, e₂, u_a), (f₁, f₂, u_b), z = the
+                  shaft axis (force on the ground = the marker-0 body, as Exudyn's ``ForceLocal``;
+                  exudyn-notes.md §2, tested). Ball joints 3, 4: z = the chord e = (B − A)/|B − A|
+                  through both ball centres, so Fa is the rod force and Fr the transverse load (for
+                  the rigid coupler e is its axis; for a flexible one the deformed chord).
+                  A shaft's axial load is split between its two bearings by
                   ``geometry.axial_split_crank`` / ``axial_split_rocker`` (default: all on the
                   locating bearings 1 and 6; see `solvers.exudyn.geometry` for why a rigid model
                   cannot decide this).
@@ -59,8 +70,16 @@ Energy (`energy()`, accumulated per internal step from the held torques and the 
     W_f,j    = Σ Tf_j·Δθ (j = 1, 2), Σ Tf_j·Δψ (j = 5, 6),  Σ d_j·½(|ω_rel,0|² + |ω_rel,1|²)·h_i (3, 4)
     balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping, flexible) + residual
 
-``residual`` is what generalized-α (numerical dissipation, ρ∞ < 1) and the trapezoidal rule for
-the ball-joint work leave; it shrinks with the internal step (tests: < 0.5 % of W_drive at 1 ms).
+``residual`` is the integration error in energy. With smooth inputs it is second order in the
+internal step. A jump of a held input between macro steps costs O(h·ΔT·ω) of energy each time
+(generalized-α carries part of the previous step's load into the next step through its algorithmic
+acceleration), so with zero-order-hold inputs the residual falls only about linearly with h (tests:
+0.1–0.3 % of W_drive at 1 ms, less at 0.5 ms); the master's k ≥ 1 extrapolation reduces the jumps.
+Pass the first step's inputs to `initialize` for the same reason.
+
+Joint loads after `initialize` carry the start-up transient of index-3 generalized-α: a
+sign-alternating error (≈ 1 % of the peak load at 1 ms, ρ∞ = 0.9) that decays like ρ∞ⁿ over the
+steps n (< 0.4 % after 50 steps); speeds and energies are not affected.
 
 Rollback: with ``integrator="trapezoidal"`` (Exudyn's index-2 Newmark/trapezoidal rule) a restored
 state repeats a step bit-identically and ``can_rollback`` is True. With generalized-α the solver
@@ -76,13 +95,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-from solvers.cosim.unit import CosimUnit, InputPoly, UnitStepError
-from solvers.exudyn import kinematics
-from solvers.exudyn.geometry import JOINTS, MechanismGeometry
-
 import exudyn as exu
+import numpy as np
 from exudyn.utilities import (
     LoadTorqueVector,
     MarkerBodyRigid,
@@ -95,13 +109,16 @@ from exudyn.utilities import (
     VObjectJointSpherical,
 )
 
+from solvers.cosim.unit import CosimUnit, InputPoly, UnitStepError
+from solvers.exudyn import kinematics
+from solvers.exudyn.geometry import JOINTS, MechanismGeometry
+
 __all__ = ["MechanismUnitBase", "RigidMechanismUnit"]
 
 exu.config.printToConsole = False
 OVT = exu.OutputVariableType
 
 _INTEGRATORS = ("generalized_alpha", "trapezoidal")
-_REVOLUTE = (1, 2, 5, 6)
 _BALL = (3, 4)
 
 
@@ -185,7 +202,6 @@ class MechanismUnitBase(CosimUnit):
         self.mbs: Any = None
         self.solver: Any = None
         self.settings: Any = None
-        self._built = False
 
     # ------------------------------------------------------------------ protocol
     @property
@@ -196,7 +212,8 @@ class MechanismUnitBase(CosimUnit):
         self._build()
         self._t = float(t0)
         self._t_exu = 0.0
-        self._theta, self._psi = self.theta0, float(kinematics.rocker_angle(self.geometry, self.theta0)[0])
+        self._psi0 = float(kinematics.rocker_angle(self.geometry, self.theta0)[0])
+        self._theta, self._psi = self.theta0, self._psi0
         self._read_speeds()
         self._work = dict.fromkeys(("drive", "rocker", "damping", *JOINTS), 0.0)
         self._damping: dict[int, float] = {}
@@ -204,7 +221,7 @@ class MechanismUnitBase(CosimUnit):
         s = self.settings
         self.solver = exu.MainSolverImplicitSecondOrder()
         self.solver.InitializeSolver(self.mbs, s)  # consistent initial accelerations with these loads
-        self._after_initialize()
+        self._reset_step_bookkeeping()
         self._stored0 = self._stored_energies()
         self._out = self._read_outputs()
         return dict(self._out)
@@ -282,6 +299,7 @@ class MechanismUnitBase(CosimUnit):
         self._work, self._out = dict(work), dict(out)
         self._damping = {}  # the damper coefficients live in the model, not in the state: set them anew
         self._read_speeds(unwrap=False)
+        self._reset_step_bookkeeping()
 
     # ------------------------------------------------------------------ building
     def _make_settings(self) -> Any:
@@ -401,8 +419,8 @@ class MechanismUnitBase(CosimUnit):
         """Energy dissipated by internal damping over the internal step just taken [J]."""
         return 0.0
 
-    def _after_initialize(self) -> None:
-        """Hook after the solver is initialised (subclasses reset their own bookkeeping)."""
+    def _reset_step_bookkeeping(self) -> None:
+        """Hook after `initialize` / `set_state`: subclasses reset what they carry between steps."""
 
     # ------------------------------------------------------------------ exchange
     def _apply(self, u: Mapping[str, float]) -> dict[int, float]:
@@ -459,23 +477,27 @@ class MechanismUnitBase(CosimUnit):
         resp. (f1, f2, u_b), from the one revolute joint per shaft.
 
         The revolute joint sits at the locating bearing P_L; ``ForceLocal`` is the force F on the
-        ground (marker 0) in J0. Its ``TorqueLocal`` T is *not* the moment itself but the pair of
-        rotation-constraint multipliers, T = e_z × M with M the moment on the ground about P_L in J0
-        (Exudyn 1.13.6, verified with a hanging mass in five orientations and against the
-        Newton–Euler model in the tests), so M = (T_y, −T_x, 0). Two point bearings, the locating one
-        at P_L (force F_L, 3-D) and the non-locating one at P_N = P_L + s·u (force F_N ⟂ u), give
-        the same resultant iff F_L + F_N = F and s·u × F_N = M, i.e.
+        ground (marker 0) in J0. Its ``TorqueLocal`` T is not that moment in J0: in Exudyn 1.13.6 it
+        is the pair of rotation-constraint multipliers, expressed in the marker-1 frame J1 (which
+        turns with the shaft): T = e_z × M_J1, M_J1 = (T_y, −T_x, 0), with M the moment on the ground
+        about P_L (verified with a hanging mass in several orientations and against Newton–Euler in
+        the tests). J1 coincides with J0 at the start, so M_J0 = R_z(φ) M_J1 with φ = θ − θ₀ (crank)
+        resp. ψ − ψ₀ (rocker). Two point bearings, the locating one at P_L (force F_L, 3-D) and the
+        non-locating one at P_N = P_L + s·u (force F_N ⟂ u), give the same resultant iff
+        F_L + F_N = F and s·u × F_N = M, i.e.
 
-            F_N = (M × u)/s = (M_y, −M_x, 0)/s = −(T_x, T_y, 0)/s,     F_L = F − F_N.
+            F_N = (M × u)/s = (M_y, −M_x, 0)/s = R_z(φ)·(−T_x, −T_y, 0)/s,     F_L = F − F_N.
         """
         g, mbs, jt = self.geometry, self.mbs, self.items.joints
         s1, s2 = g.crank_bearing_offsets
         s5, s6 = g.rocker_bearing_offsets
         out = {}
-        for key, loc, non, s in (("crank", 1, 2, s2 - s1), ("rocker", 6, 5, s5 - s6)):
+        for key, loc, non, s, phi in (("crank", 1, 2, s2 - s1, self._theta - self.theta0),
+                                      ("rocker", 6, 5, s5 - s6, self._psi - self._psi0)):
             f = np.asarray(mbs.GetObjectOutput(jt[key], OVT.ForceLocal))
-            m = np.asarray(mbs.GetObjectOutput(jt[key], OVT.TorqueLocal))
-            f_n = np.array([-m[0], -m[1], 0.0]) / s
+            t = np.asarray(mbs.GetObjectOutput(jt[key], OVT.TorqueLocal))
+            cp, sp = math.cos(phi), math.sin(phi)
+            f_n = np.array([-(cp * t[0] - sp * t[1]), -(sp * t[0] + cp * t[1]), 0.0]) / s
             out[loc], out[non] = f - f_n, f_n
         return out
 
