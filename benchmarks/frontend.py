@@ -171,7 +171,7 @@ def one_time_costs() -> tuple[float, float]:
     t0 = time.perf_counter()
     bg_parser.lark_parser()
     t_parser = time.perf_counter() - t0
-    for cached in (units._registry, units._lookup):
+    for cached in (units._registry, units._lookup, units.parse_unit):
         cached.cache_clear()
     t0 = time.perf_counter()
     units.parse_unit("N*s/m")

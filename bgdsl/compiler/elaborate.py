@@ -386,10 +386,10 @@ class Elaborator:
             return bg.FVar(ctx.q(head), var)
         ctype = ctx.components[el.kind]
         member = ".".join(ref.parts[1:])
+        if member in ctype.outputs or member in ctype.inputs:  # a signal `joint1.Fr` before port `joint1`'s variables
+            return bg.FSig(f"{ctx.q(head)}.{member}")
         if len(ref.parts) == 3 and ref.parts[1] in ctype.ports:
             return bg.FVar(f"{ctx.q(head)}.{ref.parts[1]}", ref.parts[2])
-        if member in ctype.outputs or member in ctype.inputs:
-            return bg.FSig(f"{ctx.q(head)}.{member}")
         raise _fail("ER005", f"`{ctype.name}` instance `{head}` has no signal `{member}`", ref.span)
 
 

@@ -97,11 +97,13 @@ class ExpandContext:
         return self.ports.get(name) or self._q(name)
 
     def element(self, local: str, kind: str, value: bg.FExpr | float | None = None,
-                law: tuple[str, str, bg.FExpr] | None = None, initial: float = 0.0) -> str:
+                law: tuple[str, str, bg.FExpr] | None = None, initial: float = 0.0,
+                role: str | None = None) -> str:
+        """A primitive element; `role` overrides its ledger role (see FlatElement.role)."""
         if isinstance(value, int | float):
             value = bg.FConst(float(value))
         q = self._q(local)
-        self._el.elements[q] = bg.FlatElement(q, kind, self.span, self.owner, value, law, initial)
+        self._el.elements[q] = bg.FlatElement(q, kind, self.span, self.owner, value, law, initial, role=role)
         return q
 
     def bond(self, src: str, dst: str) -> None:

@@ -39,7 +39,7 @@ def power_terms(system) -> list[PowerTerm]:
     ends = g.bonds_of()
     out: list[PowerTerm] = []
     for name, el in g.elements.items():
-        role = ROLE_OF_KIND.get(el.kind)
+        role = el.role or ROLE_OF_KIND.get(el.kind)
         if role is None:
             continue
         bonds = ends[name]
@@ -61,7 +61,7 @@ def power_terms(system) -> list[PowerTerm]:
         if not bonds:
             continue
         b = bonds[0]
-        linear_storage = role == "store" and el.law is None
+        linear_storage = el.kind in ("C", "I") and role == "store" and el.law is None
         out.append(PowerTerm(name, name, role, f"e{b.index}", f"f{b.index}", 1.0 if b.dst == name else -1.0,
                              el.owner, not linear_storage))
     return out

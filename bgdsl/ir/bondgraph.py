@@ -119,6 +119,10 @@ class FlatElement:
     law: tuple[str, str, FExpr] | None = None
     initial: float = 0.0
     dim: object = None  # Dim of `value` when it is known before run time (units of the report)
+    #: the ledger role when it differs from the kind's (bgdsl.energy.terms): e.g. the effort source
+    #: that carries ½·J′(θ)·ω² of a configuration-dependent inertia is part of that inertia's
+    #: stored energy ("store"), not a supply — the two ports of one IC-field
+    role: str | None = None
 
     @property
     def is_junction(self) -> bool:

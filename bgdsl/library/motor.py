@@ -18,15 +18,19 @@ The shaft torque follows the paper's implicit relation (loss torque opposing the
 
 solved *inside* the law of `loss` (a scalar, safeguarded Newton/bisection with a bracket, at most
 LOCAL_MAX_ITER iterations; no root → the least-residual point; never raises), so no algebraic loop
-reaches the global equations: `loss` needs only its own flow ω and the signal T1.
-  parametric map  L = P_loss(|ω|, T2)·ω/(ω² + ε²·exp(−(ω/ε)²))   (loss-models.md §4.6: passive,
-                  smooth, no division by zero; the literal P/(ω + gauss) form is singular at ω ≈ −0.65ε)
-  CSV torque map  L = T_map(|ω|, T2)·tanh(ω/ε)                     (the paper's form)
-Near standstill L·ω falls short of the loss the map states (P_loss ≠ 0 at ω = 0 for copper losses
-under torque); that part, and the converter (CDM) losses, are electrical: the branch dc → elec
-draws P_res = P_loss(ω, T2) − L·ω + P_CDM ≥ 0 from the DC link (§4.6: "put them on the electrical
-port"). So at every speed: supplied = T1·ω + P_res (electrical input), dissipated = P_loss + P_CDM,
-shaft power = T2·ω, exactly.
+reaches the global equations: `loss` needs only its own flow ω and the signal T1. L is
+  CSV torque map   L = T_map(|ω|, T2)·tanh(ω/ε)                   (the paper's form)
+  parametric map,  loss_split = "mechanical" (default): L = T_fw(|ω|)·tanh(ω/ε), friction and
+                   windage only — the rest of the map (copper, iron, stray load) is electrical;
+                   loss_split = "torque" (the paper's lumping): L = P_loss(|ω|, T2)·ω/(ω² + ε²·
+                   exp(−(ω/ε)²)) (loss-models.md §4.6: passive, smooth, no division by zero; the
+                   literal P/(ω + gauss) is singular at ω ≈ −0.65ε). Since P_loss ≠ 0 at ω = 0
+                   (copper losses under torque), this torque peaks at ≈ 0.73·P_loss/ε near
+                   standstill — a motor cannot start against it: a mode for runs at speed.
+Whatever L takes, the rest is electrical: the branch dc → elec draws P_res = P_loss(ω, T2) − L·ω +
+P_CDM ≥ 0 from the DC link (§4.6: "put them on the electrical port"). So at every speed, standstill
+included: supplied = T1·ω + P_res (the electrical input), dissipated = P_loss + P_CDM, shaft power
+= T2·ω, exactly — the split only decides how the torque demand maps to the shaft torque.
 
 Parametric IE-class model (§5.1–5.3), τ = T2/T_N, x = |ω|/ω_N, flux factor φ = min(1, 1/x):
   P_L,N = P_N·(1/η_N − 1);  η_N from the EU 2019/1781 4-pole polynomial of the IE class unless given
@@ -84,7 +88,8 @@ def solve_shaft_torque(t1: float, w: float, loss) -> tuple[float, bool]:
     times) until h ≤ 0; the bracket is then closed by Newton steps (finite-difference slope) that
     fall back to bisection whenever they would leave it, at most LOCAL_MAX_ITER iterations. Without
     a sign change (a loss that grows faster than the torque: deep braking of the parametric map at
-    low speed) it returns the point of least residual. Returns (T2, converged); never raises —
+    low speed) a golden-section search returns the point of least residual. Returns (T2,
+    converged); never raises —
     non-finite inputs give (t1, False)."""
     if not (math.isfinite(t1) and math.isfinite(w)):
         return t1, False
@@ -98,20 +103,19 @@ def solve_shaft_torque(t1: float, w: float, loss) -> tuple[float, bool]:
     hi, f_hi = t1, h(t1)
     if f_hi <= LOCAL_RTOL * scale:
         return t1, True
-    best_x, best_f = hi, f_hi
+    steps = [(0.0, f_hi)]
     d = f_hi
     lo = f_lo = None
     for _ in range(LOCAL_MAX_EXPAND):
         x = t1 - s * d
         fx = h(x)
-        if abs(fx) < best_f:
-            best_x, best_f = x, abs(fx)
+        steps.append((d, fx))
         if fx <= 0.0:
             lo, f_lo = x, fx
             break
         d *= 2.0
     if lo is None:
-        return best_x, False
+        return _least_residual(steps, t1, s, h), False
     if f_lo == 0.0:
         return lo, True
     a, fa, b, fb = lo, f_lo, hi, f_hi  # h(a) < 0 < h(b)
@@ -133,6 +137,28 @@ def solve_shaft_torque(t1: float, w: float, loss) -> tuple[float, bool]:
         if abs(b - a) <= LOCAL_RTOL * scale:
             return x, True
     return x, False
+
+
+def _least_residual(steps: list[tuple[float, float]], t1: float, s: float, h) -> float:
+    """No sign change: golden-section search for the least h (> 0) between the neighbours of the
+    best step tried, LOCAL_MAX_ITER iterations; returns that point (the 'sane fallback')."""
+    k = min(range(len(steps)), key=lambda i: steps[i][1])
+    a = steps[k - 1][0] if k > 0 else 0.0
+    b = steps[k + 1][0] if k + 1 < len(steps) else steps[k][0]
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = h(t1 - s * c), h(t1 - s * d)
+    for _ in range(LOCAL_MAX_ITER):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = h(t1 - s * c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = h(t1 - s * d)
+    best = min(((steps[k][1], steps[k][0]), (fc, c), (fd, d)))
+    return t1 - s * best[1]
 
 
 # ---------------------------------------------------------------- the parametric loss map
@@ -162,6 +188,10 @@ class ParametricLosses:
         return (self._mag * phi2 + self._tq * tau * tau / phi2 + self._fe[0] / x + self._fe[1]
                 + x * (self._fw[0] + self._fw[1] * x * x))
 
+    def fw_torque_coefficients(self) -> tuple[float, float]:
+        """(c0, c2) of the friction and windage torque P_fw/|ω| = c0 + c2·x²."""
+        return self._fw[0] / self.w_N, self._fw[1] / self.w_N
+
     def current(self, w_abs: float, torque: float) -> float:
         """Per-unit stator current I/I_N."""
         x = w_abs / self.w_N
@@ -184,19 +214,32 @@ def parametric_model(P_N: float, w_N: float, eta_N: float, s_cus: float, s_cur: 
     return ParametricLosses(P_N, w_N, eta_N, s_cus, s_cur, s_fe, s_fw, s_ll, i0, k_h, a_fw)
 
 
-def _parametric_mech(w_eps: float, **kw: float):
+def _parametric_mech(w_eps: float, split: float, **kw: float):
+    """The mechanical loss torque L(ω, T2) of the parametric map and the model itself.
+      split 0 "mechanical": friction and windage only, T_fw = P_fw/|ω| = s_fw·P_L,N/ω_N·(a + (1 − a)·x²)
+                            (bounded at standstill) times tanh(ω/ε) — the physical split: copper, iron and
+                            stray-load losses are electrical and go to the DC link;
+      split 1 "torque":     the whole P_loss(|ω|, T2) as a torque (the paper's form), through the safe
+                            §4.6 conversion P·ω/(ω² + ε²·exp(−ω²/ε²)). Near standstill that torque reaches
+                            ≈ 0.73·P_loss/ε, which a real motor does not have: use it for runs at speed."""
     model = parametric_model(**kw)
-    eps2, inv_eps2 = w_eps * w_eps, 1.0 / (w_eps * w_eps)
+    eps2, inv_eps2, inv_eps = w_eps * w_eps, 1.0 / (w_eps * w_eps), 1.0 / w_eps
+    if split > 0.5:
+        def mech(w: float, torque: float) -> float:
+            return _safe_torque(model(abs(w), torque), w, eps2, inv_eps2)
+    else:
+        c0, c2 = model.fw_torque_coefficients()
 
-    def mech(w: float, torque: float) -> float:
-        return _safe_torque(model(abs(w), torque), w, eps2, inv_eps2)
+        def mech(w: float, torque: float) -> float:
+            x = w / model.w_N
+            return (c0 + c2 * x * x) * math.tanh(w * inv_eps)
 
     return model, mech
 
 
-def parametric_loss(w_eps: float, **kw: float):
+def parametric_loss(w_eps: float, split: float, **kw: float):
     """The law of `loss`: L(ω, T1) = T1 − T2(T1, ω)."""
-    _model, mech = _parametric_mech(w_eps, **kw)
+    _model, mech = _parametric_mech(w_eps, split, **kw)
     memo = [math.nan, math.nan, 0.0]
 
     def law(w: float, t1: float) -> float:
@@ -209,9 +252,9 @@ def parametric_loss(w_eps: float, **kw: float):
     return law
 
 
-def parametric_residual(w_eps: float, u_dc: float, P0: float, k1: float, k2: float, **kw: float):
+def parametric_residual(w_eps: float, split: float, u_dc: float, P0: float, k1: float, k2: float, **kw: float):
     """The law of `elec`: current P_res/U with P_res = P_loss(ω, T2) − L·ω + P_CDM(T2) ≥ 0."""
-    model, _mech = _parametric_mech(w_eps, **kw)
+    model = parametric_model(**kw)
     cdm = P0 or k1 or k2
 
     def law(u: float, w: float, t1: float, mech_loss: float) -> float:
@@ -316,7 +359,7 @@ def read_loss_map(path: str | Path) -> LossMap:
     return LossMap(speeds, torques, values)
 
 
-def map_loss(w_eps: float, t_max: float = 0.0, **kw: float):
+def map_loss(w_eps: float, **kw: float):
     """The law of `loss` for a CSV map: L(ω, T1) = T1 − T2, T2 = T1 − T_map(|ω|, T2)·tanh(ω/ε)."""
     table = LossMap.from_params(kw)
     inv = 1.0 / w_eps
@@ -417,9 +460,10 @@ def _map(ctx) -> None:
         model = {"P_N": p_n, "w_N": w_n, "eta_N": eta_n, **shares, "i0": i0,
                  "k_h": number(ctx, "k_h", 0.7, DIMENSIONLESS, lo=0.0, hi=1.0),
                  "a_fw": number(ctx, "a_fw", 0.4, DIMENSIONLESS, lo=0.0, hi=1.0)}
-        mech_ref, mech_params = "bgdsl.library.motor:parametric_loss", {"w_eps": w_eps, **model}
+        split = 1.0 if choice(ctx, "loss_split", "mechanical", ("mechanical", "torque")) == "torque" else 0.0
+        mech_ref, mech_params = "bgdsl.library.motor:parametric_loss", {"w_eps": w_eps, "split": split, **model}
         res_ref = "bgdsl.library.motor:parametric_residual"
-        res_params = {"w_eps": w_eps, "u_dc": u_dc, **cdm, **model}
+        res_params = {"w_eps": w_eps, "split": split, "u_dc": u_dc, **cdm, **model}
     ctx.element("src", "MSe", t1)
     ctx.element("j", "1")
     ctx.bond("src", "j")
@@ -442,7 +486,7 @@ IMPLEMENTATIONS = (
                    expand=_ideal, power_terms=("supply",)),
     Implementation("motor.map", {"shaft": ROT}, inputs=_IN, outputs=OUTPUTS,
                    params=("P_rated", "n_rated", "eta_rated", "ie_class", *DEFAULT_SHARES, "i0", "k_h", "a_fw",
-                           "file", "T_rated", "w_eps", "U_dc", "cdm_P0", "cdm_k1", "cdm_k2", "T_max"),
+                           "loss_split", "file", "T_rated", "w_eps", "U_dc", "cdm_P0", "cdm_k1", "cdm_k2", "T_max"),
                    doc="motor + converter with a loss map: parametric IE-class model calibrated to "
                        "P_rated, n_rated, eta_rated (default: the IE-class 4-pole polynomial), or a CSV "
                        "loss-torque map (`file`); T2 = T1 − L(ω, T2) solved locally; converter losses "

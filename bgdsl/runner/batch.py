@@ -107,6 +107,17 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
             raise BatchError(f"model `{program.name}` has no variant `{v}` ({hint})", "variants")
         if names.count(v) > 1:
             raise BatchError(f"variant `{v}` is listed twice", "variants")
+    if uses:  # a fidelity choice that matches nothing would be ignored silently by every job
+        from bgdsl.compiler.elaborate import elaborate
+        from bgdsl.compiler.variants import check_cli_uses
+
+        try:
+            graph = elaborate(program, None if names[0] == "default" else names[0])
+        except CompileError:
+            graph = None  # the variant's own error; its jobs report it
+        problems = check_cli_uses(program, graph.instances, uses) if graph is not None else []
+        if problems:
+            raise BatchError("; ".join(d.message + (f" ({d.help})" if d.help else "") for d in problems), "use")
     from bgdsl.compiler.scope import ParamScope
 
     scope = ParamScope(dict(program.params))

@@ -145,6 +145,7 @@ def load_study(path: str | Path) -> Study:
         raise fail(nodes.get("dask"), "dask", "a scheduler address such as tcp://127.0.0.1:8786")
     output = (base / str(data.get("output", "out"))).resolve()
     lines = {"model": _line(nodes.get("model")), "variants": _line(nodes.get("variants")) or _line(root),
+             "use": _line(nodes.get("use")) or _line(root),
              "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
     return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
                  {"lines": lines})

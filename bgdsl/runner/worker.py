@@ -44,6 +44,12 @@ def execute_job(job: Job) -> dict:
         t0 = time.perf_counter()
         cm = compile_model(job.model, None if job.variant == "default" else job.variant, job.uses,
                            dict(job.params) or None)
+        if job.uses:  # compile_model ignores a choice that matches nothing: a typo must not pass
+            from bgdsl.compiler.variants import check_cli_uses
+
+            problems = check_cli_uses(cm.program, cm.graph.instances, job.uses)
+            if problems:
+                raise CompileError(problems)
         record["compile_s"] = time.perf_counter() - t0
         run = run_variant(cm, None, fmt=job.ts_format, directory=directory)
         if run.ode.failure is not None and run.ode.failure.reason == "interrupted":

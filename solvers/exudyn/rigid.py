@@ -37,6 +37,9 @@ inputs
                   the step is unstable here: the coupler's idle spin about its own axis has a tiny
                   inertia (m s²/6 ≈ 4e-5 kg·m²), and a held friction torque of tens of N·m
                   overturns it within one step (seen: w₃ → 6e5 rad/s after 40 ms at 1 ms steps).
+                  With the damper that spin settles within I_ax/d (≈ 0.3 ms) where the ball-joint
+                  friction torques have no net component along the coupler, so what slips is
+                  mostly ω_rel normal to the coupler (physical for an S–S rod; tested).
 outputs
     ``omega_crank``  θ̇ = ω_crank·u_a [rad/s];  ``theta_crank`` θ, continuous (not wrapped) [rad]
     ``omega_rocker`` ψ̇ [rad/s];  ``psi_rocker`` ψ ∈ (−π, π] [rad]
@@ -67,7 +70,11 @@ midpoint (exact impulse for linear inputs).
 Energy (`energy()`, accumulated per internal step from the held torques and the state)
 
     W_drive  = Σ T_crank·Δθ          W_rocker = Σ T_rocker·Δψ            (exact for held torques)
-    W_f,j    = Σ Tf_j·Δθ (j = 1, 2), Σ Tf_j·Δψ (j = 5, 6),  Σ d_j·½(|ω_rel,0|² + |ω_rel,1|²)·h_i (3, 4)
+    W_f,j    = Σ Tf_j·Δθ (j = 1, 2), Σ Tf_j·Δψ (j = 5, 6),  Σ d_j ω_rel,1·½(ω_rel,0 + ω_rel,1)·h_i (3, 4)
+
+(the damper torque of the implicit step, d·ω_rel at its end, times the trapezoidal rotation
+increment: this matches the energy the integrator removes to ≤ 0.3 % even while the coupler spin
+settles within a step, where the trapezoidal rule in |ω_rel|² was 4 % off)
     balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping, flexible) + residual
 
 ``residual`` is the integration error in energy. With smooth inputs it is second order in the
@@ -236,7 +243,7 @@ class MechanismUnitBase(CosimUnit):
             tau = (k + 0.5) * hi
             u = {name: _value(inputs[name], tau) for name in self.inputs}
             damping = self._apply(u)
-            w2_0 = np.einsum("ij,ij->i", self._w_rel, self._w_rel)
+            w_rel0 = self._w_rel.copy()
             theta0, psi0 = self._theta, self._psi
             self.solver.it.endTime = self._t_exu + hi
             try:
@@ -256,9 +263,8 @@ class MechanismUnitBase(CosimUnit):
                 self._work[j] += u[f"Tf_{j}"] * d_theta
             for j in (5, 6):
                 self._work[j] += u[f"Tf_{j}"] * d_psi
-            w2_1 = np.einsum("ij,ij->i", self._w_rel, self._w_rel)
-            for i, j in enumerate(_BALL):
-                self._work[j] += damping[j] * 0.5 * (w2_0[i] + w2_1[i]) * hi
+            for i, j in enumerate(_BALL):  # implicit damper: torque at the step end × rotation increment
+                self._work[j] += damping[j] * float(self._w_rel[i] @ (0.5 * (w_rel0[i] + self._w_rel[i]))) * hi
             self._work["damping"] += self._damping_power_step(hi)
         self._t = t + h
         self._out = self._read_outputs()

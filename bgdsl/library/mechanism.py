@@ -1,0 +1,213 @@
+"""The rapier-drive mechanism (spatial RSSR crank-rocker + gear segment + rapier wheel) in 1D:
+`mechanism.kinematic`, the model-exchange fidelity.
+
+Interface (every fidelity): `crank : rotational effort_in` (crank torque in → crank speed out),
+`joint1 … joint6 : rotational effort_in` (the relative angular velocity of each joint goes out as
+the flow, the friction torque of the joint's bearing model comes back as the effort — so a
+Bearing component bonds straight to it and its losses are ordinary dissipation in the ledger),
+and outputs `joint<j>.Fr`, `joint<j>.Fa` (radial and axial load in the joint's local frame, N).
+Joints: 1, 2 crank-shaft bearings, 3 crank ball joint, 4 rocker ball joint, 5, 6 rocker-shaft
+bearings (solvers/exudyn/geometry.py). The axial load of a shaft is statically indeterminate
+between its two bearings in a rigid model: `axial_split_crank` / `axial_split_rocker` give the
+share of joint 1 / joint 6 (default 1: locating bearing takes all, the usual practice).
+
+Equations (solvers/exudyn/kinematics.py for J_red, ψ′ and the Newton–Euler loads):
+  Lagrange  J(θ) θ̈ + ½ J′(θ) θ̇² = T_crank + Q_g(θ) − Σ_j r_j(θ) T_j,   θ̇ = ω
+  as a bond graph: a 1-junction at ω with I (law f = p / J(θ)), an effort source ½ J′(θ) ω² (the
+  second port of the configuration-dependent inertia — its power belongs to the stored energy:
+  d/dt(p²/2J) = ω·T), gravity Q_g(θ) (potential energy), and per joint MTF(r_j(θ)) to the port.
+  r_1 = r_2 = 1, r_5 = r_6 = ψ′(θ), r_3, r_4 = |ω_rel|/θ̇ of the ball joints.
+  Loads: F_j = A_j(θ)·θ̈ + B_j(θ)·θ̇² + G_j(θ) (rigid-body inverse dynamics is linear in θ̈, θ̇² and
+  gravity at fixed θ), with θ̈ = (ṗ − J′ θ̇²)/J from the inertia's own effort; joint friction is
+  left out of the load computation (its effect on the loads is second order).
+All θ-functions are tabulated once per geometry on N points and evaluated by periodic cubic
+Hermite interpolation whose derivative is exact for its own curve, so J and J′ stay consistent
+and the kinetic energy balance holds to the integrator's tolerance.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from bgdsl.ir import bondgraph as bg
+from bgdsl.library.registry import Implementation, PortSpec
+
+N_TABLE = 720  # interpolation points per revolution: J error ~(2π/N)^4·J'''' ≪ 1e-6 J
+GEOMETRY_PARAMS = ("crank_radius", "coupler_length", "rocker_length", "axial_split_crank", "axial_split_rocker",
+                   "crank_mass", "coupler_section", "coupler_density", "rocker_mass", "gear_ratio",
+                   "wheel_inertia", "wheel_radius", "band_mass")
+JOINT_IDS = (1, 2, 3, 4, 5, 6)
+TWO_PI = 2.0 * math.pi
+
+
+def _geometry(params: dict):
+    from solvers.exudyn.geometry import MechanismGeometry
+
+    return MechanismGeometry(**{k: float(v) for k, v in params.items() if k in GEOMETRY_PARAMS})
+
+
+@functools.lru_cache(maxsize=32)
+def _tables(key: tuple) -> dict[str, np.ndarray]:
+    """Every θ-table of one geometry (cached: two mechanisms of one design share it)."""
+    from solvers.exudyn import kinematics as kin
+
+    g = _geometry(dict(key))
+    theta = np.linspace(0.0, TWO_PI, N_TABLE, endpoint=False)
+    j, dj = kin.reduced_inertia(g, theta)
+    qg = kin.gravity_torque(g, theta)
+    _, dpsi, ddpsi = kin.transmission(g, theta)
+    out = {"theta": theta, "J": j, "dJ": dj, "Qg": qg, "dpsi": dpsi, "ddpsi": ddpsi}
+    ones = np.ones_like(theta)
+    speeds = kin.joint_speeds(g, theta, ones)
+    for jid in JOINT_IDS:
+        out[f"r{jid}"] = np.asarray(speeds[jid], float)
+    # local joint forces: linear in (θ̈, θ̇², gravity) at fixed θ
+    for name, (alpha, omega, grav) in {"A": (1.0, 0.0, (0.0, 0.0, 0.0)), "B": (0.0, 1.0, (0.0, 0.0, 0.0)),
+                                       "G": (0.0, 0.0, kin.DEFAULT_GRAVITY)}.items():
+        table = np.zeros((len(JOINT_IDS), N_TABLE, 3))
+        for i, th in enumerate(theta):
+            res = kin.inverse_dynamics(g, float(th), omega, alpha, gravity=grav)
+            for k, jid in enumerate(JOINT_IDS):
+                table[k, i] = res.forces_local[jid]
+        out[name] = table
+    out["split_crank"] = np.array(g.axial_split_crank)
+    out["split_rocker"] = np.array(g.axial_split_rocker)
+    return out
+
+
+def _slopes(values: np.ndarray) -> np.ndarray:
+    """Periodic centred-difference slopes d/dθ on the uniform grid (for the Hermite interpolant)."""
+    h = TWO_PI / len(values)
+    return (np.roll(values, -1) - np.roll(values, 1)) / (2 * h)
+
+
+class _Periodic:
+    """Periodic cubic Hermite interpolation of f(θ) with slopes m; `deriv` is its exact derivative."""
+
+    def __init__(self, values: np.ndarray, slopes: np.ndarray):
+        self.y = [float(v) for v in values]
+        self.m = [float(v) for v in slopes]
+        self.n = len(self.y)
+        self.h = TWO_PI / self.n
+
+    def _cell(self, theta: float):
+        u = (theta % TWO_PI) / self.h
+        i = int(u)
+        if i >= self.n:  # θ a hair below 2π can round up
+            i = self.n - 1
+        return i, (i + 1) % self.n, u - i
+
+    def value(self, theta: float) -> float:
+        i, k, s = self._cell(theta)
+        s2, s3 = s * s, s * s * s
+        return ((2 * s3 - 3 * s2 + 1) * self.y[i] + (s3 - 2 * s2 + s) * self.h * self.m[i]
+                + (-2 * s3 + 3 * s2) * self.y[k] + (s3 - s2) * self.h * self.m[k])
+
+    def deriv(self, theta: float) -> float:
+        i, k, s = self._cell(theta)
+        s2 = s * s
+        return ((6 * s2 - 6 * s) * self.y[i] / self.h + (3 * s2 - 4 * s + 1) * self.m[i]
+                + (-6 * s2 + 6 * s) * self.y[k] / self.h + (3 * s2 - 2 * s) * self.m[k])
+
+
+def _key(params: dict) -> tuple:
+    return tuple(sorted((k, float(v)) for k, v in params.items() if k in GEOMETRY_PARAMS))
+
+
+# ---------------------------------------------------------------- run-time factories
+
+
+def make_inertia(derivative: float = 0.0, **geometry: float):
+    """θ ↦ J_red(θ) (derivative = 0) or its exact interpolant derivative J′(θ) (derivative = 1)."""
+    t = _tables(_key(geometry))
+    spline = _Periodic(t["J"], t["dJ"])
+    return spline.deriv if derivative else spline.value
+
+
+def make_curve(curve: float, **geometry: float):
+    """θ ↦ a tabulated curve: 0 gravity torque Q_g, j = 1…6 joint speed ratio r_j."""
+    t = _tables(_key(geometry))
+    values = t["Qg"] if curve == 0 else t[f"r{int(curve)}"]
+    if curve in (5.0, 6.0):
+        return _Periodic(values, t["ddpsi"]).value  # r = ψ′ with its exact slope ψ″
+    return _Periodic(values, _slopes(values)).value
+
+
+def make_load(joint: float, component: float, **geometry: float):
+    """(θ, ω, θ̈) ↦ radial (component 0) or axial (component 1) load of a joint [N], local frame."""
+    t = _tables(_key(geometry))
+    k = JOINT_IDS.index(int(joint))
+    # the axial load of a shaft sits on its locating joint (1 or 6) in the solution; split it
+    owner, share = {1: (0, float(t["split_crank"])), 2: (0, 1.0 - float(t["split_crank"])),
+                    6: (5, float(t["split_rocker"])), 5: (5, 1.0 - float(t["split_rocker"]))}.get(
+        int(joint), (k, 1.0))
+    src = owner if component else k
+    curves = [[_Periodic(t[name][src, :, c], _slopes(t[name][src, :, c])).value for c in range(3)]
+              for name in ("A", "B", "G")]
+    (ax, ay, az), (bx, by, bz), (gx, gy, gz) = curves
+    if component == 0.0:
+        def radial(theta: float, omega: float, alpha: float) -> float:
+            w2 = omega * omega
+            fx = ax(theta) * alpha + bx(theta) * w2 + gx(theta)
+            fy = ay(theta) * alpha + by(theta) * w2 + gy(theta)
+            return math.hypot(fx, fy)
+        return radial
+
+    def axial(theta: float, omega: float, alpha: float) -> float:
+        return share * abs(az(theta) * alpha + bz(theta) * omega * omega + gz(theta))
+    return axial
+
+
+# ---------------------------------------------------------------- expansion
+
+
+def _kinematic(ctx) -> None:
+    geom = {k: float(ctx.param(k)) for k in GEOMETRY_PARAMS if ctx.param(k) is not None}
+    try:
+        summary = _geometry(geom).check()
+    except Exception as exc:  # the geometry refuses to assemble: say so at the fidelity's line
+        raise ctx.fail(f"the mechanism geometry does not assemble over a revolution: {exc}") from None
+    del summary
+    ref = f"{__name__}"
+    theta0 = float(ctx.param("theta0", 0.0) or 0.0)
+    omega0 = float(ctx.param("omega0", 0.0) or 0.0)
+    w = ctx.element("w", "1")
+    theta = ctx.integrator("theta", bg.FVar(w, "f"), theta0)
+    jred = ctx.ext(f"{ref}:make_inertia", {**geom, "derivative": 0.0}, theta)
+    djred = ctx.ext(f"{ref}:make_inertia", {**geom, "derivative": 1.0}, theta)
+    j0 = make_inertia(0.0, **geom)(theta0)
+    inertia = ctx.element("J", "I", law=("f", "p", bg.FBin("/", ctx.law_var("p"), jred)), initial=j0 * omega0)
+    omega = bg.FVar(w, "f")
+    ctx.element("Jdot", "MSe", bg.FBin("*", bg.FBin("*", bg.FConst(0.5), djred), bg.FBin("*", omega, omega)),
+                role="store")
+    ctx.element("grav", "MSe", ctx.ext(f"{ref}:make_curve", {**geom, "curve": 0.0}, theta), role="store")
+    ctx.bond("crank", "w")
+    ctx.bond("Jdot", "w")
+    ctx.bond("grav", "w")
+    ctx.bond("w", "J")
+    # θ̈ = (ṗ − J′θ̇²)/J, ṗ being the inertia's effort
+    alpha = bg.FBin("/", bg.FBin("-", bg.FVar(inertia, "e"), bg.FBin("*", djred, bg.FBin("*", omega, omega))), jred)
+    for jid in JOINT_IDS:
+        ratio = ctx.ext(f"{ref}:make_curve", {**geom, "curve": float(jid)}, theta)
+        mtf = ctx.element(f"r{jid}", "MTF", ratio)
+        ctx.bond("w", f"r{jid}")
+        ctx.bond(f"r{jid}", f"joint{jid}")
+        del mtf
+        for comp, name in ((0.0, "Fr"), (1.0, "Fa")):
+            load = ctx.ext(f"{ref}:make_load", {**geom, "joint": float(jid), "component": comp}, theta, omega, alpha)
+            ctx.output(f"joint{jid}.{name}", load)
+
+
+ROT_IN = PortSpec("rotational", "effort_in")
+PORTS = {"crank": ROT_IN, **{f"joint{j}": ROT_IN for j in JOINT_IDS}}
+OUTPUTS = tuple(f"joint{j}.{q}" for j in JOINT_IDS for q in ("Fr", "Fa"))
+
+IMPLEMENTATIONS = (
+    Implementation("mechanism.kinematic", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, "theta0", "omega0"),
+                   doc="rapier drive as a configuration-dependent inertia with θ-modulated joint transformers "
+                       "(model exchange, inside the 1D ODE)", expand=_kinematic,
+                   power_terms=("store", "lossless")),
+)
