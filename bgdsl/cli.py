@@ -250,7 +250,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             code = EXIT_MODEL
             continue
         run = run_variant(cm, args.output, fmt=args.format)
-        ledger = build_ledger(cm, run.ode, run.table)
+        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
         summaries.append(write_variant_reports(cm, run, ledger, run.directory, uses))
         model_dir = run.directory.parent
         stats, bal = run.ode.stats, ledger.balance

@@ -37,3 +37,6 @@ SPARSE_MAX_DENSITY = 0.05
 #: the postprocessed one (rectangle rule on the output grid) drifts with the output step.
 BALANCE_TOL_EXACT = 1e-6
 BALANCE_TOL_POSTPROCESS = 1e-3
+#: With co-simulated components the coupling's energy error is part of the residual; 0.5 % is the
+#: bound the mechanism co-simulation is held to at a 1 ms macro step.
+BALANCE_TOL_COSIM = 5e-3

@@ -215,20 +215,20 @@ def test_local_batch_of_variants_and_sweep(tmp_path: Path) -> None:
 
 
 def test_failing_jobs_are_recorded_and_the_others_complete(tmp_path: Path) -> None:
-    # blowup.bg: q' = (k/b) q^3 blows up at t = b/(2k) (q0 = 1): before t_end = 1 s for k = 1, not for 0.2;
-    # J_in = 0 is a model error (the inertance must be positive), found when the job compiles.
-    blow = plan(MODELS / "blowup.bg", None, [parse_sweep("k=0.2 N/m^3, 1 N/m^3")], out_root=tmp_path / "out")
-    zero = plan(_short_drivetrain(tmp_path), ["baseline"], [parse_sweep("J_in=0 kg*m^2")], out_root=tmp_path / "out")
-    records = run_batch(blow + zero, jobs_n=2, live=False)
+    # blowup.bg: q' = (k/b) q^3 with q0 = 1 blows up at t = b/(2k): after t_end = 1 s for b = 5 N*s/m,
+    # before it for b = 1 N*s/m (the solver fails); b = -1 N*s/m is a model error (found as the job compiles).
+    jobs = plan(MODELS / "blowup.bg", None, [parse_sweep("b=5 N*s/m, 1 N*s/m, -1 N*s/m")], out_root=tmp_path / "out")
+    records = run_batch(jobs, jobs_n=2, live=False)
     ok, blown, bad = records
     assert ok["status"] == "ok", ok
     assert blown["status"] == "failed" and blown["error"].startswith("simulation failed"), blown
     assert bad["status"] == "model-error" and "must be positive" in bad["error"], bad
-    for job, rec in zip(blow + zero, records):  # every outcome is on disk, with its error
+    for job, rec in zip(jobs, records):  # every outcome is on disk, with its error
         on_disk = json.loads((job.directory / "job.json").read_text())
         assert on_disk["status"] == rec["status"] and on_disk.get("error") == rec.get("error")
-    assert (blow[1].directory / "timeseries.csv").is_file()  # the partial results are kept
-    assert "## Failed jobs" in (tmp_path / "out" / "blowup" / "study.md").read_text()
+    assert (jobs[1].directory / "timeseries.csv").is_file()  # the partial results are kept
+    report = (tmp_path / "out" / "blowup" / "study.md").read_text()
+    assert "1 ok, 2 failed" in report and "## Failed jobs" in report
 
 
 def test_killed_job_process_fails_that_job_only(tmp_path: Path) -> None:

@@ -293,11 +293,11 @@ def test_unit_protocol_details() -> None:
     assert unit.initialize(0.0, u0) == unit.initialize(0.0, u0)  # every initialize starts afresh
     with pytest.raises(ValueError, match="asked to step"):
         unit.do_step(0.5, 1e-3, u0)
-    # a linear input is held at its mid-step value
+    # a linear input is held at its end-of-step value (applied ≈ at mid-step by generalized-α)
     unit.do_step(0.0, 1e-3, {k: InputPoly(v, 2000.0 if k == "T_crank" else 0.0) for k, v in u0.items()})
     other = RigidMechanismUnit(geometry=GEOM, theta0=0.3, omega0=30.0)
     other.initialize(0.0, u0)
-    other.do_step(0.0, 1e-3, {**u0, "T_crank": 5.0 + 2000.0 * 0.5e-3})
+    other.do_step(0.0, 1e-3, {**u0, "T_crank": 5.0 + 2000.0 * 1e-3})
     assert unit.get_outputs() == other.get_outputs()
 
 
@@ -440,6 +440,44 @@ def test_flexible_energy_balance_includes_strain_and_damping() -> None:
     e = energy_run(unit, 1e-3, t_end=0.1)
     assert e["damping_work"] > 0 and e["strain"] > 0
     assert abs(e["residual"]) < 5e-3 * e["drive_work"]
+
+
+def test_runs_under_the_cosim_master_and_its_bond_energy_matches() -> None:
+    """A 1-D main shaft (J = 2 kg·m², motor line, torsion spring 2e4 N·m/rad + damper to the crank)
+    as an `OdeUnit`, co-simulated with the rigid unit by `solvers.cosim.master.Master` (Gauss–Seidel,
+    mechanism first: it has no feedthrough to θ, ω). The master's mechanism-side view of the shaft
+    bond, ∫T·ω from the polynomials it sent, must equal what the unit booked as delivered:
+    drive_work + hold_defect (the latter is what generalized-α did not apply of the held input; it
+    is large at k = 0 for this stiff shaft and small at k = 1), and the unit's own balance closes."""
+    from solvers.cosim.master import Master, PowerBond
+    from solvers.cosim.unit import OdeUnit
+
+    jm, ks, cs = 2.0, 2e4, 5.0
+
+    def rhs(t, x, u):
+        return [x[1], (300 * (1 - x[1] / 70) - ks * (x[0] - u[0]) - cs * (x[1] - u[1])) / jm]
+
+    def out(t, x, u):
+        return [ks * (x[0] - u[0]) + cs * (x[1] - u[1]), 0.0]
+
+    defects = {}
+    for k in (0, 1):
+        mech = RigidMechanismUnit("mech", geometry=GEOM, omega0=62.8)
+        shaft = OdeUnit("shaft", rhs, [0.0, 62.8], inputs=["theta", "omega"], outputs=["T", "zero"],
+                        output_map=out, feedthrough=[("theta", "T"), ("omega", "T")])
+        conns = ["mech.theta_crank -> shaft.theta", "mech.omega_crank -> shaft.omega", "shaft.T -> mech.T_crank",
+                 "shaft.zero -> mech.T_rocker", *(f"shaft.zero -> mech.Tf_{j}" for j in JOINTS)]
+        bond = PowerBond(effort=("shaft", "T"), flow=("mech", "omega_crank"))
+        res = Master([mech, shaft], conns, sequence=["mech", "shaft"], extrapolation=k, power_bonds=[bond]).run(
+            0.0, 0.05, 1e-3)
+        assert res.ok, res.failure
+        e = mech.energy()
+        e_b = float(np.asarray(res.energy[bond.label].e_b)[-1])
+        delivered = e["drive_work"] + e["hold_defect"]
+        assert e_b == pytest.approx(delivered, abs=0.01 * max(abs(e_b), abs(e["drive_work"])))
+        assert abs(e["residual"]) < 5e-3 * abs(e["drive_work"]) + 0.5
+        defects[k] = abs(e["hold_defect"])
+    assert defects[1] < 0.2 * defects[0]
 
 
 # ---------------------------------------------------------------------------------------- benchmark

@@ -207,6 +207,15 @@ def test_open_paren_hint_only_when_a_paren_is_open(text: str, hinted: list[bool]
     assert [("`(` left open" in (d.help or "")) for d in diags] == hinted, [d.help for d in diags]
 
 
+def test_min_and_max_of_one_argument(tmp_path: Path):
+    """`min(x)` is `x` (the language allows 1 to 16 arguments); it used to raise TypeError."""
+    path = tmp_path / "minmax.bg"
+    path.write_text("model mm\nparam a = -min(0)\nparam m = max(2 kg)\nparam n = min(3 kg, m, 5 kg)\n"
+                    "M : I(m)\nN : I(n)\nv : 1\nv -> M\nv -> N\nparam bad = min(1 kg, 1 m)\n", encoding="utf-8")
+    _, diags = check_file(path)
+    assert [(d.code, d.span.line) for d in diags] == [("EU002", 10)]
+
+
 # ---------------------------------------------------------------- scale: long chains, many variants
 # Generated models can be long. These once crashed with RecursionError (parameter chains of ~200)
 # or took seconds to minutes (following `extends` from every variant with a list of those seen).

@@ -103,9 +103,11 @@ def check_input(data: bytes, workdir: Path, stats: Stats, variant: str | None = 
     started = time.perf_counter()
     _program, diags = check_file(path, variant)  # any exception fails the test (hypothesis shows the input)
     elapsed = time.perf_counter() - started
-    if elapsed >= TIME_LIMIT_S:
+    for _ in range(2):
+        if elapsed < TIME_LIMIT_S:
+            break
         # A pathological input is slow every time; a pause of the machine (other processes, the
-        # garbage collector) is not. Time it once more and keep the better of the two.
+        # garbage collector) is not. Time it again and keep the best.
         started = time.perf_counter()
         check_file(path, variant)
         elapsed = min(elapsed, time.perf_counter() - started)

@@ -185,7 +185,7 @@ def _closed_form(m, w, t1, eps=0.5):
 
 
 @pytest.mark.parametrize("w, t1", [(W_N, 30.0), (0.3 * W_N, 30.0), (W_N, -30.0), (-W_N, -30.0), (-W_N, 30.0),
-                                   (2.0, 5.0), (1e-3, 26.0)])
+                                   (20.0, 30.0), (1e-3, 26.0)])
 def test_implicit_solve_converges_in_all_quadrants(w, t1):
     """Motoring, braking (reversed torque) and reversed speed: the residual T2 + L(ω, T2) − T1 is
     ≤ 1e-12·(1 + |T1|) (LOCAL_RTOL) and T2 equals the quadratic's root to 1e-9."""
@@ -218,13 +218,15 @@ def test_implicit_solve_at_standstill_and_with_bad_inputs():
     assert solve_shaft_torque(5.0, math.inf, loss) == (5.0, False)
 
 
-def test_implicit_solve_without_root_falls_back_to_the_least_residual():
-    """Deep braking at low speed with the whole map as a torque: L grows like T² faster than T, and
-    T2 + L(T2) = T1 has no root. The solver returns a finite point whose residual is near the
-    minimum of |T + L(T) − T1| (the parabola's vertex), flagged as not converged, within
-    LOCAL_MAX_EXPAND + LOCAL_MAX_ITER-bounded work."""
+@pytest.mark.parametrize("w, t1", [(5.0, -400.0), (2.0, 5.0)])
+def test_implicit_solve_without_root_falls_back_to_the_least_residual(w, t1):
+    """With the whole map as a torque, T2 + L(T2) = T1 can have no root: deep braking at low speed
+    (L grows like T2²), or motoring at a crawl where the standstill copper loss alone exceeds
+    T1·ω. A loss torque opposes the motion, so T2 ≤ T1 for ω > 0; on that side the solver returns the
+    point of least residual (golden section after the bracket search), flagged as not converged,
+    finite, within bounded work — it never raises. (The motor stays exact: what L does not take, the
+    DC-link branch dissipates.)"""
     m, loss = _torque_mode_loss()
-    w, t1 = 5.0, -400.0
     assert _closed_form(m, w, t1) is None
     calls = []
 
@@ -233,15 +235,13 @@ def test_implicit_solve_without_root_falls_back_to_the_least_residual():
         return loss(x, torque)
 
     t2, ok = solve_shaft_torque(t1, w, counted)
-    assert not ok and math.isfinite(t2)
+    assert not ok and math.isfinite(t2) and t2 <= t1
     from bgdsl.constants import LOCAL_MAX_EXPAND, LOCAL_MAX_ITER
 
     assert len(calls) <= 3 + LOCAL_MAX_EXPAND + LOCAL_MAX_ITER
-    # the residual g(T) = T + r·(c + q·T²) − T1 is a convex parabola: its least value is at the vertex
-    r = w / (w * w + 0.25 * math.exp(-w * w / 0.25))
-    c, q = m(w, 0.0), m(w, 1.0) - m(w, 0.0)
-    g_min = -1.0 / (4 * r * q) + r * c - t1
-    assert 0 < g_min <= t2 + loss(w, t2) - t1 <= g_min * (1 + 1e-6)
+    grid = t1 - np.concatenate(([0.0], np.geomspace(1e-6, 1e5, 20001)))
+    least = min(g + loss(w, g) - t1 for g in grid)
+    assert 0 < t2 + loss(w, t2) - t1 <= least * (1 + 1e-6) + 1e-9  # no sampled point does better
 
 
 def test_torque_split_lumps_the_whole_map_into_the_shaft_torque():

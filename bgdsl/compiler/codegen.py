@@ -41,6 +41,7 @@ class Names:
         self.ids: dict[str, str] = {}
         self.used: set[str] = {"t", "x", "math", "np", "rt"}
         self.externs: dict[tuple, str] = {}  # (ref, params) → module-level name of the bound function
+        self.inputs: dict[str, int] = {}  # co-simulation input → index in the module's `_U`
 
     def extern(self, ref: str, params: tuple[tuple[str, float], ...]) -> str:
         key = (ref, params)
@@ -87,6 +88,10 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
         right = emit_expr(expr.right, names, prec + (1 if expr.op in "-/" else 0))
         text = f"{left} {expr.op} {right}"
         return f"({text})" if parent > prec else text
+    if isinstance(expr, bg.FInput):
+        if isinstance(names, Names):
+            return f"_U[{names.inputs.setdefault(expr.name, len(names.inputs))}]"
+        return expr.name
     if isinstance(expr, bg.FExt):
         fn = names.extern(expr.ref, expr.params) if isinstance(names, Names) else expr.ref.split(":")[-1]
         return f"{fn}({', '.join(emit_expr(a, names) for a in expr.args)})"
@@ -204,6 +209,8 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         f"VARIABLES = {tuple(var_list)!r}",
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
         *_extern_lines(names),
+        f"EXT_INPUTS = {tuple(sorted(names.inputs, key=names.inputs.get))!r}",
+        f"_U = [0.0] * {len(names.inputs)}  # co-simulation inputs, set by the runner before each call",
         "",
         "",
         *rhs_lines,

@@ -68,6 +68,7 @@ class Elaborator:
         self.signals: dict[str, bg.FlatSignal] = {}
         self.filters: dict[str, bg.FlatFilter] = {}
         self.instances: dict[str, bg.Instance] = {}
+        self.cosim: dict[str, bg.CosimSpec] = {}
         self.pending_inputs: dict[str, tuple[ast.SignalDecl, _Ctx]] = {}
         self._module_scopes: dict[str, ParamScope] = {}
         self.instance_sets: dict[str, dict[str, ast.Set]] = {}
@@ -84,7 +85,7 @@ class Elaborator:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
         return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
-                            self.signals, self.filters, self.instances, settings)
+                            self.signals, self.filters, self.instances, settings, self.cosim)
 
     def _root_scope(self) -> ParamScope:
         params = dict(self.program.params)

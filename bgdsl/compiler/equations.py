@@ -244,6 +244,8 @@ class _Builder:
 
 
 def free_vars(expr: bg.FExpr) -> set[str]:
+    """System variables an expression reads (co-simulation inputs are not variables: they are set
+    from outside before each evaluation, like t)."""
     return {r.name for r in bg.fexpr_refs(expr) if isinstance(r, bg.FSig)}
 
 

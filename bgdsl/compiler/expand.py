@@ -110,14 +110,41 @@ class ExpandContext:
         b = self._el.bonds
         b.append(bg.FlatBond(len(b), self._end(src), self._end(dst), "none", self.span))
 
-    def signal(self, local: str, expr: bg.FExpr) -> str:
+    def _own(self, local: str) -> str:
+        """The qualified name of an internal signal or signal state; it must not be an output's
+        (`ctx.output` writes that name: the two would overwrite each other)."""
         q = self._q(local)
+        if q in self.outputs.values():
+            raise ValueError(f"built-in of `{self.name}`: internal name `{local}` is also an output")
+        return q
+
+    def signal(self, local: str, expr: bg.FExpr) -> str:
+        q = self._own(local)
         self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner)
         return q
 
     def output(self, name: str, expr: bg.FExpr) -> None:
         q = self.outputs[name]
         self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner, "output")
+
+    # ------------------------------------------------------------ co-simulation
+    def received(self, output: str) -> bg.FExpr:
+        """The value of output `output` of this instance's co-simulation unit, as received by the 1D
+        model (the master's extrapolation of it over the macro step)."""
+        return bg.FInput(f"{self.name}.{output}")
+
+    def cosim_unit(self, kind: str, params: Mapping[str, float], sends: Mapping[str, bg.FExpr],
+                   receives: tuple[str, ...], bonds: tuple[tuple[str, str, str], ...] = ()) -> None:
+        """Declare that this instance runs in its own solver (see bgdsl.ir.bondgraph.CosimSpec).
+        What it sends becomes a named 1D signal each (`<instance>~send.<input>`), so the generated
+        code computes it with everything else."""
+        from bgdsl.runner.cosim import send_signal
+
+        for port, expr in sends.items():
+            q = send_signal(self.name, port)
+            self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner)
+        self._el.cosim[self.name] = bg.CosimSpec(self.name, kind, dict(params), dict(sends), tuple(receives),
+                                                 tuple(bonds), self.span)
 
     def law_var(self, v: str) -> bg.FExpr:
         return bg.FLaw(v)
@@ -131,7 +158,7 @@ class ExpandContext:
 
     def lowpass(self, local: str, expr: bg.FExpr, fc: float, initial: float = 0.0) -> bg.FExpr:
         """A first-order low-pass state y' = 2π·fc·(expr − y), y(0) = initial; returns y."""
-        q = self._q(local)
+        q = self._own(local)
         self._el.filters[q] = bg.FlatFilter(q, expr, float(fc), self.span, "lowpass", float(initial))
         return bg.FSig(q)
 

@@ -69,8 +69,10 @@ FUNCTIONS: dict[str, FunctionSpec] = {
     "ceil": FunctionSpec(1, 1, "same", lambda x: float(math.ceil(x)) if math.isfinite(x) else x,
                          "math.ceil"),
     "sign": FunctionSpec(1, 1, "sign", _sign, "_sign"),
-    "min": FunctionSpec(1, 16, "same", min, "min"),
-    "max": FunctionSpec(1, 16, "same", max, "max"),
+    # Called with the arguments spread (`impl(*values)`); Python's min/max of a single number would
+    # try to iterate it, so they take the arguments as one tuple.
+    "min": FunctionSpec(1, 16, "same", lambda *xs: min(xs), "min"),
+    "max": FunctionSpec(1, 16, "same", lambda *xs: max(xs), "max"),
     "hypot": FunctionSpec(2, 2, "same", math.hypot, "math.hypot"),
     "atan2": FunctionSpec(2, 2, "atan2", math.atan2, "math.atan2"),
 }

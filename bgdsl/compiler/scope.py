@@ -42,6 +42,7 @@ class ParamScope:
     _active: list[str] = field(default_factory=list, repr=False)
     _errors: dict[str, ExprError] = field(default_factory=dict, repr=False)
     _warming: bool = field(default=False, repr=False)
+    _deps: dict[str, list[str]] = field(default_factory=dict, repr=False)
 
     def names(self) -> list[str]:
         out = list(self.params)
@@ -109,15 +110,17 @@ class ParamScope:
         return result
 
     def _dependencies(self, name: str) -> list[str]:
-        """The parameters of this scope that evaluating `name` refers to."""
+        """The parameters of this scope that evaluating `name` refers to (memoised: fixed per scope)."""
+        if name in self._deps:
+            return self._deps[name]
         override = self.overrides.get(name)
-        if override is not None and override.values is not None:
-            return []
-        exprs = [self.params[name].value]  # an override is checked against the declared value too
-        if override is not None and (override.scope is None or override.scope is self):
-            exprs.insert(0, override.expr)
-        return [r.parts[0] for e in exprs if e is not None for r in references(e)
+        exprs = [] if override is not None and override.values is not None else [self.params[name].value]
+        if override is not None and override.values is None and (override.scope is None or override.scope is self):
+            exprs.insert(0, override.expr)  # evaluated first; the declared value is checked against it
+        deps = [r.parts[0] for e in exprs if e is not None for r in references(e)
                 if len(r.parts) == 1 and r.parts[0] in self.params and r.parts[0] != name]
+        self._deps[name] = deps
+        return deps
 
     def _dependencies_first(self, name: str) -> None:
         """Evaluate what `name` depends on in this scope, deepest first (an iterative walk), so that

@@ -86,6 +86,7 @@ class Ledger:
     components: tuple[ComponentEnergy, ...]
     balance: Balance
     by_category: dict[str, float] = field(default_factory=dict)  # dissipated energy per category
+    cosim: dict = field(default_factory=dict)  # per co-simulated bond E_model, E_unit, residual; per unit
 
     @property
     def duration(self) -> float:
@@ -108,7 +109,10 @@ def _category(graph: bg.BondGraph, owner: str | None, role: str) -> str:
     return MODEL_CATEGORIES.get(role, "other")
 
 
-def build_ledger(compiled, ode, table) -> Ledger:
+def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
+    """`cosim`: `bgdsl.runner.cosim.cosim_energy` of a co-simulated run — each unit's stored energy
+    joins the ledger as a row, and its bonds' coupling residuals are kept in `Ledger.cosim` (they
+    are part of the balance residual: energy the coupling itself created or lost)."""
     graph = compiled.graph
     system = compiled.system
     terms = power_terms(system)
@@ -136,7 +140,7 @@ def build_ledger(compiled, ode, table) -> Ledger:
             acc["supplied"] += -energy[term.key]
         elif term.role == "dissipate":
             acc["dissipated"] += energy[term.key]
-        elif term.role == "transfer":
+        elif term.role in ("transfer", "cosim"):  # cosim: into a co-simulated unit (3D solver)
             acc["transferred"] += energy[term.key]
         elif term.role == "store":
             el = graph.elements[term.element]
@@ -159,6 +163,11 @@ def build_ledger(compiled, ode, table) -> Ledger:
         rows.append(ElementEnergy(name, el.kind, term.role, owner or "", _category(graph, owner, term.role),
                                   acc["supplied"], acc["stored"], acc["dissipated"], acc["transferred"],
                                   acc["activity"], main / duration))
+    for unit, e in (cosim or {}).get("units", {}).items():  # a co-simulated instance's own energy
+        instance = next((n for n, sp in graph.cosim.items() if n.replace(".", "_") == unit), unit)
+        rows.append(ElementEnergy(f"{instance}.3D", "unit", "store", instance,
+                                  _category(graph, instance, "store"), stored_J=e.get("stored", 0.0),
+                                  activity_J=abs(e.get("drive_work", 0.0)), mean_power_W=e.get("stored", 0.0) / duration))
     supplied = sum(r.supplied_J for r in rows)
     stored = sum(r.stored_J for r in rows)
     dissipated = sum(r.dissipated_J for r in rows)
@@ -169,7 +178,7 @@ def build_ledger(compiled, ode, table) -> Ledger:
             cats[r.category] += r.dissipated_J
     throughput = sum(r.activity_J for r in rows if r.role in THROUGHPUT_ROLES)
     return Ledger("exact" if exact else "postprocess", t0, t1, tuple(rows), tuple(components),
-                  Balance.of(supplied, stored, dissipated, throughput), dict(cats))
+                  Balance.of(supplied, stored, dissipated, throughput), dict(cats), dict(cosim or {}))
 
 
 def _col(term: PowerTerm, what: str) -> str:

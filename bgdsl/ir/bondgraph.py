@@ -80,7 +80,15 @@ class FExt:
     args: tuple[FExpr, ...]
 
 
-FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall | FExt
+@dataclass(frozen=True, slots=True)
+class FInput:
+    """A value received from a co-simulated unit (`mech.omega_crank`): set by the co-simulation
+    runner before every evaluation (the master's input polynomial at that time), read-only here."""
+
+    name: str
+
+
+FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall | FExt | FInput
 
 
 def fexpr_refs(expr: FExpr) -> list[FExpr]:
@@ -89,7 +97,7 @@ def fexpr_refs(expr: FExpr) -> list[FExpr]:
     stack = [expr]
     while stack:
         node = stack.pop()
-        if isinstance(node, FVar | FSig | FTime | FLaw):
+        if isinstance(node, FVar | FSig | FTime | FLaw | FInput):
             out.append(node)
         elif isinstance(node, FBin):
             stack.extend((node.left, node.right))
@@ -180,6 +188,25 @@ class Instance:
 
 
 @dataclass(frozen=True)
+class CosimSpec:
+    """A component instance simulated by its own solver (a co-simulation unit).
+
+    `kind` names the unit class (`rigid`, `flexible`), `params` its construction parameters (SI
+    floats); `sends` maps each unit input to the 1D quantity sent to it (an expression of 1D
+    variables), `receives` lists the unit outputs the 1D model reads as `FInput("<name>.<out>")`;
+    `bonds` pairs (effort input, flow output) for the coupling-energy residual; `hold` maps unit
+    outputs to their loop-breaker on the 1D side ("extrapolate", "previous", "postprocess", …)."""
+
+    name: str
+    kind: str
+    params: Mapping[str, float]
+    sends: Mapping[str, FExpr]
+    receives: tuple[str, ...]
+    bonds: tuple[tuple[str, str, str], ...] = ()  # (label, unit effort input, unit flow output)
+    span: Span | None = None
+
+
+@dataclass(frozen=True)
 class BondGraph:
     model: str
     variant: str
@@ -189,6 +216,8 @@ class BondGraph:
     filters: Mapping[str, FlatFilter] = field(default_factory=dict)
     instances: Mapping[str, Instance] = field(default_factory=dict)
     settings: Mapping[str, object] = field(default_factory=dict)  # evaluated simulate settings
+    cosim: Mapping[str, CosimSpec] = field(default_factory=dict)  # co-simulated instances
+    holds: Mapping[str, str] = field(default_factory=dict)  # FInput name → loop-breaker ("previous", …)
 
     def bonds_of(self) -> dict[str, list[FlatBond]]:
         out: dict[str, list[FlatBond]] = {name: [] for name in self.elements}

@@ -183,7 +183,7 @@ def _law_params(ctx) -> dict[str, float]:
 
 def _angle(ctx) -> bg.FExpr:
     theta0 = number(ctx, "theta0", 0.0, DIMENSIONLESS)
-    return ctx.integrator("theta", ctx.port_var("shaft", "f"), theta0)
+    return ctx.integrator("angle", ctx.port_var("shaft", "f"), theta0)  # not "theta": that is an output
 
 
 def _ratio(ctx, law, theta) -> bg.FExpr:

@@ -66,7 +66,7 @@ def _pi(ctx) -> None:
                                               bg.FBin("*", bg.FConst(ki), x)), bg.FConst(t_ff)))
     u = bg.FSig(raw)
     if t_max > 0:
-        sat = ctx.signal("torque", bg.FCall("max", (bg.FConst(-t_max), bg.FCall("min", (u, bg.FConst(t_max))))))
+        sat = ctx.signal("sat", bg.FCall("max", (bg.FConst(-t_max), bg.FCall("min", (u, bg.FConst(t_max))))))
         rate = bg.FBin("+", e, bg.FBin("/", bg.FBin("-", bg.FSig(sat), u), bg.FConst(kp)))
         torque: bg.FExpr = bg.FSig(sat)
     else:
@@ -78,7 +78,7 @@ def _pi(ctx) -> None:
 
 def _lowpass(ctx) -> None:
     fc = number(ctx, "fc", None, FREQUENCY, lo=0.0, lo_open=True)
-    y = ctx.lowpass("y", ctx.input("u"), fc, number(ctx, "y0", 0.0))
+    y = ctx.lowpass("state", ctx.input("u"), fc, number(ctx, "y0", 0.0))  # not "y": that is the output
     _out(ctx, "y", y)
 
 

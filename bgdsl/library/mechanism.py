@@ -201,6 +201,35 @@ def _kinematic(ctx) -> None:
             ctx.output(f"joint{jid}.{name}", load)
 
 
+def _cosim(kind: str):
+    """`mechanism.rigid` / `mechanism.flexible`: the mechanism runs in Exudyn as a co-simulation unit
+    (solvers/exudyn). On the 1D side every port becomes a flow source whose flow is what the unit
+    sends (crank speed, joint relative speeds); the port's effort (the drive torque, each bearing's
+    friction torque) is what the 1D side sends back. Power into the flow sources is energy crossing
+    to the 3D solver (ledger role "cosim"); the mechanism's own energy comes from the unit."""
+    def expand(ctx) -> None:
+        geom = {k: float(ctx.param(k)) for k in GEOMETRY_PARAMS if ctx.param(k) is not None}
+        params = {**geom, **{k: float(ctx.param(k)) for k in UNIT_PARAMS if ctx.param(k) is not None}}
+        ctx.element("omega", "MSf", ctx.received("omega_crank"), role="cosim")
+        ctx.bond("crank", "omega")  # power from the 1D side into the mechanism is positive
+        sends = {"T_crank": ctx.port_var("crank", "e"), "T_rocker": ctx.const(0.0)}
+        receives = ["omega_crank"]
+        bonds = [("crank", "T_crank", "omega_crank")]
+        for jid in JOINT_IDS:
+            ctx.element(f"w{jid}", "MSf", ctx.received(f"w_{jid}"), role="cosim")
+            ctx.bond(f"w{jid}", f"joint{jid}")  # the mechanism drives the joint's bearing model
+            sends[f"Tf_{jid}"] = ctx.port_var(f"joint{jid}", "e")
+            receives += [f"w_{jid}", f"Fr_{jid}", f"Fa_{jid}"]
+            bonds.append((f"joint{jid}", f"Tf_{jid}", f"w_{jid}"))
+            ctx.output(f"joint{jid}.Fr", ctx.received(f"Fr_{jid}"))
+            ctx.output(f"joint{jid}.Fa", ctx.received(f"Fa_{jid}"))
+        ctx.cosim_unit(kind, params, sends, tuple(receives), tuple(bonds))
+    return expand
+
+
+#: co-simulation settings of the Exudyn units (floats; see solvers/exudyn/rigid.py)
+UNIT_PARAMS = ("theta0", "omega0", "substeps", "youngs_modulus", "n_modes")
+
 ROT_IN = PortSpec("rotational", "effort_in")
 PORTS = {"crank": ROT_IN, **{f"joint{j}": ROT_IN for j in JOINT_IDS}}
 OUTPUTS = tuple(f"joint{j}.{q}" for j in JOINT_IDS for q in ("Fr", "Fa"))
@@ -210,4 +239,10 @@ IMPLEMENTATIONS = (
                    doc="rapier drive as a configuration-dependent inertia with θ-modulated joint transformers "
                        "(model exchange, inside the 1D ODE)", expand=_kinematic,
                    power_terms=("store", "lossless")),
+    Implementation("mechanism.rigid", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *UNIT_PARAMS),
+                   doc="rapier drive as a rigid multibody model in Exudyn, co-simulated", expand=_cosim("rigid"),
+                   power_terms=("cosim",)),
+    Implementation("mechanism.flexible", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *UNIT_PARAMS),
+                   doc="rapier drive with an HCB-reduced flexible coupler (FFRF) in Exudyn, co-simulated",
+                   expand=_cosim("flexible"), power_terms=("cosim",)),
 )

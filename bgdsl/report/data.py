@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 import bgdsl
-from bgdsl.constants import BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS
+from bgdsl.constants import BALANCE_TOL_COSIM, BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS
 from bgdsl.energy.ledger import Balance, Ledger
 
 #: energy.csv, one row per element that carries power (junctions carry none):
@@ -48,6 +48,9 @@ def balance_tolerance(method: str, settings) -> float:
     tol = settings.get("balance_tol") if settings else None
     if tol is not None:
         return float(tol)
+    if settings and settings.get("cosim") is not None:
+        # the coupling itself creates or loses energy, O(H^(k+1)) per step: the issue's 0.5 % bound
+        return BALANCE_TOL_COSIM
     return BALANCE_TOL_EXACT if method == "exact" else BALANCE_TOL_POSTPROCESS
 
 
@@ -165,4 +168,25 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
         "balance": {"global": _balance_dict(b, tol),
                     "components": {c.name: _balance_dict(c.balance, tol, tol * scale) for c in ledger.components}},
         "files": dict(files or {}),
+        "cosim": _cosim_dict(run, ledger),
     }
+
+
+def _cosim_dict(run, ledger: Ledger) -> dict | None:
+    """Co-simulation: settings, master statistics, per-bond energies seen from each side and the
+    coupling residual, each unit's own balance (None without co-simulation)."""
+    crun = getattr(run, "cosim", None)
+    if crun is None:
+        return None
+    stats = crun.master.stats
+    units = {}
+    for name, e in ledger.cosim.get("units", {}).items():
+        supplied = e.get("supplied", 0.0)
+        units[name] = {**e, "relative_residual": abs(e.get("residual", 0.0)) / max(abs(supplied), 1e-300)}
+    return {"settings": {k: v for k, v in crun.settings.items()}, "scheme": crun.master.scheme,
+            "extrapolation": crun.master.extrapolation, "macro_steps": stats.macro_steps,
+            "rejected_steps": stats.rejected_steps, "unit_steps": dict(stats.unit_steps),
+            "unit_wall_s": dict(stats.unit_wall_s), "master_us_per_step": stats.master_us_per_step,
+            "bonds": ledger.cosim.get("bonds", {}),
+            "coupling_residual_J": sum(b["residual_J"] for b in ledger.cosim.get("bonds", {}).values()),
+            "units": units}

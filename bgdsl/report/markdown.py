@@ -189,6 +189,24 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
             out += ["", f"{WARN} the balance of {', '.join(f'`{n}`' for n in bad)} exceeds the tolerance."]
         out += [""]
 
+    # ---------------------------------------------------------------- co-simulation
+    co = s.get("cosim")
+    if co:
+        out += ["## Co-simulation", "",
+                f"Scheme {co['scheme']}, extrapolation order {co['extrapolation']}, {co['macro_steps']} macro steps "
+                f"({co['rejected_steps']} rejected); master overhead {num(co['master_us_per_step'], 3)} µs per step.",
+                "", "Energy across each co-simulated bond as seen by the 1D model (E_model) and by the unit "
+                "(E_unit); their difference is energy the coupling itself created (> 0) or lost:", ""]
+        rows = [[f"`{n}`", num(b["E_model_J"]), num(b["E_unit_J"]), num(b["residual_J"], 3)] for n, b in co["bonds"].items()]
+        out += _table(["bond", "E_model [J]", "E_unit [J]", "δE [J]"], rows, "lrrr")
+        out += ["", "Each unit's own balance (supplied = drive work; dissipated = joint friction and damping work; "
+                "residual = numerical dissipation of its integrator):", ""]
+        rows = [[f"`{n}`", num(u.get("supplied", 0.0)), num(u.get("stored", 0.0)), num(u.get("dissipated", 0.0)),
+                 num(u.get("residual", 0.0), 3), num(u["relative_residual"], 3)] for n, u in co["units"].items()]
+        out += _table(["unit", "supplied [J]", "Δ stored [J]", "dissipated [J]", "residual [J]", "relative"], rows,
+                      "lrrrrr")
+        out += [""]
+
     # ---------------------------------------------------------------- figures
     out += ["## Figures", ""]
     captions = {"power": "Power over time: dissipated per category, supplied, into storage",

@@ -86,7 +86,7 @@ def run_in_subprocess(job_json: str) -> dict:
     fd, path = tempfile.mkstemp(prefix="bgdsl-job-", suffix=".json")
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
         fh.write(job_json)
-    env = {**os.environ, **_JOB_ENV}
+    env = {**os.environ, **_JOB_ENV, "BGDSL_SUPERVISOR_PID": str(os.getpid())}  # the job ends if this one dies
     t0 = time.time()
     try:
         proc = subprocess.Popen([sys.executable, "-m", "bgdsl.runner.worker", path], stdout=subprocess.PIPE,

@@ -45,10 +45,20 @@ class VariantRun:
     columns: tuple[Column, ...]
     directory: Path | None
     timeseries: Path | None = None  # the written time-series file
+    cosim: object = None  # bgdsl.runner.cosim.CosimRun when components ran in their own solvers
 
     @property
     def ok(self) -> bool:
         return self.ode.ok
+
+    @property
+    def cosim_energy(self) -> dict | None:
+        """Per-bond coupling energies and the units' own energies (None without co-simulation)."""
+        if self.cosim is None:
+            return None
+        from bgdsl.runner.cosim import cosim_energy
+
+        return cosim_energy(self.cosim)
 
     def failure_text(self) -> str:
         if self.ode.failure is None:
@@ -56,18 +66,26 @@ class VariantRun:
         return state_report(self.ode.failure, self.compiled.state_names)
 
 
-def evaluate_outputs(compiled, ode: OdeResult) -> dict[str, np.ndarray]:
-    """Every variable of the generated `outputs()` on the output grid."""
+def evaluate_outputs(compiled, ode: OdeResult, ext: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Every variable of the generated `outputs()` on the output grid (`ext`: the co-simulation
+    inputs received at each grid point, one row per point)."""
     names = compiled.variables
     outputs = compiled.outputs
-    rows = [outputs(float(t), ode.y[:, i]) for i, t in enumerate(ode.t)]
+    if ext is None:
+        rows = [outputs(float(t), ode.y[:, i]) for i, t in enumerate(ode.t)]
+    else:
+        u = compiled.code.module._U
+        rows = []
+        for i, t in enumerate(ode.t):
+            u[:] = ext[i]
+            rows.append(outputs(float(t), ode.y[:, i]))
     data = np.array(rows, dtype=float).reshape(len(ode.t), len(names))
     return {n: data[:, j] for j, n in enumerate(names)}
 
 
-def table(compiled, ode: OdeResult) -> tuple[pd.DataFrame, list[Column]]:
+def table(compiled, ode: OdeResult, ext: np.ndarray | None = None) -> tuple[pd.DataFrame, list[Column]]:
     cols = columns(compiled)
-    values = evaluate_outputs(compiled, ode)
+    values = evaluate_outputs(compiled, ode, ext)
     data: dict[str, np.ndarray] = {}
     for c in cols:
         if c.name == "time":
@@ -92,8 +110,17 @@ def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = 
     """Simulate and write `<out_root>/<model>/<variant>/` (or exactly `directory`, for batch jobs)."""
     if fmt not in TIMESERIES_FORMATS:
         raise ValueError(f"time-series format must be one of {TIMESERIES_FORMATS}, got {fmt!r}")
-    settings, ode = simulate(compiled, overrides)
-    df, cols = table(compiled, ode)
+    crun = ext = None
+    if compiled.graph.cosim:  # components in their own solvers: the co-simulation master runs it
+        from bgdsl.runner.cosim import received_values, run_cosim
+
+        settings = solver_settings(dict(compiled.graph.settings), overrides)
+        crun = run_cosim(compiled, settings)
+        ode = crun.ode
+        ext = received_values(compiled, crun)
+    else:
+        settings, ode = simulate(compiled, overrides)
+    df, cols = table(compiled, ode, ext)
     timeseries = None
     if directory is not None:
         directory = Path(directory)
@@ -113,5 +140,5 @@ def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = 
         meta = pd.DataFrame([{"column": c.name, "unit": c.unit, "quantity": c.quantity, "element": c.element,
                               "component": c.component} for c in cols])
         write_csv(meta, directory / "columns.csv")
-    return VariantRun(compiled, settings, ode, df, tuple(cols), directory, timeseries)
+    return VariantRun(compiled, settings, ode, df, tuple(cols), directory, timeseries, crun)
 

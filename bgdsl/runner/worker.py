@@ -55,7 +55,7 @@ def execute_job(job: Job) -> dict:
         if run.ode.failure is not None and run.ode.failure.reason == "interrupted":
             raise KeyboardInterrupt  # the solver returns partial results on Ctrl-C: not a result of this job
         record["simulate_s"] = run.ode.stats.wall_time_s
-        ledger = build_ledger(cm, run.ode, run.table)
+        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
         write_reports(cm, run, ledger, directory)
         record.update(_headline(ledger))
         if run.ok:
@@ -91,7 +91,8 @@ def _exit_with_parent() -> None:
     import signal
     import threading
 
-    parent = os.getppid()
+    # The executor names itself: the parent may be gone already by the time this code runs.
+    parent = int(os.environ.get("BGDSL_SUPERVISOR_PID") or os.getppid())
 
     def watch() -> None:
         while os.getppid() == parent:

@@ -135,16 +135,15 @@ class FlexibleMechanismUnit(MechanismUnitBase):
         return ke, -self._mass * float(com @ np.asarray(self.gravity)), 0.5 * float(q @ self._k_red @ q)
 
     def _damping_power_step(self, hi: float) -> float:
-        """Σ ∫ q̇ᵀ β K_r q̇ dt over the internal step just taken (trapezoidal in q̇)."""
+        """Energy taken by the Rayleigh damping over the internal step just taken: the damping force
+        of the implicit step, β K_r q̇_{n+1}, times the modal displacement increment q_{n+1} − q_n
+        (the rule that matched the integrator for the ball-joint dampers, see rigid.py)."""
         if self.stiffness_damping == 0.0:
             return 0.0
-        p0, p1 = self._damping_power, self._modal_damping_power()
-        self._damping_power = p1
-        return 0.5 * (p0 + p1) * hi
-
-    def _modal_damping_power(self) -> float:
-        _, qd = self._modal()
-        return self.stiffness_damping * float(qd @ self._k_red @ qd)
+        q, qd = self._modal()
+        work = self.stiffness_damping * float((self._k_red @ qd) @ (q - self._q_last))
+        self._q_last = q
+        return work
 
     def _reset_step_bookkeeping(self) -> None:
-        self._damping_power = self._modal_damping_power()
+        self._q_last = self._modal()[0]

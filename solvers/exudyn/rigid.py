@@ -59,30 +59,38 @@ outputs
     ``KE``, ``PE`` kinetic energy of all bodies and gravity potential V = −Σ m g·r_G [J].
 
 Feedthrough: the joint loads depend on the accelerations, hence directly on every input torque;
-all (input, Fr_j/Fa_j) pairs are declared. The loop it makes with a load-dependent friction model is
-weak (∂Tf/∂F ≈ μ·r_bearing, ∂F/∂Tf ≈ 1/lever arm, gain ≈ μ r / ℓ ≪ 1). The loads reported after a
-step belong to the input held over the last internal step (not to u(t + h)).
+all (input, Fr_j/Fa_j) pairs are declared. With a load-dependent friction law on the other side
+(Tf_j = f(Fr_j, Fa_j), itself feedthrough) this closes an algebraic loop that the master refuses
+unless ``allow_algebraic_loops=True``; it is weak (∂Tf/∂F ≈ μ·r_bearing, ∂F/∂Tf ≈ 1/lever arm,
+loop gain ≈ μ r/ℓ ≪ 1), so the non-iterative run is stable. The loads reported after a step belong
+to u(t + h) as the protocol asks: the last internal step holds u(h), and Exudyn enforces the
+equations of motion at the step end (for the ball-joint dampers up to the secant coefficient).
 
 Inputs over a step (``input_hold = "mid"``): the macro step h is split into ``substeps`` internal
-steps; over each the torques are held at the input polynomial's value at the internal step's
-midpoint (exact impulse for linear inputs).
+steps; each holds the input polynomial's value at its *end*, u(τ_{k+1}), because Exudyn's
+generalized-α enforces the equations of motion at the step end and lets a held load act through its
+algorithmic acceleration: a smooth input held that way is applied as u at the internal step's
+midpoint + O(h²) (`_LoadLag`), i.e. the ``"mid"`` class of the protocol. (Holding u(τ_mid)
+instead lags the applied load by h/2, a first-order error.)
 
-Energy (`energy()`, accumulated per internal step from the held torques and the state)
+Energy (`energy()`, accumulated per internal step; J)
 
-    W_drive  = Σ T_crank·Δθ          W_rocker = Σ T_rocker·Δψ            (exact for held torques)
-    W_f,j    = Σ Tf_j·Δθ (j = 1, 2), Σ Tf_j·Δψ (j = 5, 6),  Σ d_j ω_rel,1·½(ω_rel,0 + ω_rel,1)·h_i (3, 4)
-
-(the damper torque of the implicit step, d·ω_rel at its end, times the trapezoidal rotation
-increment: this matches the energy the integrator removes to ≤ 0.3 % even while the coupler spin
-settles within a step, where the trapezoidal rule in |ω_rel|² was 4 % off)
+    W_drive  = Σ T̄_crank·Δθ         W_rocker = Σ T̄_rocker·Δψ
+    W_f,j    = Σ T̄f_j·Δθ (j = 1, 2),  Σ T̄f_j·Δψ (j = 5, 6),  Σ T̄_j·½(ω_rel,0 + ω_rel,1)·h_i (3, 4)
     balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping, flexible) + residual
 
-``residual`` is the integration error in energy. With smooth inputs it is second order in the
-internal step. A jump of a held input between macro steps costs O(h·ΔT·ω) of energy each time
-(generalized-α carries part of the previous step's load into the next step through its algorithmic
-acceleration), so with zero-order-hold inputs the residual falls only about linearly with h (tests:
-0.1–0.3 % of W_drive at 1 ms, less at 0.5 ms); the master's k ≥ 1 extrapolation reduces the jumps.
-Pass the first step's inputs to `initialize` for the same reason.
+The bar is the load the generalized-α step actually applied (`_LoadLag`: the held value filtered
+the way the algorithmic acceleration filters it; for the ball joints the damper torque d_j·ω_rel).
+Booked with the held values instead, every jump of an input between steps would leave an O(h·ΔT·ω)
+error (≈ 9 % of a jump is applied a step late at ρ∞ = 0.9); with alternating ±200 N·m inputs that
+even flipped the sign of the drive work. ``hold_defect`` is what the input polynomials would have
+delivered minus what was applied, Σ ±(⟨u⟩ − T̄)·Δq with ⟨u⟩ the polynomial's mean over the internal
+step: O(h²) overall for smooth inputs, O(h) for zero-order-hold jumps — an energy error of the
+coupling (not of the mechanism, and not visible in the master's bond residual, which uses the
+polynomials), for the ledger to show.
+``residual`` is then the integration error of the mechanism itself, second order in the internal
+step (tests: < 0.5 % of W_drive at 1 ms, smaller at 0.5 ms). KE is Exudyn's (``KineticEnergy`` of
+every body), PE the gravity potential of the (deformed) centres of mass.
 
 Joint loads after `initialize` carry the start-up transient of index-3 generalized-α: a
 sign-alternating error (≈ 1 % of the peak load at 1 ms, ρ∞ = 0.9) that decays like ρ∞ⁿ over the
@@ -138,12 +146,61 @@ def _port_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 
 ENERGY_KEYS = ("kinetic", "potential", "strain", "stored", "drive_work", "rocker_work",
-               *(f"friction_work_{j}" for j in JOINTS), "damping_work", "supplied", "dissipated", "residual")
+               *(f"friction_work_{j}" for j in JOINTS), "damping_work", "supplied", "dissipated", "residual",
+               "hold_defect")
 
 
 def _value(u: Any, tau: float) -> float:
     """An input over the step: an `InputPoly` (evaluated at τ) or a plain number (held)."""
     return float(u(tau)) if callable(u) else float(u)
+
+
+def _mean(u: Any, a: float, b: float) -> float:
+    """Mean of the input polynomial over [a, b] (a plain number is constant)."""
+    if not callable(u):
+        return float(u)
+    c0, c1, c2 = (float(getattr(u, name, 0.0)) for name in ("c0", "c1", "c2"))
+    return c0 + c1 * (a + b) / 2 + c2 * (a * a + a * b + b * b) / 3
+
+
+class _LoadLag:
+    """The load a generalized-α step actually applies, for energy bookkeeping.
+
+    Exudyn's generalized-α (Arnold–Brüls form) solves the equations of motion at t_{n+1} for the
+    true accelerations q̈_{n+1} but advances positions and velocities with the algorithmic
+    acceleration a, (1 − α_m) a_{n+1} + α_m a_n = (1 − α_f) q̈_{n+1} + α_f q̈_n, and
+    v_{n+1} = v_n + h((1 − γ) a_n + γ a_{n+1}). A load F therefore acts through the same filter:
+    F̃_{n+1} = ((1 − α_f) F_{n+1} + α_f F_n − α_m F̃_n)/(1 − α_m), effective over the step
+    F_eff = (1 − γ) F̃_n + γ F̃_{n+1}. For a smooth load F_eff = F + O(h²); after a jump ΔF about 9 %
+    of it (ρ∞ = 0.9) is applied one step late, decaying geometrically. Booking the work with F_eff
+    instead of the held F keeps the energy balance second order in h (tested with alternating
+    loads). ρ∞ → α_m = (2ρ∞ − 1)/(ρ∞ + 1), α_f = ρ∞/(ρ∞ + 1), γ = ½ + α_f − α_m; the trapezoidal
+    (Newmark) rule is α_m = α_f = 0 with its γ."""
+
+    def __init__(self, alpha_m: float, alpha_f: float, gamma: float) -> None:
+        self.am, self.af, self.gamma = alpha_m, alpha_f, gamma
+
+    def reset(self, f0: np.ndarray) -> None:
+        self.f, self.ft = np.array(f0, dtype=float), np.array(f0, dtype=float)
+
+    def step(self, f_new: np.ndarray) -> np.ndarray:
+        """Advance by one step with the load f_new entering the equations at t_{n+1}; return F_eff."""
+        ft_new = ((1 - self.af) * f_new + self.af * self.f - self.am * self.ft) / (1 - self.am)
+        eff = (1 - self.gamma) * self.ft + self.gamma * ft_new
+        self.f, self.ft = np.array(f_new, dtype=float), ft_new
+        return eff
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.f.copy(), self.ft.copy()
+
+    def restore(self, state: tuple[np.ndarray, np.ndarray]) -> None:
+        self.f, self.ft = state[0].copy(), state[1].copy()
+
+
+#: held input torques, booked with the filtered load: (input, displacement, work key, sign of the
+#: power it delivers to the mechanism: +1 for the drive and rocker torques, −1 for friction)
+_HELD = (("T_crank", "theta", "drive", 1.0), ("T_rocker", "psi", "rocker", 1.0),
+         ("Tf_1", "theta", 1, -1.0), ("Tf_2", "theta", 2, -1.0), ("Tf_5", "psi", 5, -1.0), ("Tf_6", "psi", 6, -1.0))
 
 
 @dataclass
@@ -222,9 +279,12 @@ class MechanismUnitBase(CosimUnit):
         self._psi0 = float(kinematics.rocker_angle(self.geometry, self.theta0)[0])
         self._theta, self._psi = self.theta0, self._psi0
         self._read_speeds()
-        self._work = dict.fromkeys(("drive", "rocker", "damping", *JOINTS), 0.0)
+        self._work = dict.fromkeys(("drive", "rocker", "damping", "hold_defect", *JOINTS), 0.0)
         self._damping: dict[int, float] = {}
-        self._apply({k: float(inputs[k]) for k in self.inputs})
+        u0 = {k: float(inputs[k]) for k in self.inputs}
+        d0 = self._apply(u0)
+        self._lag = _LoadLag(*self._lag_parameters())
+        self._lag.reset(self._lag_vector(u0, d0))
         s = self.settings
         self.solver = exu.MainSolverImplicitSecondOrder()
         self.solver.InitializeSolver(self.mbs, s)  # consistent initial accelerations with these loads
@@ -240,8 +300,9 @@ class MechanismUnitBase(CosimUnit):
             raise ValueError(f"unit {self.name!r} is at t = {self._t!r}, asked to step from t = {t!r}")
         hi = h / self.substeps
         for k in range(self.substeps):
-            tau = (k + 0.5) * hi
+            tau = (k + 1) * hi  # the end value: the step applies it filtered, ≈ u at mid-step (_LoadLag)
             u = {name: _value(inputs[name], tau) for name in self.inputs}
+            u_mean = {name: _mean(inputs[name], k * hi, tau) for name, *_ in _HELD}
             damping = self._apply(u)
             w_rel0 = self._w_rel.copy()
             theta0, psi0 = self._theta, self._psi
@@ -256,15 +317,16 @@ class MechanismUnitBase(CosimUnit):
                                     f"{self.solver.GetErrorString()}", t_reached=t + k * hi)
             self._t_exu += hi
             self._read_speeds()
-            d_theta, d_psi = self._theta - theta0, self._psi - psi0
-            self._work["drive"] += u["T_crank"] * d_theta
-            self._work["rocker"] += u["T_rocker"] * d_psi
-            for j in (1, 2):
-                self._work[j] += u[f"Tf_{j}"] * d_theta
-            for j in (5, 6):
-                self._work[j] += u[f"Tf_{j}"] * d_psi
-            for i, j in enumerate(_BALL):  # implicit damper: torque at the step end × rotation increment
-                self._work[j] += damping[j] * float(self._w_rel[i] @ (0.5 * (w_rel0[i] + self._w_rel[i]))) * hi
+            disp = {"theta": self._theta - theta0, "psi": self._psi - psi0}
+            eff = self._lag.step(self._lag_vector(u, damping))
+            for i, (name, q, key, sign) in enumerate(_HELD):
+                w_eff = eff[i] * disp[q]
+                self._work[key] += w_eff
+                # what the input polynomial would have delivered minus what the step applied
+                self._work["hold_defect"] += sign * (u_mean[name] * disp[q] - w_eff)
+            for i, j in enumerate(_BALL):  # implicit damper: filtered torque × rotation increment
+                t_eff = eff[6 + 3 * i: 9 + 3 * i]
+                self._work[j] += float(t_eff @ (0.5 * (w_rel0[i] + self._w_rel[i]))) * hi
             self._work["damping"] += self._damping_power_step(hi)
         self._t = t + h
         self._out = self._read_outputs()
@@ -281,7 +343,8 @@ class MechanismUnitBase(CosimUnit):
         e = {"kinetic": ke, "potential": pe, "strain": ue, "stored": stored, "drive_work": self._work["drive"],
              "rocker_work": self._work["rocker"], **{f"friction_work_{j}": fr[j] for j in JOINTS},
              "damping_work": self._work["damping"], "supplied": supplied, "dissipated": dissipated,
-             "residual": supplied - dissipated - (stored - sum(self._stored0))}
+             "residual": supplied - dissipated - (stored - sum(self._stored0)),
+             "hold_defect": self._work["hold_defect"]}
         return {k: float(e[k]) for k in ENERGY_KEYS}
 
     def get_state(self) -> tuple:
@@ -289,13 +352,13 @@ class MechanismUnitBase(CosimUnit):
             return super().get_state()
         sd = self.mbs.systemData
         return (self._t, self._t_exu, self._theta, self._psi, dict(self._work), dict(self._out),
-                sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()))
+                sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()), self._lag.state())
 
     def set_state(self, state: tuple) -> None:
         if not self.can_rollback:
             super().set_state(state)
             return
-        t, t_exu, theta, psi, work, out, sys_state, q_tt = state
+        t, t_exu, theta, psi, work, out, sys_state, q_tt, lag = state
         sd = self.mbs.systemData
         sd.SetSystemState(sys_state)
         sd.SetODE2Coordinates_tt(list(q_tt))
@@ -303,6 +366,7 @@ class MechanismUnitBase(CosimUnit):
         self.solver.it.currentTime = t_exu
         self._t, self._t_exu, self._theta, self._psi = t, t_exu, theta, psi
         self._work, self._out = dict(work), dict(out)
+        self._lag.restore(lag)
         self._damping = {}  # the damper coefficients live in the model, not in the state: set them anew
         self._read_speeds(unwrap=False)
         self._reset_step_bookkeeping()
@@ -429,6 +493,21 @@ class MechanismUnitBase(CosimUnit):
         """Hook after `initialize` / `set_state`: subclasses reset what they carry between steps."""
 
     # ------------------------------------------------------------------ exchange
+    def _lag_parameters(self) -> tuple[float, float, float]:
+        """(α_m, α_f, γ) of the integrator (see `_LoadLag`)."""
+        if self.integrator == "trapezoidal":
+            return 0.0, 0.0, float(self.settings.timeIntegration.generalizedAlpha.newmarkGamma)
+        rho = self.spectral_radius
+        am, af = (2 * rho - 1) / (rho + 1), rho / (rho + 1)
+        return am, af, 0.5 + af - am
+
+    def _lag_vector(self, u: Mapping[str, float], damping: Mapping[int, float]) -> np.ndarray:
+        """The loads that enter the equations at the end of the coming step: the six held torques
+        and the two ball-joint damper torques d_j·ω_rel,j (at the current state, as the implicit step
+        evaluates them at its end: the caller passes the state after the step)."""
+        held = [u[name] for name, *_ in _HELD]
+        return np.concatenate([held, *(damping[j] * self._w_rel[i] for i, j in enumerate(_BALL))])
+
     def _apply(self, u: Mapping[str, float]) -> dict[int, float]:
         """Set the shaft torque loads and the ball-joint damper coefficients from the input values
         (held over the next internal step); returns the damper coefficients d_j [N·m·s]."""

@@ -1,0 +1,168 @@
+"""Co-simulating a compiled model whose components run in their own solvers (Exudyn mechanisms).
+
+Contract: `run_cosim(compiled, settings)` builds one co-simulation unit for the 1D model (the
+generated ODE, integrated inside each macro step by solvers.ode with the master's input
+polynomials evaluated at every internal time) and one per co-simulated instance
+(`BondGraph.cosim`: `rigid` → solvers.exudyn.rigid.RigidMechanismUnit, `flexible` →
+solvers.exudyn.flexible.FlexibleMechanismUnit), couples them with solvers.cosim.master.Master
+and returns a `CosimRun`: the 1D states on the communication grid as an `OdeResult` (so the time
+series, ledger and reports work unchanged), the master's result (coupling signals, step sizes,
+per-bond energies as seen from each side) and the units' own energies.
+
+Settings (`simulate { cosim { … } }`): scheme = gauss_seidel (default; the 1D model steps first,
+as in the seed paper) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max, initial);
+extrapolation = constant | linear (default) | quadratic. The implicit loop between a joint's
+bearing torque (1D) and its load (3D) is broken by the Gauss-Seidel order: the 1D side uses the
+master's extrapolation of the loads; a `via previous` on a load connection holds the last
+received value instead (constant over the step).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from bgdsl.ir import bondgraph as bg
+from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats
+
+MODEL_UNIT = "model"
+EXTRAPOLATION = {"constant": 0, "linear": 1, "quadratic": 2, "0": 0, "1": 1, "2": 2}
+
+
+@dataclass(frozen=True)
+class CosimRun:
+    ode: OdeResult
+    master: object  # solvers.cosim.master.CosimResult
+    units: dict  # unit name → unit (for their energies and settings)
+    settings: dict
+
+    @property
+    def ok(self) -> bool:
+        return self.master.ok
+
+
+def unit_name(instance: str) -> str:
+    return instance.replace(".", "_")
+
+
+def _mechanism_unit(spec: bg.CosimSpec):
+    from solvers.exudyn.geometry import MechanismGeometry
+
+    from bgdsl.library.mechanism import GEOMETRY_PARAMS
+
+    geometry = MechanismGeometry(**{k: v for k, v in spec.params.items() if k in GEOMETRY_PARAMS})
+    common = {"theta0": spec.params.get("theta0", 0.0), "omega0": spec.params.get("omega0", 0.0),
+              "substeps": int(spec.params.get("substeps", 1))}
+    if spec.kind == "rigid":
+        from solvers.exudyn.rigid import RigidMechanismUnit
+
+        return RigidMechanismUnit(unit_name(spec.name), geometry, **common)
+    from solvers.exudyn.flexible import FlexibleMechanismUnit
+
+    extra = {k: spec.params[k] for k in ("youngs_modulus",) if k in spec.params}
+    if "n_modes" in spec.params:
+        extra["n_modes"] = int(spec.params["n_modes"])
+    return FlexibleMechanismUnit(unit_name(spec.name), geometry, **common, **extra)
+
+
+def send_signal(instance: str, port: str) -> str:
+    """The name of the 1D signal that carries what the model sends to a unit input."""
+    return f"{instance}~send.{port}"
+
+
+def _model_unit(compiled, settings: SolverSettings):
+    """The generated 1D model as an OdeUnit: inputs = its co-simulation inputs, outputs = what it
+    sends to the units plus every state (so the master records the 1D trajectory)."""
+    from solvers.cosim.unit import OdeUnit
+
+    module = compiled.code.module
+    inputs = tuple(module.EXT_INPUTS)
+    variables = list(module.VARIABLES)
+    sends = [(name, port) for name, spec in compiled.graph.cosim.items() for port in spec.sends]
+    send_idx = [variables.index(f"s_{send_signal(n, p)}") for n, p in sends]
+    n_x = len(compiled.x0)
+    out_names = tuple(f"{n}.{p}" for n, p in sends) + tuple(f"x{i}" for i in range(n_x))
+    u_buf = module._U
+
+    def rhs(t, x, u):
+        u_buf[:] = u
+        return module.rhs(t, x)
+
+    def output_map(t, x, u):
+        u_buf[:] = u
+        v = module.outputs(t, x)
+        return [v[i] for i in send_idx] + list(x)
+
+    return OdeUnit(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
+                   method=settings.method, rtol=settings.rtol, atol=settings.atol,
+                   max_step=settings.max_step), sends
+
+
+def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
+    from solvers.cosim.master import FixedStep, Master, PowerBond, VariableStep
+
+    graph = compiled.graph
+    cfg = dict(graph.settings.get("cosim") or {})
+    model, sends = _model_unit(compiled, settings)
+    units = {MODEL_UNIT: model}
+    connections = []
+    bonds = []
+    for name, spec in graph.cosim.items():
+        unit = _mechanism_unit(spec)
+        units[unit.name] = unit
+        for port in spec.sends:
+            connections.append(((MODEL_UNIT, f"{name}.{port}"), (unit.name, port)))
+        for out in spec.receives:
+            connections.append(((unit.name, out), (MODEL_UNIT, f"{name}.{out}")))
+        for label, effort_in, flow_out in spec.bonds:
+            bonds.append(PowerBond((MODEL_UNIT, f"{name}.{effort_in}"), (unit.name, flow_out), f"{name}.{label}"))
+    scheme = str(cfg.get("scheme", "gauss_seidel"))
+    order = EXTRAPOLATION.get(str(cfg.get("extrapolation", "linear")), 1)
+    master = Master(list(units.values()), connections, scheme=scheme, sequence=list(units), extrapolation=order,
+                    power_bonds=bonds, allow_algebraic_loops=True)
+    macro = cfg.get("macro_step", 1e-3)
+    if isinstance(macro, dict):  # adaptive(tol, min, max, initial)
+        step = VariableStep(rtol=float(macro.get("tol", 1e-4)), h_min=macro.get("min"),
+                            h_max=float(macro.get("max", np.inf)), h_initial=macro.get("initial"))
+    else:
+        step = FixedStep(float(macro))
+    t0 = time.perf_counter()
+    result = master.run(settings.t_start, settings.t_end, step)
+    wall = time.perf_counter() - t0
+    n_x = len(compiled.x0)
+    y = np.array([result.signals[f"{MODEL_UNIT}.x{i}"] for i in range(n_x)])
+    t = np.asarray(result.t)
+    steps = int(result.stats.macro_steps)
+    failure = None
+    if result.failure is not None:
+        failure = SolverFailure(float(t[-1]), str(result.failure.message), (), "co-simulation failed")
+    stats = SolverStats(nfev=0, njev=0, nlu=0, n_steps=steps, status=0 if failure is None else -1,
+                        message="co-simulation " + ("ok" if failure is None else "failed"), wall_time_s=wall)
+    ode = OdeResult(t, y, stats, failure)
+    return CosimRun(ode, result, units, cfg)
+
+
+def received_values(compiled, run: CosimRun) -> np.ndarray:
+    """The co-simulation inputs of the 1D model at each communication point (for its outputs)."""
+    names = compiled.code.module.EXT_INPUTS
+    out = np.zeros((len(run.ode.t), len(names)))
+    for j, full in enumerate(names):
+        instance, port = full.rsplit(".", 1)
+        key = f"{unit_name(instance)}.{port}"
+        out[:, j] = run.master.signals[key][: len(run.ode.t)]
+    return out
+
+
+def cosim_energy(run: CosimRun) -> dict:
+    """Per co-simulated bond: energy as seen by the 1D side (E_A) and by the unit (E_B) and the
+    coupling residual δE = E_A − E_B; per unit: its own energies (kinetic, potential, work)."""
+    bonds = {name: {"E_model_J": float(b.e_a[-1] - b.e_a[0]), "E_unit_J": float(b.e_b[-1] - b.e_b[0]),
+                    "residual_J": float(b.residual[-1] - b.residual[0])} for name, b in run.master.energy.items()}
+    units = {}
+    for name, energies in run.master.unit_energy.items():
+        if name == MODEL_UNIT:
+            continue
+        units[name] = {k: float(np.asarray(v)[-1] - np.asarray(v)[0]) for k, v in energies.items()}
+    return {"bonds": bonds, "units": units}
