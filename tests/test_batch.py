@@ -375,22 +375,21 @@ def test_progress_plain_lines_and_rich_display() -> None:
 # -- the dask executor: a scheduler and workers as separate processes on loopback ---------------
 
 def _spawn(args: list[str], log: Path, env: dict) -> subprocess.Popen:
-    fh = open(log, "w")  # noqa: SIM115 — kept open for the process' lifetime, closed with it
-    return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    with open(log, "w") as fh:  # the child keeps its own copy of the descriptor
+        return subprocess.Popen(args, stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
     for p in procs:
         if p.poll() is None:
             p.terminate()
+    deadline = time.monotonic() + 10
     for p in procs:
         try:
-            p.wait(timeout=10)
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait(timeout=10)
-        if p.stdout:
-            p.stdout.close()
 
 
 class Cluster:
@@ -467,10 +466,12 @@ def test_dask_worker_killed_mid_job(dask_cluster: Cluster, tmp_path: Path) -> No
     batch = subprocess.Popen([str(BGDSL), "batch", str(study), "--dask", dask_cluster.address],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
+        start = time.monotonic()
         killed = None
-        while killed is None and time.monotonic() < deadline and batch.poll() is None:
-            workers = [victim] + [p for p in dask_cluster.procs[1:] if p is not victim]
+        while killed is None and time.monotonic() < start + 60 and batch.poll() is None:
+            # the extra worker if it runs a job; any worker running one if it gets none in time
+            workers = [victim] + ([p for p in dask_cluster.procs[1:] if p is not victim]
+                                  if time.monotonic() > start + 15 else [])
             for w in workers:
                 try:
                     jobs = [c for c in psutil.Process(w.pid).children() if "bgdsl.runner.worker" in c.cmdline()]

@@ -366,8 +366,8 @@ def test_a_very_stiff_flexible_coupler_reproduces_the_rigid_one() -> None:
     """E ×100 (modes at ≈ 30 kHz), coarse 10×2×2 mesh, 2 eigenmodes, no Rayleigh damping; same run as
     the rigid one (T = 20 N·m, θ̇0 = 30 rad/s, 0.1 s at 1 ms). The flexible model starts undeformed,
     so its loads begin with an elastic transient, damped by generalized-α (ρ∞ = 0.7): the loads are
-    compared over the second half. Tolerances: speed 1e-4 relative (measured ≈ 1e-5), loads 1 % of
-    the peak (the residual elastic ringing at 1 ms plus the rigid model's own transient)."""
+    compared over the second half. Tolerances: speed 1e-4 relative (measured 6e-5), loads 1 % of the
+    peak (measured 0.39 %: residual elastic ringing at 1 ms plus the rigid model's own transient)."""
     kw = {"geometry": GEOM, "theta0": 0.3, "omega0": 30.0}
     rigid = RigidMechanismUnit(**kw)
     flex = FlexibleMechanismUnit(youngs_modulus=2.1e13, mesh=(10, 2, 2), n_modes=2, stiffness_damping=0.0, **kw)
@@ -418,8 +418,7 @@ def energy_run(unit, h: float, t_end: float = 0.2) -> dict[str, float]:
 
 def test_energy_balance_closes_with_friction_feedback() -> None:
     """drive work = ΔKE + ΔPE + Σ friction work (+ residual): |residual| < 0.5 % of the drive work at a
-    1 ms macro step, and smaller at 0.5 ms (the residual comes from the input jumps of the
-    zero-order hold, see rigid.py)."""
+    1 ms macro step (measured 0.07 %), and smaller at 0.5 ms (0.017 %: second order)."""
     res = {}
     for h in (1e-3, 0.5e-3):
         unit = RigidMechanismUnit(geometry=GEOM, theta0=0.3, omega0=60.0)
@@ -432,7 +431,28 @@ def test_energy_balance_closes_with_friction_feedback() -> None:
         assert e["drive_work"] - d_stored - fric == pytest.approx(e["residual"], abs=1e-9 * e["drive_work"])
         res[h] = abs(e["residual"]) / e["drive_work"]
     assert res[1e-3] < 5e-3
-    assert res[0.5e-3] < res[1e-3]
+    assert res[0.5e-3] < res[1e-3] / 2
+
+
+def test_work_is_booked_with_the_load_the_integrator_applied() -> None:
+    """Alternating ±200 N·m on the crank every 1 ms step: generalized-α applies ~9 % of each jump one
+    step late. Booked with the held values the drive work would even have the wrong sign here; the
+    unit books the filtered load (residual small) and reports the difference as hold_defect."""
+    unit = RigidMechanismUnit(geometry=GEOM, theta0=0.3, omega0=60.0)
+    u = zero_inputs(unit)
+    unit.initialize(0.0, u)
+    t, held = 0.0, 0.0
+    for i in range(50):
+        torque = 200.0 * (-1) ** i
+        theta = unit.get_outputs()["theta_crank"]
+        unit.do_step(t, 1e-3, {**u, "T_crank": torque})
+        t += 1e-3
+        held += torque * (unit.get_outputs()["theta_crank"] - theta)
+    e = unit.energy()
+    d_stored = e["supplied"] - e["dissipated"] - e["residual"]
+    assert abs(e["residual"]) < 0.05 * abs(d_stored)
+    assert abs(held - d_stored) > 10 * abs(e["residual"])
+    assert e["hold_defect"] == pytest.approx(held - e["drive_work"], rel=1e-9)
 
 
 def test_flexible_energy_balance_includes_strain_and_damping() -> None:

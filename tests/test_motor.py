@@ -338,12 +338,12 @@ def test_dimension_of_an_argument_is_checked():
     from bgdsl.library.args import number
 
     class Ctx:
-        params = {"P_rated": Quantity(4.0, TORQUE * Dim(length=1))}
+        def __init__(self, value):
+            self.params = {"P_rated": value}
 
         def fail(self, message, help=None):
             return ValueError(message)
 
     with pytest.raises(ValueError, match="dimension"):
-        number(Ctx(), "P_rated", None, POWER)
-    Ctx.params = {"P_rated": Quantity(4000.0, DIMENSIONLESS)}
-    assert number(Ctx(), "P_rated", None, POWER) == 4000.0
+        number(Ctx(Quantity(4.0, TORQUE * Dim(length=1))), "P_rated", None, POWER)
+    assert number(Ctx(Quantity(4000.0, DIMENSIONLESS)), "P_rated", None, POWER) == 4000.0

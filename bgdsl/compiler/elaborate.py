@@ -69,6 +69,9 @@ class Elaborator:
         self.filters: dict[str, bg.FlatFilter] = {}
         self.instances: dict[str, bg.Instance] = {}
         self.cosim: dict[str, bg.CosimSpec] = {}
+        self.holds: dict[str, str] = {}  # co-simulation input → "previous" | "extrapolate:k"
+        self.postprocess: dict[str, Span] = {}  # instances whose losses are computed after the run
+        self.loop_breakers: list[dict] = []  # every `via`, as applied (for the run summary)
         self.pending_inputs: dict[str, tuple[ast.SignalDecl, _Ctx]] = {}
         self._module_scopes: dict[str, ParamScope] = {}
         self.instance_sets: dict[str, dict[str, ast.Set]] = {}
@@ -85,7 +88,8 @@ class Elaborator:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
         return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
-                            self.signals, self.filters, self.instances, settings, self.cosim)
+                            self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
+                            self._postprocessed(), tuple(self.loop_breakers))
 
     def _root_scope(self) -> ParamScope:
         params = dict(self.program.params)
@@ -293,25 +297,86 @@ class Elaborator:
         self.signals[dst] = bg.FlatSignal(dst, expr, conn.span, dst.rsplit(".", 1)[0], "input")
 
     def _via(self, conn: ast.Connection, expr: bg.FExpr, dst: str, ctx: _Ctx) -> bg.FExpr:
+        """Apply a connection's loop-breaker (docs/language.md, "Signal connections"):
+        lowpass   a first-order filter state on the 1D side (ODE and co-simulation alike);
+        solve     the exact signal (an algebraic loop through it is solved in the ODE);
+        previous  (co-simulated signal) the value received at the start of each macro step;
+        extrapolate(order = k)  (co-simulated) the master's extrapolation, truncated to order k;
+        postprocess  loss torque 0 during the run, the losses computed afterwards from the recorded
+                  speed and loads (the target's resistors; valid when losses ≪ dynamic loads)."""
         via = conn.via
         assert via is not None
-        if via.kind == "solve":
-            return expr
+        received = expr.name if isinstance(expr, bg.FSig) and isinstance(
+            getattr(self.signals.get(expr.name), "expr", None), bg.FInput) else None
         if via.kind == "lowpass":
             fc = next(ctx.scope.evaluate(a.value) for a in via.args if a.name == "fc")
             name = f"{dst}~lowpass"
             self.filters[name] = bg.FlatFilter(name, expr, fc.value, via.span)
+            self._breaker(conn, f"first-order low-pass, fc = {fc.value:g} Hz")
             return bg.FSig(name)
-        raise _fail("ER018", f"`via {via.kind}` needs a co-simulated connection; in a model that is one "
-                    "ODE the signal is exact, so this loop-breaker has nothing to break", via.span,
-                    help="use `via lowpass(fc = …)` to filter, `via solve` (or nothing) for the exact "
-                         "signal, or co-simulate the mechanism")
+        if via.kind == "postprocess":
+            self.postprocess[dst.rsplit(".", 1)[0]] = via.span
+            self._breaker(conn, "postprocess: lossless during the run, losses computed afterwards")
+            return expr
+        if via.kind == "solve":
+            self._breaker(conn, "solve: exact, the loop solved inside the ODE")
+            if received is not None:
+                raise _fail("ER018", "`via solve` keeps a loop inside one unit, but this signal comes from a "
+                            "co-simulated unit", via.span,
+                            help="use `via previous`, `via extrapolate(order = …)`, `via lowpass(fc = …)` or "
+                                 "`via postprocess`; or the mechanism's `kinematic` fidelity to solve it in the ODE")
+            return expr
+        if received is None:
+            # model exchange: no macro step to hold over, the signal is exact (a loop through it is
+            # solved in the ODE); the line stays valid so a fidelity swap needs no other change
+            self._breaker(conn, "exact (model exchange: no macro step)")
+            return expr
+        source = self.signals[received].expr
+        if via.kind == "previous":
+            self.holds[source.name] = "previous"
+            self._breaker(conn, "previous: the value received at each macro step's start")
+        else:  # extrapolate
+            order = next((ctx.scope.evaluate(a.value).value for a in via.args if a.name == "order"), 2.0)
+            self.holds[source.name] = f"extrapolate:{int(order)}"
+            self._breaker(conn, f"extrapolate: the master's extrapolation up to order {int(order)}")
+        return expr
+
+    def _breaker(self, conn: ast.Connection, applied: str) -> None:
+        self.loop_breakers.append({"connection": f"{conn.src.dotted} -> {conn.dst.dotted}",
+                                   "via": conn.via.span.text if conn.via else "", "applied": applied,
+                                   "line": conn.span.line})
 
     def _finish_inputs(self) -> None:
         for name, (decl, inner) in self.pending_inputs.items():
             expr = self._flatten(decl.default, inner) if decl.default is not None else bg.FConst(0.0)
             self.signals[name] = bg.FlatSignal(name, expr, decl.span, inner.owner, "input")
         self.pending_inputs = {}
+
+    def _postprocessed(self) -> dict[str, str]:
+        """For every resistor inside an instance marked `via postprocess`: run it lossless (law 0·f)
+        and record what it would have dissipated as a shadow signal `<element>~loss` = its law's
+        effort; returns element → shadow signal (the ledger integrates shadow·f afterwards)."""
+        out: dict[str, str] = {}
+        for inst in self.postprocess:
+            for name, el in list(self.elements.items()):
+                if not name.startswith(inst + ".") or el.kind not in ("R", "MR"):
+                    continue
+                if el.law is not None:
+                    kw, var, expr = el.law
+                    effort = _substitute_law(expr, bg.FVar(name, var)) if kw == "e" else None
+                elif el.value is not None:
+                    effort = bg.FBin("*", el.value, bg.FVar(name, "f"))
+                else:
+                    effort = None
+                if effort is None:
+                    continue
+                shadow = f"{name}~loss"
+                self.signals[shadow] = bg.FlatSignal(shadow, effort, el.span, el.owner)
+                # a zero law keeps the resistor's causality (effort from flow) with no division anywhere
+                self.elements[name] = bg.FlatElement(name, el.kind, el.span, el.owner, None,
+                                                     ("e", "f", bg.FConst(0.0)), el.initial, el.dim, el.role)
+                out[name] = shadow
+        return out
 
     def _check_ports(self) -> None:
         count: dict[str, int] = {}
@@ -392,6 +457,21 @@ class Elaborator:
         if len(ref.parts) == 3 and ref.parts[1] in ctype.ports:
             return bg.FVar(f"{ctx.q(head)}.{ref.parts[1]}", ref.parts[2])
         raise _fail("ER005", f"`{ctype.name}` instance `{head}` has no signal `{member}`", ref.span)
+
+
+def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:
+    """`expr` with its law variable replaced by `value`."""
+    if isinstance(expr, bg.FLaw):
+        return value
+    if isinstance(expr, bg.FBin):
+        return bg.FBin(expr.op, _substitute_law(expr.left, value), _substitute_law(expr.right, value))
+    if isinstance(expr, bg.FNeg):
+        return bg.FNeg(_substitute_law(expr.operand, value))
+    if isinstance(expr, bg.FCall):
+        return bg.FCall(expr.func, tuple(_substitute_law(a, value) for a in expr.args))
+    if isinstance(expr, bg.FExt):
+        return bg.FExt(expr.ref, expr.params, tuple(_substitute_law(a, value) for a in expr.args))
+    return expr
 
 
 def _fold(op: str, a: float, b: float, span: Span) -> float:

@@ -134,7 +134,7 @@ class ExpandContext:
         return bg.FInput(f"{self.name}.{output}")
 
     def cosim_unit(self, kind: str, params: Mapping[str, float], sends: Mapping[str, bg.FExpr],
-                   receives: tuple[str, ...], bonds: tuple[tuple[str, str, str], ...] = ()) -> None:
+                   receives: tuple[str, ...], bonds: tuple[tuple, ...] = ()) -> None:
         """Declare that this instance runs in its own solver (see bgdsl.ir.bondgraph.CosimSpec).
         What it sends becomes a named 1D signal each (`<instance>~send.<input>`), so the generated
         code computes it with everything else."""

@@ -87,6 +87,9 @@ class Ledger:
     balance: Balance
     by_category: dict[str, float] = field(default_factory=dict)  # dissipated energy per category
     cosim: dict = field(default_factory=dict)  # per co-simulated bond E_model, E_unit, residual; per unit
+    #: `via postprocess`: losses not applied during the run, integrated afterwards from the recorded
+    #: speed and loads (trapezoidal rule on the output grid), element → J; not part of the balance
+    postprocessed: dict[str, float] = field(default_factory=dict)
 
     @property
     def duration(self) -> float:
@@ -163,6 +166,16 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
         rows.append(ElementEnergy(name, el.kind, term.role, owner or "", _category(graph, owner, term.role),
                                   acc["supplied"], acc["stored"], acc["dissipated"], acc["transferred"],
                                   acc["activity"], main / duration))
+    if cosim:  # each co-simulated bond's energy as the 1D side sees it: exactly its ledger term
+        cosim = {**cosim, "bonds": dict(cosim.get("bonds", {}))}
+        for name, spec in graph.cosim.items():
+            for label, _e, _f, element, sign in spec.bonds:
+                key = f"{name}.{label}"
+                if key in cosim["bonds"] and element in energy:
+                    b = dict(cosim["bonds"][key])
+                    b["E_model_J"] = sign * energy[element]
+                    b["residual_J"] = b["E_model_J"] - b["E_unit_J"]
+                    cosim["bonds"][key] = b
     for unit, e in (cosim or {}).get("units", {}).items():  # a co-simulated instance's own energy
         instance = next((n for n, sp in graph.cosim.items() if n.replace(".", "_") == unit), unit)
         rows.append(ElementEnergy(f"{instance}.3D", "unit", "store", instance,
@@ -177,8 +190,13 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
         if r.dissipated_J:
             cats[r.category] += r.dissipated_J
     throughput = sum(r.activity_J for r in rows if r.role in THROUGHPUT_ROLES)
+    post = {}
+    for element, shadow in graph.postprocessed.items():
+        if shadow in table and f"{element}.f" in table:
+            p = table[shadow].to_numpy() * table[f"{element}.f"].to_numpy()
+            post[element] = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
     return Ledger("exact" if exact else "postprocess", t0, t1, tuple(rows), tuple(components),
-                  Balance.of(supplied, stored, dissipated, throughput), dict(cats), dict(cosim or {}))
+                  Balance.of(supplied, stored, dissipated, throughput), dict(cats), dict(cosim or {}), post)
 
 
 def _col(term: PowerTerm, what: str) -> str:

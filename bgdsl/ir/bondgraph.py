@@ -202,7 +202,7 @@ class CosimSpec:
     params: Mapping[str, float]
     sends: Mapping[str, FExpr]
     receives: tuple[str, ...]
-    bonds: tuple[tuple[str, str, str], ...] = ()  # (label, unit effort input, unit flow output)
+    bonds: tuple[tuple, ...] = ()  # (label, unit effort input, unit flow output, 1D element, sign)
     span: Span | None = None
 
 
@@ -218,6 +218,8 @@ class BondGraph:
     settings: Mapping[str, object] = field(default_factory=dict)  # evaluated simulate settings
     cosim: Mapping[str, CosimSpec] = field(default_factory=dict)  # co-simulated instances
     holds: Mapping[str, str] = field(default_factory=dict)  # FInput name → loop-breaker ("previous", …)
+    postprocessed: Mapping[str, str] = field(default_factory=dict)  # R run lossless → its shadow loss signal
+    loop_breakers: tuple[dict, ...] = ()  # every `via` with how it was applied (run summary)
 
     def bonds_of(self) -> dict[str, list[FlatBond]]:
         out: dict[str, list[FlatBond]] = {name: [] for name in self.elements}

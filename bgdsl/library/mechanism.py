@@ -214,13 +214,15 @@ def _cosim(kind: str):
         ctx.bond("crank", "omega")  # power from the 1D side into the mechanism is positive
         sends = {"T_crank": ctx.port_var("crank", "e"), "T_rocker": ctx.const(0.0)}
         receives = ["omega_crank"]
-        bonds = [("crank", "T_crank", "omega_crank")]
+        # (label, unit effort input, unit flow output, 1D element on the bond, sign of its power as
+        # energy INTO the unit): the ledger's exact 1D energy of each co-simulated bond
+        bonds = [("crank", "T_crank", "omega_crank", f"{ctx.name}.omega", 1.0)]
         for jid in JOINT_IDS:
             ctx.element(f"w{jid}", "MSf", ctx.received(f"w_{jid}"), role="cosim")
             ctx.bond(f"w{jid}", f"joint{jid}")  # the mechanism drives the joint's bearing model
             sends[f"Tf_{jid}"] = ctx.port_var(f"joint{jid}", "e")
             receives += [f"w_{jid}", f"Fr_{jid}", f"Fa_{jid}"]
-            bonds.append((f"joint{jid}", f"Tf_{jid}", f"w_{jid}"))
+            bonds.append((f"joint{jid}", f"Tf_{jid}", f"w_{jid}", f"{ctx.name}.w{jid}", -1.0))
             ctx.output(f"joint{jid}.Fr", ctx.received(f"Fr_{jid}"))
             ctx.output(f"joint{jid}.Fa", ctx.received(f"Fa_{jid}"))
         ctx.cosim_unit(kind, params, sends, tuple(receives), tuple(bonds))

@@ -169,7 +169,19 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
                     "components": {c.name: _balance_dict(c.balance, tol, tol * scale) for c in ledger.components}},
         "files": dict(files or {}),
         "cosim": _cosim_dict(run, ledger),
+        "loop_breakers": list(graph.loop_breakers),
+        "postprocessed_losses": _postprocessed(ledger),
     }
+
+
+def _postprocessed(ledger: Ledger) -> dict | None:
+    """Losses computed after the run (`via postprocess`) and how small they were against what the
+    run carried: valid only when they are orders of magnitude below it."""
+    if not ledger.postprocessed:
+        return None
+    total = sum(ledger.postprocessed.values())
+    scale = max(abs(ledger.balance.supplied_J), 1e-300)
+    return {"elements_J": dict(ledger.postprocessed), "total_J": total, "share_of_supplied": total / scale}
 
 
 def _cosim_dict(run, ledger: Ledger) -> dict | None:

@@ -207,6 +207,24 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
                       "lrrrrr")
         out += [""]
 
+    # ---------------------------------------------------------------- loop breakers
+    if s.get("loop_breakers"):
+        out += ["## Implicit loops", "", "How each `via` loop-breaker was applied in this run:", ""]
+        out += _table(["connection", "via", "applied", "line"],
+                      [[f"`{b['connection']}`", f"`{b['via']}`", b["applied"], str(b["line"])]
+                       for b in s["loop_breakers"]], "lllr")
+        out += [""]
+    pp = s.get("postprocessed_losses")
+    if pp:
+        share = pp["share_of_supplied"]
+        verdict = ("valid: orders of magnitude below the energy the run carried" if share < 1e-2 else
+                   f"{WARN} not negligible — these losses would change the dynamics; run them in the loop")
+        out += ["## Losses computed after the run (`via postprocess`)", "",
+                f"Total {num(pp['total_J'])} J = {num(100 * share, 3)} % of the supplied energy ({verdict}).", ""]
+        out += _table(["element", "dissipated afterwards [J]"], [[f"`{k}`", num(v)] for k, v in
+                                                                pp["elements_J"].items()], "lr")
+        out += [""]
+
     # ---------------------------------------------------------------- figures
     out += ["## Figures", ""]
     captions = {"power": "Power over time: dissipated per category, supplied, into storage",

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bgdsl.ir import bondgraph as bg
+from solvers.cosim.unit import InputPoly, OdeUnit
 from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats
 
 MODEL_UNIT = "model"
@@ -48,9 +49,8 @@ def unit_name(instance: str) -> str:
 
 
 def _mechanism_unit(spec: bg.CosimSpec):
-    from solvers.exudyn.geometry import MechanismGeometry
-
     from bgdsl.library.mechanism import GEOMETRY_PARAMS
+    from solvers.exudyn.geometry import MechanismGeometry
 
     geometry = MechanismGeometry(**{k: v for k, v in spec.params.items() if k in GEOMETRY_PARAMS})
     common = {"theta0": spec.params.get("theta0", 0.0), "omega0": spec.params.get("omega0", 0.0),
@@ -75,8 +75,6 @@ def send_signal(instance: str, port: str) -> str:
 def _model_unit(compiled, settings: SolverSettings):
     """The generated 1D model as an OdeUnit: inputs = its co-simulation inputs, outputs = what it
     sends to the units plus every state (so the master records the 1D trajectory)."""
-    from solvers.cosim.unit import OdeUnit
-
     module = compiled.code.module
     inputs = tuple(module.EXT_INPUTS)
     variables = list(module.VARIABLES)
@@ -95,9 +93,32 @@ def _model_unit(compiled, settings: SolverSettings):
         v = module.outputs(t, x)
         return [v[i] for i in send_idx] + list(x)
 
-    return OdeUnit(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
-                   method=settings.method, rtol=settings.rtol, atol=settings.atol,
-                   max_step=settings.max_step), sends
+    holds = {i: compiled.graph.holds[name] for i, name in enumerate(inputs) if name in compiled.graph.holds}
+    unit_class = _HoldingOdeUnit if holds else OdeUnit
+    unit = unit_class(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
+                      method=settings.method, rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step)
+    if holds:
+        unit.holds = {inputs[i]: h for i, h in holds.items()}
+    return unit, sends
+
+
+def _truncate(poly: InputPoly, hold: str) -> InputPoly:
+    """The input polynomial as a `via` loop-breaker asks: `previous` holds its value at the step start
+    (the last received value), `extrapolate:k` keeps the terms up to order k."""
+    if hold == "previous":
+        return InputPoly(poly.c0, 0.0, 0.0)
+    order = int(hold.split(":")[1])
+    return InputPoly(poly.c0, poly.c1 if order >= 1 else 0.0, poly.c2 if order >= 2 else 0.0)
+
+
+class _HoldingOdeUnit(OdeUnit):
+    """The 1D model with per-input loop-breakers applied to the master's polynomials."""
+
+    holds: dict[str, str] = {}
+
+    def do_step(self, t, h, inputs):
+        return super().do_step(t, h, {k: (_truncate(v, self.holds[k]) if k in self.holds else v)
+                                      for k, v in inputs.items()})
 
 
 def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
@@ -116,7 +137,7 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
             connections.append(((MODEL_UNIT, f"{name}.{port}"), (unit.name, port)))
         for out in spec.receives:
             connections.append(((unit.name, out), (MODEL_UNIT, f"{name}.{out}")))
-        for label, effort_in, flow_out in spec.bonds:
+        for label, effort_in, flow_out, *_element in spec.bonds:
             bonds.append(PowerBond((MODEL_UNIT, f"{name}.{effort_in}"), (unit.name, flow_out), f"{name}.{label}"))
     scheme = str(cfg.get("scheme", "gauss_seidel"))
     order = EXTRAPOLATION.get(str(cfg.get("extrapolation", "linear")), 1)

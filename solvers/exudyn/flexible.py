@@ -132,7 +132,7 @@ class FlexibleMechanismUnit(MechanismUnitBase):
         r = np.asarray(mbs.GetNodeOutput(self._n_frame, OVT.Position))
         rot = np.asarray(mbs.GetNodeOutput(self._n_frame, OVT.RotationMatrix)).reshape(3, 3)
         com = r + rot @ (self._com_ref + self._com_modes @ q)
-        return ke, -self._mass * float(com @ np.asarray(self.gravity)), 0.5 * float(q @ self._k_red @ q)
+        return ke, -self._mass * float(com @ self._gv), 0.5 * float(q @ self._k_red @ q)
 
     def _damping_power_step(self, hi: float) -> float:
         """Energy taken by the Rayleigh damping over the internal step just taken: the damping force

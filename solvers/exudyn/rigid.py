@@ -93,8 +93,8 @@ step (tests: < 0.5 % of W_drive at 1 ms, smaller at 0.5 ms). KE is Exudyn's (``K
 every body), PE the gravity potential of the (deformed) centres of mass.
 
 Joint loads after `initialize` carry the start-up transient of index-3 generalized-α: a
-sign-alternating error (≈ 1 % of the peak load at 1 ms, ρ∞ = 0.9) that decays like ρ∞ⁿ over the
-steps n (< 0.4 % after 50 steps); speeds and energies are not affected.
+sign-alternating error (1.4 % of the peak load at 1 ms, 0.7 % at 0.5 ms, ρ∞ = 0.9) that decays
+like ρ∞ⁿ over the steps n (0.4 % after 50 steps at 1 ms); speeds and energies are not affected.
 
 Rollback: with ``integrator="trapezoidal"`` (Exudyn's index-2 Newmark/trapezoidal rule) a restored
 state repeats a step bit-identically and ``can_rollback`` is True. With generalized-α the solver
@@ -261,8 +261,13 @@ class MechanismUnitBase(CosimUnit):
         self.inputs, self.outputs = _port_names()
         self.feedthrough = frozenset((i, o) for i in self.inputs for o in self.outputs
                                      if o.startswith(("Fr_", "Fa_")))
-        self._ua = self.geometry.crank_frame[:, 2].copy()
-        self._ub = self.geometry.rocker_frame[:, 2].copy()
+        g = self.geometry
+        self._ua, self._ub = g.crank_frame[:, 2].copy(), g.rocker_frame[:, 2].copy()
+        self._oa, self._ob = np.asarray(g.crank_axis_point, float), np.asarray(g.rocker_axis_point, float)
+        self._com_crank, self._com_rocker = np.asarray(g.crank_com, float), np.asarray(g.rocker_com, float)
+        self._gv = np.asarray(self.gravity, float)
+        self._m_coupler = g.coupler_mass
+        self._energies: tuple[float, float, float] | None = None
         self.mbs: Any = None
         self.solver: Any = None
         self.settings: Any = None
@@ -519,7 +524,7 @@ class MechanismUnitBase(CosimUnit):
         mbs.SetLoadParameter(it.loads["rocker"], "loadVector", t_rocker.tolist())
         damping = {}
         for i, j in enumerate(_BALL):
-            d = max(u[f"Tf_{j}"], 0.0) / max(float(np.linalg.norm(self._w_rel[i])), self.ball_speed_eps)
+            d = max(u[f"Tf_{j}"], 0.0) / max(math.sqrt(self._w_rel[i] @ self._w_rel[i]), self.ball_speed_eps)
             if d != self._damping.get(j):
                 mbs.SetObjectParameter(it.dampers[j], "damping", np.diag([0.0, 0.0, 0.0, d, d, d]))
             damping[j] = d
@@ -528,16 +533,16 @@ class MechanismUnitBase(CosimUnit):
 
     def _read_speeds(self, unwrap: bool = True) -> None:
         """Angular velocities, and θ, ψ continued from their previous values (|Δ| < π per step)."""
-        mbs, it = self.mbs, self.items
-        e1, e2, _ = self.geometry.crank_frame.T
-        f1, f2, _ = self.geometry.rocker_frame.T
-        rc = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.RotationMatrix)).reshape(3, 3)
-        rr = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.RotationMatrix)).reshape(3, 3)
+        mbs, it, g = self.mbs, self.items, self.geometry
+        e1, e2, _ = g.crank_frame.T
+        f1, f2, _ = g.rocker_frame.T
+        rc = self._rot_crank = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.RotationMatrix)).reshape(3, 3)
+        rr = self._rot_rocker = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.RotationMatrix)).reshape(3, 3)
         th = math.atan2(rc[:, 0] @ e2, rc[:, 0] @ e1)
         ps = math.atan2(rr[:, 0] @ f2, rr[:, 0] @ f1)
-        g = self.geometry
-        self._pin_a = np.asarray(g.crank_axis_point) + g.crank_radius * rc[:, 0]
-        self._pin_b = np.asarray(g.rocker_axis_point) + g.rocker_length * rr[:, 0]
+        self._pin_a = self._oa + g.crank_radius * rc[:, 0]
+        self._pin_b = self._ob + g.rocker_length * rr[:, 0]
+        self._energies = None  # the state changed
         self._theta += math.remainder(th - self._theta, 2 * math.pi)
         self._psi = ps if not unwrap else self._psi + math.remainder(ps - self._psi, 2 * math.pi)
         self._w_crank = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.AngularVelocity))
@@ -547,15 +552,18 @@ class MechanismUnitBase(CosimUnit):
         self._w_rel = np.array([self._w_crank - wa, self._w_rocker - wb])
 
     def _stored_energies(self) -> tuple[float, float, float]:
-        mbs, it, g = self.mbs, self.items, self.geometry
-        gv = np.asarray(self.gravity)
-        ke = float(mbs.GetObjectOutputBody(it.crank, OVT.KineticEnergy)) + float(
-            mbs.GetObjectOutputBody(it.rocker, OVT.KineticEnergy))
-        pe = 0.0
-        for body, m, com in ((it.crank, g.crank_mass, g.crank_com), (it.rocker, g.rocker_mass, g.rocker_com)):
-            pe -= m * float(np.asarray(mbs.GetObjectOutputBody(body, OVT.Position, localPosition=list(com))) @ gv)
-        kc, pc, uc = self._coupler_energies()
-        return ke + kc, pe + pc, uc
+        """(kinetic, gravity potential, strain) at the current state, cached until the next step.
+        KE is Exudyn's per body; the crank and rocker centres of mass follow from their rotation
+        (both turn about ground-fixed axes through their reference points O_A, O_B)."""
+        if self._energies is None:
+            mbs, it, g = self.mbs, self.items, self.geometry
+            ke = float(mbs.GetObjectOutputBody(it.crank, OVT.KineticEnergy)) + float(
+                mbs.GetObjectOutputBody(it.rocker, OVT.KineticEnergy))
+            pe = -(g.crank_mass * float((self._oa + self._rot_crank @ self._com_crank) @ self._gv)
+                   + g.rocker_mass * float((self._ob + self._rot_rocker @ self._com_rocker) @ self._gv))
+            kc, pc, uc = self._coupler_energies()
+            self._energies = (ke + kc, pe + pc, uc)
+        return self._energies
 
     def _bearing_loads(self) -> dict[int, np.ndarray]:
         """Forces on the ground of the four shaft bearings, in the ground-fixed frames (e1, e2, u)
@@ -604,14 +612,15 @@ class MechanismUnitBase(CosimUnit):
               5: (1 - g.axial_split_rocker) * fa_r, 6: g.axial_split_rocker * fa_r}
         # ball joints: axial = along the chord e = (B − A)/|B − A| between the two ball centres
         e = self._pin_b - self._pin_a
-        e /= np.linalg.norm(e)
+        e /= math.sqrt(e @ e)
         for j in _BALL:
             v = np.asarray(self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force))
             a = float(v @ e)
-            fa[j], fr[j] = abs(a), float(np.linalg.norm(v - a * e))
+            r = v - a * e
+            fa[j], fr[j] = abs(a), math.sqrt(r @ r)
         wc, wr = float(self._w_crank @ self._ua), float(self._w_rocker @ self._ub)
-        w = {1: wc, 2: wc, 3: float(np.linalg.norm(self._w_rel[0])), 4: float(np.linalg.norm(self._w_rel[1])),
-             5: wr, 6: wr}
+        w3, w4 = (math.sqrt(v @ v) for v in self._w_rel)
+        w = {1: wc, 2: wc, 3: w3, 4: w4, 5: wr, 6: wr}
         ke, pe, _ = self._stored_energies()
         out = {"omega_crank": wc, "theta_crank": self._theta, "omega_rocker": wr, "psi_rocker": self._psi}
         out.update({f"Fr_{j}": float(fr[j]) for j in JOINTS})
@@ -651,7 +660,6 @@ class RigidMechanismUnit(MechanismUnitBase):
                 mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localPosition=[half, 0.0, 0.0])))
 
     def _coupler_energies(self) -> tuple[float, float, float]:
-        body = self.items.coupler_bodies[0]
-        ke = float(self.mbs.GetObjectOutputBody(body, OVT.KineticEnergy))
-        pos = np.asarray(self.mbs.GetObjectOutputBody(body, OVT.Position))
-        return ke, -self.geometry.coupler_mass * float(pos @ np.asarray(self.gravity)), 0.0
+        ke = float(self.mbs.GetObjectOutputBody(self.items.coupler_bodies[0], OVT.KineticEnergy))
+        com = 0.5 * (self._pin_a + self._pin_b)  # centre of the rigid bar between the ball centres
+        return ke, -self._m_coupler * float(com @ self._gv), 0.0

@@ -1,0 +1,120 @@
+"""The rapier drive co-simulated in Exudyn from a .bg model: against its kinematic 1D fidelity,
+the mechanism's and the whole model's energy balance, loop-breakers per connection."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("exudyn")
+
+from bgdsl.compiler.pipeline import compile_model
+from bgdsl.diagnostics import CompileError
+from bgdsl.energy.ledger import build_ledger
+from bgdsl.runner.simulate import run_variant
+
+HERE = Path(__file__).parent / "models" / "mechanism"
+MODEL = HERE / "cosim_rigid.bg"
+
+
+def cosim_run(macro_step: float, variant: str = "rigid", model: Path = MODEL):
+    cm = compile_model(model, variant)
+    settings = dict(cm.graph.settings)
+    settings["cosim"] = {**settings["cosim"], "macro_step": macro_step}
+    cm = dataclasses.replace(cm, graph=dataclasses.replace(cm.graph, settings=settings))
+    run = run_variant(cm, None)
+    assert run.ok, run.failure_text()
+    return cm, run, build_ledger(cm, run.ode, run.table, run.cosim_energy)
+
+
+@pytest.fixture(scope="module")
+def kinematic():
+    run = run_variant(compile_model(MODEL), None)
+    assert run.ok
+    return run
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return {h: cosim_run(h) for h in (1e-3, 5e-4)}
+
+
+def _max_rel(run, ref, column):
+    t = run.table["time"].to_numpy()
+    expected = np.interp(t, ref.table["time"].to_numpy(), ref.table[column].to_numpy())
+    return float(np.max(np.abs(run.table[column].to_numpy() - expected)) / np.max(np.abs(expected)))
+
+
+def test_rigid_cosimulation_agrees_with_the_kinematic_model(kinematic, rigid):
+    # Same drive, same shaft, same joint dampers. The difference is the co-simulation's coupling
+    # error (linear extrapolation: O(H²)) plus generalized-α's; measured 1.8 % → 0.22 % in speed and
+    # 7.7 % → 0.77 % in the crank-bearing load from H = 1 ms to 0.5 ms. The bounds leave 2× margin
+    # and demand the convergence.
+    errors = {h: (_max_rel(run, kinematic, "ws.f"), _max_rel(run, kinematic, "mech.joint1.Fr"))
+              for h, (_cm, run, _l) in rigid.items()}
+    assert errors[5e-4][0] < 5e-3 and errors[5e-4][1] < 2e-2
+    assert errors[5e-4][0] < errors[1e-3][0] / 3 and errors[5e-4][1] < errors[1e-3][1] / 3
+
+
+def test_mechanism_energy_balance_within_half_a_percent_and_better_with_smaller_steps(rigid):
+    rel = {}
+    for h, (_cm, _run, ledger) in rigid.items():
+        unit = ledger.cosim["units"]["mech"]
+        # drive work = Δ(kinetic + potential) + friction and damping work + residual
+        assert unit["supplied"] == pytest.approx(unit["stored"] + unit["dissipated"] + unit["residual"], rel=1e-12)
+        rel[h] = abs(unit["residual"]) / unit["supplied"]
+    assert rel[1e-3] < 5e-3
+    assert rel[5e-4] < rel[1e-3]
+
+
+def test_coupling_residual_is_in_the_ledger_and_closes_the_global_balance(rigid):
+    _cm, _run, ledger = rigid[5e-4]
+    bonds = ledger.cosim["bonds"]
+    assert set(bonds) == {"mech.crank", *(f"mech.joint{j}" for j in range(1, 7))}
+    for b in bonds.values():
+        assert b["residual_J"] == pytest.approx(b["E_model_J"] - b["E_unit_J"], abs=1e-12)
+    # supplied = Δstored(1D) + Δstored(3D) + dissipated + coupling residuals + 3D residual: what is
+    # left over is the 1D integrator's error (rtol 1e-8) — the global residual is dominated by the
+    # coupling and the 3D integrator, both reported
+    coupling = bonds["mech.crank"]["residual_J"] - sum(bonds[f"mech.joint{j}"]["residual_J"] for j in range(1, 7))
+    unit = ledger.cosim["units"]["mech"]
+    explained = coupling + unit["residual"]
+    assert ledger.balance.residual_J == pytest.approx(explained, abs=1e-4 * ledger.balance.supplied_J)
+    assert ledger.balance.relative < 1e-3
+
+
+def test_loop_breakers_are_applied_and_listed(tmp_path):
+    model = tmp_path / "loops.bg"
+    lib = Path(__file__).parents[1] / "models" / "lib"
+    model.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
+                                               f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
+                     .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
+                     .replace("mech.joint6 -> D6", "mech.joint6 -> D6.shaft\n"
+                              "mech.joint6.Fr -> D6.Fr via postprocess\n"
+                              "mech.joint1.Fr -> D6.Fa via previous"))
+    for variant, expected in (("rigid", "previous: the value"), (None, "exact (model exchange")):
+        cm = compile_model(model, variant)
+        applied = {b["connection"]: b["applied"] for b in cm.graph.loop_breakers}
+        assert applied["mech.joint1.Fr -> D6.Fa"].startswith(expected)
+        assert applied["mech.joint6.Fr -> D6.Fr"].startswith("postprocess")
+    cm, run, ledger = cosim_run(1e-3, "rigid", model)
+    # the bearing ran lossless; its loss was computed afterwards from the recorded speed and load
+    assert ledger.postprocessed["D6.r"] > 0
+    bearing = next(r for r in ledger.elements if r.element == "D6.r")
+    assert bearing.dissipated_J == pytest.approx(0.0, abs=1e-12)
+
+
+def test_solve_on_a_cosimulated_signal_is_refused(tmp_path):
+    model = tmp_path / "solve.bg"
+    lib = Path(__file__).parents[1] / "models" / "lib"
+    model.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
+                                               f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
+                     .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
+                     .replace("mech.joint6 -> D6", "mech.joint6 -> D6.shaft\nmech.joint6.Fr -> D6.Fr via solve"))
+    with pytest.raises(CompileError) as exc:
+        compile_model(model, "rigid")
+    assert [d.code for d in exc.value.diagnostics if d.is_error] == ["ER018"]
+    compile_model(model)  # the kinematic fidelity solves the loop inside the ODE
