@@ -100,7 +100,7 @@ def test_loop_breakers_are_applied_and_listed(tmp_path):
         applied = {b["connection"]: b["applied"] for b in cm.graph.loop_breakers}
         assert applied["mech.joint1.Fr -> D6.Fa"].startswith(expected)
         assert applied["mech.joint6.Fr -> D6.Fr"].startswith("postprocess")
-    cm, run, ledger = cosim_run(1e-3, "rigid", model)
+    _cm, _run, ledger = cosim_run(1e-3, "rigid", model)
     # the bearing ran lossless; its loss was computed afterwards from the recorded speed and load
     assert ledger.postprocessed["D6.r"] > 0
     bearing = next(r for r in ledger.elements if r.element == "D6.r")
@@ -118,3 +118,17 @@ def test_solve_on_a_cosimulated_signal_is_refused(tmp_path):
         compile_model(model, "rigid")
     assert [d.code for d in exc.value.diagnostics if d.is_error] == ["ER018"]
     compile_model(model)  # the kinematic fidelity solves the loop inside the ODE
+
+
+def test_flexible_reduced_fidelity_runs_and_keeps_the_balance():
+    _cm, run, ledger = cosim_run(1e-3, "flexible")
+    unit = ledger.cosim["units"]["mech"]
+    assert abs(unit["residual"]) / unit["supplied"] < 5e-3  # the same 0.5 % bound as the rigid one
+    assert run.table["mech.joint1.Fr"].abs().max() > 0
+
+
+def test_variable_macro_step_with_error_control(rigid):
+    _cm, run, ledger = cosim_run({"adaptive": True, "tol": 1e-3, "min": 1e-4, "max": 5e-3})
+    steps = np.diff(run.table["time"].to_numpy())
+    assert steps.max() > 1.5 * steps.min()  # the controller did change the step
+    assert ledger.balance.relative < 5e-3

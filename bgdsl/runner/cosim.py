@@ -114,7 +114,7 @@ def _truncate(poly: InputPoly, hold: str) -> InputPoly:
 class _HoldingOdeUnit(OdeUnit):
     """The 1D model with per-input loop-breakers applied to the master's polynomials."""
 
-    holds: dict[str, str] = {}
+    holds: dict[str, str]  # input → loop-breaker, set right after construction
 
     def do_step(self, t, h, inputs):
         return super().do_step(t, h, {k: (_truncate(v, self.holds[k]) if k in self.holds else v)
@@ -126,7 +126,7 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
 
     graph = compiled.graph
     cfg = dict(graph.settings.get("cosim") or {})
-    model, sends = _model_unit(compiled, settings)
+    model, _sends = _model_unit(compiled, settings)
     units = {MODEL_UNIT: model}
     connections = []
     bonds = []
