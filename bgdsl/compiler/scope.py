@@ -77,12 +77,17 @@ class ParamScope:
             raise ExprError("ER001", f"undefined name `{name}`", span,
                             help=did_you_mean(name, self.names()) or f"declare it: `param {name} = …`")
         if name in self._active:
-            decl = self.params[name]
             members = self._active[self._active.index(name):]
-            cycle = " → ".join([*members, name])
-            raise ExprError("EU004", f"parameter `{name}` is defined in terms of itself ({cycle})",
-                            decl.name_span, help="give one of them a value that does not depend on the others",
-                            cycle=frozenset(members))
+            # Evaluated afresh, any member would walk the same cycle and stop at itself (everything
+            # evaluated on the way before it succeeded, and is cached), with the cycle read from
+            # it: remember each member's error now instead of walking the cycle once per member.
+            for k, member in enumerate(members):
+                chain = " → ".join([*members[k:], *members[:k], member])
+                self._errors[member] = ExprError(
+                    "EU004", f"parameter `{member}` is defined in terms of itself ({chain})",
+                    self.params[member].name_span,
+                    help="give one of them a value that does not depend on the others", cycle=frozenset(members))
+            raise self._errors[name]
         if not self._active and not self._warming:
             self._dependencies_first(name)
         self._active.append(name)
@@ -91,8 +96,8 @@ class ParamScope:
             result = self._evaluate_override(name, override) if override is not None else self.base_value(name)
         except ExprError as exc:
             # A failure is remembered like a value, so that a long chain of parameters depending on
-            # a broken one does not evaluate it again and again; but not on the cycle of an EU004,
-            # whose message depends on where the cycle was entered.
+            # a broken one does not evaluate it again and again (the members of a cycle have their
+            # own EU004 already).
             if name not in exc.cycle:
                 self._errors[name] = exc
             raise
@@ -126,8 +131,9 @@ class ParamScope:
         """Evaluate what `name` depends on in this scope, deepest first (an iterative walk), so that
         `value(name)` finds it computed: its recursion then stays shallow however long a chain of
         parameters is (`p0 = p1`, `p1 = p2`, …; generated models have hundreds). Parameters that
-        reach a cycle are left out (their EU004 message depends on where the cycle is entered), and
-        so are errors: the evaluation of `name` reports them where they belong."""
+        reach a cycle are left out (the evaluation of `name` finds the cycle and names it from where
+        it is entered), and errors are not reported here: the evaluation of `name` reports them
+        where they belong."""
         order: list[str] = []
         on_path, done, cyclic = {name}, set(), set()
         stack = [(name, iter(self._dependencies(name)))]

@@ -39,6 +39,7 @@ SIMULATE_KEYS: dict[str, str] = {
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
     "name:constant|linear|quadratic", "order": "number", "master": "name", "iterations": "number",
+    "method": "method",
 }
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
@@ -159,6 +160,10 @@ def _undeclared(use: ast.Use, ctype: ComponentType) -> Diagnostic:
                  or f"its fidelities are {', '.join(ctype.fidelities)}")
 
 
+class _OwnValue(Exception):
+    """`set inst.p = … p …`: the expression uses the instance parameter's own value."""
+
+
 def _check_set(item: ast.Set, program: Program, instances: Mapping[str, ComponentType]) -> list[Diagnostic]:
     parts = item.target.parts
     scope = ParamScope(dict(program.params))
@@ -179,7 +184,19 @@ def _check_set(item: ast.Set, program: Program, instances: Mapping[str, Componen
         if pname not in ctype.params:
             return [error("EV004", f"`{ctype.name}` has no parameter `{pname}`", item.target.span,
                           help=did_you_mean(pname, ctype.params))]
-        scope.evaluate(item.value)
+        from bgdsl.compiler.expr import evaluate
+
+        def lookup(ref: ast.Ref):
+            # the parameter's own name means its value so far (docs/language.md §19): known only per
+            # instance, so the elaboration evaluates and checks such an expression
+            if ref.parts == (pname,):
+                raise _OwnValue
+            return scope.lookup(ref)
+
+        try:
+            evaluate(item.value, lookup)
+        except _OwnValue:
+            return []
     except ExprError as exc:
         return [error(exc.code, exc.message, exc.span, help=exc.help)]
     return []

@@ -9,7 +9,9 @@ and returns a `CosimRun`: the 1D states on the communication grid as an `OdeResu
 series, ledger and reports work unchanged), the master's result (coupling signals, step sizes,
 per-bond energies as seen from each side) and the units' own energies.
 
-Settings (`simulate { cosim { … } }`): scheme = gauss_seidel (default; the 1D model steps first,
+Settings (`simulate { cosim { … } }`): method = the 1D integrator inside a macro step (RK45 by
+default, stepped directly; an implicit method such as "Radau" for a stiff 1D model);
+scheme = gauss_seidel (default; the 1D model steps first,
 as in the seed paper) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max, initial);
 extrapolation = constant | linear (default) | quadratic. The implicit loop between a joint's
 bearing torque (1D) and its load (3D) is broken by the Gauss-Seidel order: the 1D side uses the
@@ -95,8 +97,12 @@ def _model_unit(compiled, settings: SolverSettings):
 
     holds = {i: compiled.graph.holds[name] for i, name in enumerate(inputs) if name in compiled.graph.holds}
     unit_class = _HoldingOdeUnit if holds else OdeUnit
+    # Inside a macro step the 1D model is integrated by an explicit Runge–Kutta method stepped
+    # directly (cosim { method = … } to choose; RK45 by default): a macro step is then mostly one
+    # internal step, where LSODA would restart its history at every communication point.
+    method = str((compiled.graph.settings.get("cosim") or {}).get("method", "RK45"))
     unit = unit_class(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
-                      method=settings.method, rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step)
+                      method=method, rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step)
     if holds:
         unit.holds = {inputs[i]: h for i, h in holds.items()}
     return unit, sends

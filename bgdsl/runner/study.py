@@ -2,8 +2,10 @@
 
 Contract: `load_study(path)` reads the file with `yaml.safe_load` semantics (through
 `yaml.compose`, so that errors can name the line) and returns a validated `Study`, or raises
-`StudyError` whose message reads `study.yaml:LINE: key.path: what is wrong (what to write)`.
-Paths in the study resolve relative to the study file. Schema:
+`StudyError` whose message reads `study.yaml:LINE: key.path: what is wrong (what to write)`;
+`plan_study(study)` plans its jobs, and what only the model can tell (an unknown variant,
+parameter or fidelity, a sweep in the wrong unit) fails the same way, at the line concerned.
+Paths in the study resolve relative to the study file. Schema (docs/batch.md):
 
     model: models/loom.bg            # required
     variants: [baseline, quick]      # or `all`; default: the model as written

@@ -7,6 +7,9 @@ atomically. It returns that record and never raises for model or solver problems
 "model-error" / "failed"). As a process it reads the job (JSON) from the file named on the command
 line, prints the record as one JSON line and exits 0; a native crash (segfault in a solver) shows
 as a non-zero exit to the executor, which records the job as failed — the batch goes on.
+Publishing: an earlier `job.json` is removed before anything in the directory changes, so an
+interrupted job (Ctrl-C, SIGTERM, or its supervising process dying — the worker then stops itself)
+leaves no `job.json` and its rerun is never skipped.
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ def execute_job(job: Job) -> dict:
             raise KeyboardInterrupt  # the solver returns partial results on Ctrl-C: not a result of this job
         record["simulate_s"] = run.ode.stats.wall_time_s
         ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
-        write_reports(cm, run, ledger, directory)
+        write_reports(cm, run, ledger, directory, job.uses)
         record.update(_headline(ledger))
         if run.ok:
             record["status"] = "ok"
@@ -75,13 +78,13 @@ def execute_job(job: Job) -> dict:
     return record
 
 
-def write_reports(cm, run, ledger, directory: Path) -> None:
+def write_reports(cm, run, ledger, directory: Path, uses=()) -> None:
     """The per-variant reports (bgdsl.report), written atomically next to the time series."""
     try:
         from bgdsl.report import write_variant_reports
     except ImportError:  # reports land with the report package; the time series is the result
         return
-    write_variant_reports(cm, run, ledger, directory)
+    write_variant_reports(cm, run, ledger, directory, uses)
 
 
 def _exit_with_parent() -> None:

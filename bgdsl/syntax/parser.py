@@ -54,11 +54,60 @@ def _grammar_text() -> str:
 @functools.cache
 def lark_parser() -> Lark:
     """The parser, built once per process. Its `parse` runs only inside `AstBuilder.parse`, which
-    it returns the module to; positions are computed by the builder's callbacks, not by lark."""
-    parser = Lark(_grammar_text(), parser="lalr", lexer="contextual", propagate_positions=False,
-                  strict=True, maybe_placeholders=True, start="start")
+    it returns the module to; positions are computed by the builder's callbacks, not by lark.
+    Building the LALR tables takes about 0.5 s, which every batch job (a process of its own) would
+    pay, so the built parser is kept on disk (`_load_cached`)."""
+    grammar = _grammar_text()
+    parser = _load_cached(grammar)
+    if parser is None:
+        parser = Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=False,
+                      strict=True, maybe_placeholders=True, start="start")
+        _save_cached(grammar, parser)
     install_callbacks(parser)
     return parser
+
+
+def _cache_path(grammar: str) -> Path | None:
+    """`~/.cache/bgdsl/lark-<hash>.pickle` (XDG_CACHE_HOME honoured), one file per grammar text,
+    lark and Python version; None without a usable cache directory. Not lark's own `cache=True`,
+    which writes a pickle into the shared temporary directory non-atomically."""
+    import hashlib
+    import os
+    import sys
+
+    import lark
+
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    key = f"{grammar}\0{lark.__version__}\0{sys.version_info[:2]}"
+    return Path(base) / "bgdsl" / f"lark-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pickle"
+
+
+def _load_cached(grammar: str) -> Lark | None:
+    path = _cache_path(grammar)
+    try:
+        with open(path, "rb") as fh:
+            return Lark.load(fh)
+    except Exception:  # absent, unreadable, or from an incompatible lark: build it afresh
+        return None
+
+
+def _save_cached(grammar: str, parser: Lark) -> None:
+    import os
+    import tempfile
+
+    path = _cache_path(grammar)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                parser.save(fh)
+            os.replace(tmp, path)  # atomic: concurrent jobs never read half a file
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    except OSError:  # no writable cache directory: every process builds its own parser
+        pass
 
 
 def _describe(tok: Token) -> str:

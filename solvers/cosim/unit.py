@@ -169,6 +169,15 @@ def _names(values: Iterable[str], what: str, unit: str) -> tuple[str, ...]:
     return out
 
 
+def _direct_methods() -> dict:
+    from scipy.integrate import DOP853, RK23, RK45
+
+    return {"RK45": RK45, "RK23": RK23, "DOP853": DOP853}
+
+
+_DIRECT = _direct_methods()
+
+
 class OdeUnit(CosimUnit):
     """A unit with dynamics dx/dt = f(t, x, u) and outputs y = g(t, x, u), integrated by solvers.ode.
 
@@ -319,6 +328,11 @@ class OdeUnit(CosimUnit):
         def f(tau: float, x: np.ndarray) -> Any:
             return rhs(t + tau, x, c0 + tau * (c1 + tau * c2))
 
+        if self._settings_proto.method.upper() in _DIRECT:
+            self._direct_step(f, t, h)
+            self._t = t + h
+            self._u = c0 + h * (c1 + h * c2)
+            return
         res = integrate(f, self._x, self._settings(h), state_names=self.state_names)
         if res.failure is not None:
             raise UnitStepError(
@@ -331,6 +345,34 @@ class OdeUnit(CosimUnit):
             self._h_internal = float(np.max(np.diff(res.t)))
         self._t = t + h
         self._u = c0 + h * (c1 + h * c2)
+
+
+    def _direct_step(self, f: Callable[[float, np.ndarray], Any], t: float, h: float) -> None:
+        """An explicit Runge–Kutta method stepped through scipy's solver object directly: the
+        macro step is usually one internal step, and the adapter's per-call bookkeeping (output
+        grid, dense output, checks) would cost several times the integration itself (measured
+        1.4 ms against 0.23 ms per 1 ms macro step for a 50-state model). Failures still name the
+        time reached; non-finite states are caught after each internal step."""
+        p = self._settings_proto
+        first = min(h, 2.0 * self._h_internal) if self._h_internal else h
+        try:
+            solver = _DIRECT[p.method.upper()](f, 0.0, self._x, h, rtol=p.rtol, atol=p.atol,
+                                               max_step=p.max_step, first_step=first)
+            largest = 0.0
+            while solver.status == "running":
+                t_prev = solver.t
+                message = solver.step()
+                largest = max(largest, solver.t - t_prev)
+                if solver.status == "failed" or not np.all(np.isfinite(solver.y)):
+                    raise UnitStepError(f"unit {self.name!r}: integration failed after t = {t + t_prev:.9g} s: "
+                                        f"{message or 'non-finite state'}", t_reached=t + t_prev)
+        except UnitStepError:
+            raise
+        except Exception as exc:  # the rhs raised: report where
+            raise UnitStepError(f"unit {self.name!r}: rhs raised {type(exc).__name__}: {exc} in the step from "
+                                f"t = {t:.9g} s", t_reached=t) from exc
+        self._x = np.array(solver.y, dtype=float)
+        self._h_internal = largest or h
 
     def get_outputs(self) -> dict[str, float]:
         if self._output_idx is not None:
