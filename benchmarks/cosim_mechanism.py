@@ -65,7 +65,7 @@ def main() -> int:
     args = ap.parse_args()
     t_end = 0.05 if args.smoke else 1.0
     repeat = 1 if args.smoke else args.repeat
-    n = int(round(t_end / 1e-3))
+    n = round(t_end / 1e-3)
     print(f"# rapier drive under the master vs Exudyn alone, 1 ms macro steps, {t_end:g} s, median of {repeat}\n")
     print("| mechanism | Exudyn alone µs/step | mechanism unit under the master µs/step | master µs/step "
           "| coupling overhead (unit + master) / alone | 1D model µs/step | real-time factor of the whole run |")

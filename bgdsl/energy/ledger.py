@@ -180,7 +180,8 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
         instance = next((n for n, sp in graph.cosim.items() if n.replace(".", "_") == unit), unit)
         rows.append(ElementEnergy(f"{instance}.3D", "unit", "store", instance,
                                   _category(graph, instance, "store"), stored_J=e.get("stored", 0.0),
-                                  activity_J=abs(e.get("drive_work", 0.0)), mean_power_W=e.get("stored", 0.0) / duration))
+                                  activity_J=abs(e.get("drive_work", 0.0)),
+                                  mean_power_W=e.get("stored", 0.0) / duration))
     supplied = sum(r.supplied_J for r in rows)
     stored = sum(r.stored_J for r in rows)
     dissipated = sum(r.dissipated_J for r in rows)

@@ -197,7 +197,8 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
                 f"({co['rejected_steps']} rejected); master overhead {num(co['master_us_per_step'], 3)} µs per step.",
                 "", "Energy across each co-simulated bond as seen by the 1D model (E_model) and by the unit "
                 "(E_unit); their difference is energy the coupling itself created (> 0) or lost:", ""]
-        rows = [[f"`{n}`", num(b["E_model_J"]), num(b["E_unit_J"]), num(b["residual_J"], 3)] for n, b in co["bonds"].items()]
+        rows = [[f"`{n}`", num(b["E_model_J"]), num(b["E_unit_J"]), num(b["residual_J"], 3)]
+                for n, b in co["bonds"].items()]
         out += _table(["bond", "E_model [J]", "E_unit [J]", "δE [J]"], rows, "lrrr")
         out += ["", "Each unit's own balance (supplied = drive work; dissipated = joint friction and damping work; "
                 "residual = numerical dissipation of its integrator):", ""]
