@@ -55,13 +55,19 @@ def choose_model(n: int, tmp: Path, smoke: bool) -> tuple[str, Path, str | None,
     from bgdsl.diagnostics import CompileError
 
     if LOOM.is_file() and not smoke:
+        from bgdsl.runner.batch import BatchError
+
         try:
             program, _ = front_end(LOOM)
             if "quick" in program.variants and not any(d.is_error for d in check_variants(program, ["quick"])):
-                name = next(iter(program.params))
-                base = _param_text(program, name)
-                if base:
-                    return f"loom.bg --variant quick, {n} values of {name}", LOOM, "quick", base
+                for name in program.params:
+                    base = _param_text(program, name)
+                    if base:
+                        try:
+                            plan(LOOM, ["quick"], [parse_sweep(f"{base}:{n}")], out_root=tmp / "probe")
+                        except BatchError:
+                            continue
+                        return f"loom.bg --variant quick, {n} values of {name}", LOOM, "quick", base
         except CompileError:
             pass
     model = DRIVETRAIN
@@ -195,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bgdsl batch benchmark: {n} jobs of {what}")
         print(f"python {platform.python_version()}, {os.cpu_count()} cores, load average "
               f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}\n")
-        cli_batch(study, 2)  # warm the file system cache and any on-disk caches; results are rerun below
+        if not args.smoke:
+            cli_batch(study, 2)  # warm the file system cache and the on-disk caches; every job is rerun below
         serial = cli_batch(study, 1)
         parallel = cli_batch(study, 2)
         rows: list[tuple[str, str]] = [

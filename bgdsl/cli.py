@@ -128,7 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_components(args: argparse.Namespace) -> int:
     from bgdsl.library.catalog import catalog
 
-    text, diags, found = catalog(args.lib, args.type)
+    try:
+        text, diags, found = catalog(args.lib, args.type)
+    except FileNotFoundError:
+        print(f"bgdsl: library file `{args.lib}` not found (give one with --lib FILE)", file=sys.stderr)
+        return EXIT_USAGE
     emit(diags, args.format)
     if any(d.is_error for d in diags) and not text:
         return EXIT_MODEL

@@ -196,7 +196,7 @@ def _records_by_point(records: list[dict]) -> dict[tuple[str, str], dict]:
 
 
 def test_local_batch_of_variants_and_sweep(tmp_path: Path) -> None:
-    jobs = plan(DRIVETRAIN, ["baseline", "ideal_gear"], [parse_sweep("J_out=0.5 kg*m^2, 1 kg*m^2")],
+    jobs = plan(_short_drivetrain(tmp_path), ["baseline", "ideal_gear"], [parse_sweep("J_out=0.5 kg*m^2, 1 kg*m^2")],
                 out_root=tmp_path / "out")
     records = run_batch(jobs, jobs_n=2, live=False)
     assert [r["status"] for r in records] == ["ok"] * 4, records
@@ -310,6 +310,7 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
             time.sleep(0.05)
         assert _job_files(out), "the first job did not finish"
         time.sleep(0.3)  # let the second job's process start
+        assert proc.poll() is None, "the batch ended before it could be interrupted"
         t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
@@ -328,7 +329,7 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert not [p for p in tmpdir.iterdir() if p.name.startswith("bgdsl-job-")]
     # no job process left behind
     time.sleep(0.5)
-    assert not [p for p in _children_running("bgdsl.runner.worker") if str(tmp_path) in " ".join(p.cmdline())]
+    assert not [p for p in _children_running("bgdsl.runner.worker") if str(tmp_path) in " ".join(p.info["cmdline"])]
 
     proc2 = _bgdsl("batch", study, "--jobs", "2")
     assert proc2.returncode == 0, proc2.stderr
@@ -336,6 +337,39 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert sum(" skip " in ln for ln in lines) == len(done)
     assert sum(" ok " in ln for ln in lines) == 3 - len(done)
     assert len(_job_files(out)) == 3
+
+
+def test_an_interrupted_rerun_leaves_no_record_standing(tmp_path: Path, monkeypatch) -> None:
+    import bgdsl.runner.simulate as simulate
+    from bgdsl.runner.jobs import is_done
+    from bgdsl.runner.worker import execute_job
+
+    (job,) = plan(_short_drivetrain(tmp_path), ["baseline"], out_root=tmp_path / "out")
+    assert execute_job(job)["status"] == "ok" and is_done(job)
+    # `--force` rerun, interrupted in the solver: it returns partial results on Ctrl-C, which must
+    # neither be recorded as this job's (failed) result nor leave the earlier "ok" vouching for them
+    integrate = simulate.integrate
+
+    def interrupted(rhs, *args, **kw):
+        def rhs_interrupted(t, y):
+            raise KeyboardInterrupt
+        return integrate(rhs_interrupted, *args, **kw)
+
+    monkeypatch.setattr(simulate, "integrate", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        execute_job(job)
+    assert not (job.directory / "job.json").exists() and not is_done(job)
+    assert not _tmp_files(tmp_path)
+
+
+def test_a_job_with_a_fidelity_choice_matching_nothing_is_a_model_error(tmp_path: Path) -> None:
+    from bgdsl.runner.worker import execute_job
+
+    (job,) = plan(_short_drivetrain(tmp_path), ["baseline"], out_root=tmp_path / "out")
+    bad = Job(job.model, job.variant, uses=(("Gearz", "ideal"),), out_root=job.out_root, model_name=job.model_name,
+              files_hash=job.files_hash)
+    rec = execute_job(bad)
+    assert rec["status"] == "model-error" and "`Gearz` matches no component instance" in rec["error"], rec
 
 
 def _children_running(marker: str) -> list:

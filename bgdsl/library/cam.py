@@ -20,6 +20,9 @@ cycloidal u − sin(2πu)/(2π); harmonic (1 − cos πu)/2. The transformer is
 so the transmitted power is balanced exactly. It needs the follower side to set the force (a
 spring or compliance on the follower): with a follower inertia the MTF would divide by ds/dθ,
 which is zero in the dwells — bond graphs give such a model derivative causality anyway.
+Solver note: while every follower dwells and nothing else moves, the solution is a polynomial and
+a variable-step solver may grow its step over a whole lift that follows; bound `max_step` in the
+`simulate` block below the duration of the shortest rise or return in such test models.
 
 Losses (`cam.loss`, shaft → j(1) → g → jf(1) → follower, j → loss : R). With the pitch radius
 r = R_base + R_roller + s, the pressure angle φ (tan φ = s'/r, radial translating follower), the

@@ -6,7 +6,8 @@ every component type of the file with its category, ports (domain, causality), s
 defaults), parameters (units, defaults; "required" without one) and fidelities (built-in
 reference or inline fragment, the default marked), then every registered built-in implementation
 with its interface. With `name`, only the component type or built-in of that name (`Bearing`,
-`gear.efficiency`); `found` is False when there is none. Nothing here writes files.
+`gear.efficiency`); `found` is False when there is none. A missing library file raises
+FileNotFoundError (unless `name` is a built-in). Nothing here writes files.
 """
 
 from __future__ import annotations
@@ -95,8 +96,12 @@ def load_library(lib_path: str | Path) -> tuple[dict[str, ComponentType], list[D
 
 
 def catalog(lib_path: str | Path, name: str | None = None) -> tuple[str, list[Diagnostic], bool]:
-    types, diags = load_library(lib_path)
     impls = registry()
+    if not Path(lib_path).is_file():
+        if name is not None and name in impls:  # a built-in needs no library file
+            return describe_impl(impls[name]), [], True
+        raise FileNotFoundError(str(lib_path))
+    types, diags = load_library(lib_path)
     if name is not None:
         if name in types:
             return describe_type(types[name]), diags, True

@@ -35,7 +35,7 @@ ENERGY_COLUMNS = (
 )
 
 SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "t_start", "t_end", "ledger",
-                "solver", "totals", "by_category", "balance", "files")
+                "solver", "totals", "by_category", "balance", "files", "cosim", "loop_breakers", "postprocessed_losses")
 
 
 def energy_frame(ledger: Ledger) -> pd.DataFrame:

@@ -67,10 +67,11 @@ def lark_parser() -> Lark:
     return parser
 
 
-def _cache_path(grammar: str) -> Path | None:
-    """`~/.cache/bgdsl/lark-<hash>.pickle` (XDG_CACHE_HOME honoured), one file per grammar text,
-    lark and Python version; None without a usable cache directory. Not lark's own `cache=True`,
-    which writes a pickle into the shared temporary directory non-atomically."""
+def _cache_path(grammar: str) -> Path:
+    """`~/.cache/bgdsl/lark-<hash>.pickle` (`$BGDSL_CACHE/…` or `$XDG_CACHE_HOME/bgdsl/…` when
+    set, like the generated code's cache), one file per grammar text, lark and Python version.
+    Not lark's own `cache=True`, which writes a pickle into the shared temporary directory, and
+    not atomically."""
     import hashlib
     import os
     import sys
@@ -78,8 +79,9 @@ def _cache_path(grammar: str) -> Path | None:
     import lark
 
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    directory = Path(os.environ.get("BGDSL_CACHE") or Path(base) / "bgdsl")
     key = f"{grammar}\0{lark.__version__}\0{sys.version_info[:2]}"
-    return Path(base) / "bgdsl" / f"lark-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pickle"
+    return directory / f"lark-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pickle"
 
 
 def _load_cached(grammar: str) -> Lark | None:
