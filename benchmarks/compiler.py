@@ -142,7 +142,8 @@ def bgt_time(python: str, n_units: int, timeout: float) -> str:
     if out.returncode != 0:
         last = (out.stderr.strip().splitlines() or ["?"])[-1]
         return f"failed: {last[:60]}"
-    build, derive, n_rel = out.stdout.split()
+    # BondGraphTools prints a warning about its missing simulator on stdout; the numbers are the last line
+    build, derive, n_rel = out.stdout.strip().splitlines()[-1].split()
     return f"{float(derive):.3f} s ({n_rel} relations; build {float(build):.3f} s)"
 
 

@@ -355,6 +355,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bgdsl: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `bgdsl … | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except Exception:
         traceback.print_exc()
         print("bgdsl: internal error — this is a bgdsl bug; please report it with the model that "

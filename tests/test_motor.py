@@ -244,19 +244,16 @@ def test_implicit_solve_without_root_falls_back_to_the_least_residual(w, t1):
     assert 0 < t2 + loss(w, t2) - t1 <= least * (1 + 1e-6) + 1e-9  # no sampled point does better
 
 
-def test_torque_split_lumps_the_whole_map_into_the_shaft_torque():
+def test_torque_split_lumps_the_whole_map_into_the_shaft_torque(tmp_path):
     """loss_split = "torque" (the paper's lumping) at rated speed: T2 solves T2 = T1 − P_loss(ω, T2)/ω
     (1e-9) and the total loss is the same map value as with the default split."""
     text = (MODELS / "motor_bench.bg").read_text().replace(
         "fidelity ideal : motor.ideal", 'fidelity lumped : motor.map(P_rated = P_rated, n_rated = n_rated, '
         'loss_split = "torque")\n  fidelity ideal : motor.ideal')
-    path = MODELS / ".motor_bench_lumped.bg"
+    path = tmp_path / "motor_bench_lumped.bg"
     path.write_text(text)
-    try:
-        cm = compile_model(path, None, [("m", "lumped")])
-        r = run_variant(cm, None)
-    finally:
-        path.unlink()
+    cm = compile_model(path, None, [("m", "lumped")])
+    r = run_variant(cm, None)
     last = r.table.iloc[-1]
     m = model_of(4000.0)
     t2 = last["m.T_shaft"]
