@@ -96,6 +96,8 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
         fn = names.extern(expr.ref, expr.params) if isinstance(names, Names) else expr.ref.split(":")[-1]
         return f"{fn}({', '.join(emit_expr(a, names) for a in expr.args)})"
     if isinstance(expr, bg.FCall):
+        if expr.func in ("min", "max") and len(expr.args) == 1:  # Python's min(x) wants an iterable
+            return emit_expr(expr.args[0], names, parent)
         spec = FUNCTIONS[expr.func]
         func = "rt._sign" if spec.py == "_sign" else spec.py
         return f"{func}({', '.join(emit_expr(a, names) for a in expr.args)})"

@@ -476,8 +476,9 @@ class Resolver:
         el = body.elements.get(head)
         if el is None:
             pool = [*body.elements, *body.signals]
-            self.bag.add(error("ER001", f"undefined name `{head}`", ref.span,
-                               help=did_you_mean(head, pool)))
+            hint = (f"`{head}` is a parameter (a constant); variables like `.e`, `.f` belong to elements"
+                    if env.scope.has(head) else did_you_mean(head, pool))
+            self.bag.add(error("ER001", f"undefined name `{head}`", ref.span, help=hint))
             return
         member = ".".join(rest)
         if el.kind in PRIMITIVES:
