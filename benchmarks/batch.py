@@ -5,13 +5,17 @@ Run by hand (it prints a table; it is not a timed test):
     python benchmarks/batch.py               # 16 jobs
     python benchmarks/batch.py --jobs-n 32   # more jobs
     python benchmarks/batch.py --smoke       # 2 tiny jobs, for CI: checks it runs, exits 0
+    python benchmarks/batch.py --model drivetrain   # the drivetrain jobs even when loom.bg exists
 
 The jobs: `models/loom.bg --variant quick` N times (a sweep over its first parameter, so that the
 N jobs are distinct) when that model exists and checks clean, else models/examples/drivetrain.bg
 with a sweep of `J_out` over N points. Measured, every job rerun (`--force`):
 
 1. `bgdsl batch --jobs 1` and `--jobs 2` as a user runs them (the console script; planning and the
-   study report included): wall time and the speed-up. Target: ≥ 1.7× on 2 cores.
+   study report included), alternately, best of `--batch-repeats`: wall time, CPU time (the batch
+   and its job processes) and the speed-up. Target: ≥ 1.7× on 2 cores. Equal CPU times with a
+   speed-up below 2 mean the cores were busy with something else (or with the batch's serial part:
+   planning and the study report, about 1.5 s).
 2. The per-job overhead of the process isolation: the wall time of one job as its own process
    (`python -m bgdsl.runner.worker JOB.json`) against `execute_job` of the same job in a warm
    process, and what makes up the difference — interpreter start-up, imports, building the lark
@@ -49,12 +53,12 @@ DRIVETRAIN = ROOT / "models" / "examples" / "drivetrain.bg"
 TARGET_SPEEDUP = 1.7
 
 
-def choose_model(n: int, tmp: Path, smoke: bool) -> tuple[str, Path, str | None, str]:
+def choose_model(n: int, tmp: Path, smoke: bool, which: str = "auto") -> tuple[str, Path, str | None, str]:
     """(description, model, variant, sweep text) of the benchmark's jobs."""
     from bgdsl.compiler.pipeline import check_variants, front_end
     from bgdsl.diagnostics import CompileError
 
-    if LOOM.is_file() and not smoke:
+    if LOOM.is_file() and not smoke and which != "drivetrain":
         from bgdsl.runner.batch import BatchError
 
         try:
@@ -70,6 +74,8 @@ def choose_model(n: int, tmp: Path, smoke: bool) -> tuple[str, Path, str | None,
                         return f"loom.bg --variant quick, {n} values of {name}", LOOM, "quick", base
         except CompileError:
             pass
+    if which == "loom":
+        sys.exit("models/loom.bg is missing, does not check clean, or has no variant `quick`")
     model = DRIVETRAIN
     if smoke:  # tiny: the same drivetrain for 0.5 s of simulated time
         model = tmp / "drivetrain.bg"
@@ -105,14 +111,19 @@ def _study(tmp: Path, model: Path, variant: str | None, sweep: str) -> Path:
     return path
 
 
-def cli_batch(study: Path, jobs: int) -> float:
+def cli_batch(study: Path, jobs: int) -> tuple[float, float]:
+    """(wall, CPU) of `bgdsl batch --force --jobs N`: CPU is user + system of it and its job processes."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([str(BIN / "bgdsl"), "batch", str(study), "--force", "--jobs", str(jobs)],
                           capture_output=True, text=True, timeout=3600, check=False)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         sys.exit(f"bgdsl batch --jobs {jobs} failed ({proc.returncode}):\n{proc.stderr}")
-    return wall
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def _median_wall(cmd: list[str], repeats: int, env: dict | None = None) -> float:
@@ -185,14 +196,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs-n", type=int, default=16, help="number of jobs (default 16)")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the per-job measurements (median)")
+    ap.add_argument("--batch-repeats", type=int, default=2, help="serial/parallel batch pairs (best of)")
     ap.add_argument("--no-dask", action="store_true", help="skip the dask executor")
+    ap.add_argument("--model", choices=("auto", "loom", "drivetrain"), default="auto",
+                    help="auto (default): loom.bg --variant quick when it exists and checks clean, else drivetrain")
     ap.add_argument("--smoke", action="store_true", help="2 tiny jobs, one repeat: checks that it runs")
     args = ap.parse_args(argv)
     n, repeats = (2, 1) if args.smoke else (args.jobs_n, args.repeats)
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bgdsl-bench-batch-") as tmpdir:
         tmp = Path(tmpdir)
-        what, model, variant, sweep = choose_model(n, tmp, args.smoke)
+        what, model, variant, sweep = choose_model(n, tmp, args.smoke, args.model)
         if ".." in sweep and not sweep.rstrip().endswith(f":{n}"):
             sweep = f"{sweep}:{n}"
         jobs = plan(model, [variant] if variant else None, [parse_sweep(sweep)], out_root=tmp / "out")
@@ -203,11 +217,12 @@ def main(argv: list[str] | None = None) -> int:
               f"{load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}\n")
         if not args.smoke:
             cli_batch(study, 2)  # warm the file system cache and the on-disk caches; every job is rerun below
-        serial = cli_batch(study, 1)
-        parallel = cli_batch(study, 2)
+        # alternately, best of --batch-repeats: another load on a shared machine only ever slows a run down
+        runs = [(cli_batch(study, 1), cli_batch(study, 2)) for _ in range(1 if args.smoke else args.batch_repeats)]
+        (serial, serial_cpu), (parallel, parallel_cpu) = min(r[0] for r in runs), min(r[1] for r in runs)
         rows: list[tuple[str, str]] = [
-            ("bgdsl batch --jobs 1 (wall)", f"{serial:8.2f} s   {serial / n:6.2f} s/job"),
-            ("bgdsl batch --jobs 2 (wall)", f"{parallel:8.2f} s   {parallel / n:6.2f} s/job"),
+            ("bgdsl batch --jobs 1 (wall)", f"{serial:.2f} s   {serial / n:.2f} s/job   CPU {serial_cpu:.1f} s"),
+            ("bgdsl batch --jobs 2 (wall)", f"{parallel:.2f} s   {parallel / n:.2f} s/job   CPU {parallel_cpu:.1f} s"),
             ("speed-up", f"{serial / parallel:8.2f} ×   target ≥ {TARGET_SPEEDUP} ×"
              + ("" if serial / parallel >= TARGET_SPEEDUP else "   BELOW TARGET")),
         ]

@@ -329,7 +329,7 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert not [p for p in tmpdir.iterdir() if p.name.startswith("bgdsl-job-")]
     # no job process left behind
     time.sleep(0.5)
-    assert not [p for p in _children_running("bgdsl.runner.worker") if str(tmp_path) in " ".join(p.info["cmdline"])]
+    assert not [cmd for cmd in _processes_running("bgdsl.runner.worker") if str(tmp_path) in cmd]
 
     proc2 = _bgdsl("batch", study, "--jobs", "2")
     assert proc2.returncode == 0, proc2.stderr
@@ -372,16 +372,17 @@ def test_a_job_with_a_fidelity_choice_matching_nothing_is_a_model_error(tmp_path
     assert rec["status"] == "model-error" and "`Gearz` matches no component instance" in rec["error"], rec
 
 
-def _children_running(marker: str) -> list:
-    import psutil
-
+def _processes_running(marker: str) -> list[str]:
+    """Command lines (Linux /proc) of the live processes with `marker` in them."""
     found = []
-    for p in psutil.process_iter(["cmdline"]):
+    for d in Path("/proc").iterdir():
         try:
-            if any(marker in part for part in (p.info["cmdline"] or [])):
-                found.append(p)
-        except psutil.Error:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
             continue
+        if marker in cmd and state != "Z":
+            found.append(cmd)
     return found
 
 
@@ -468,6 +469,7 @@ class Cluster:
 
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
+    pytest.importorskip("distributed")
     cluster = Cluster(tmp_path_factory.mktemp("dask"))
     try:
         cluster.start_scheduler()

@@ -129,6 +129,6 @@ def test_flexible_reduced_fidelity_runs_and_keeps_the_balance():
 
 def test_variable_macro_step_with_error_control(rigid):
     _cm, run, ledger = cosim_run({"adaptive": True, "tol": 1e-3, "min": 1e-4, "max": 5e-3})
-    steps = np.diff(run.table["time"].to_numpy())
+    steps = np.diff(np.asarray(run.cosim.master.t))  # the communication grid (the table is on the output grid)
     assert steps.max() > 1.5 * steps.min()  # the controller did change the step
     assert ledger.balance.relative < 5e-3

@@ -102,6 +102,19 @@ def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, O
     return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names)
 
 
+def _output_points(t: np.ndarray, settings: SolverSettings) -> np.ndarray:
+    """Indices of the co-simulation communication points nearest to the output grid (`output_step`,
+    docs/outputs.md), first and last always kept: the 1D states exist only at communication points,
+    and the exact ledger needs only the end points."""
+    t = np.asarray(t, dtype=float)
+    if len(t) < 3 or not settings.output_step:
+        return np.arange(len(t))
+    grid = np.arange(t[0], t[-1], settings.output_step)
+    idx = np.clip(np.searchsorted(t, grid), 1, len(t) - 1)
+    idx = np.where(np.abs(t[idx - 1] - grid) <= np.abs(t[idx] - grid), idx - 1, idx)
+    return np.unique(np.concatenate([[0], idx, [len(t) - 1]]))
+
+
 TIMESERIES_FORMATS = ("csv", "parquet")
 
 
@@ -118,6 +131,9 @@ def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = 
         crun = run_cosim(compiled, settings)
         ode = crun.ode
         ext = received_values(compiled, crun)
+        keep = _output_points(ode.t, settings)  # the communication grid thinned to the output grid
+        ode = OdeResult(ode.t[keep], ode.y[:, keep], ode.stats, ode.failure)
+        ext = ext[keep]
     else:
         settings, ode = simulate(compiled, overrides)
     df, cols = table(compiled, ode, ext)

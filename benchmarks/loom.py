@@ -1,0 +1,116 @@
+"""Real-time factor of the loom model (models/loom.bg) per variant (run by hand; CI runs `--smoke`).
+
+    python benchmarks/loom.py [--variant NAME]… [--t-end 0.6] [--repeat 1] [--smoke]
+    python benchmarks/loom.py --sensitivity [--t-end 0.3]
+
+For each variant (default: all that the model declares): compile it, simulate it over the model's
+own interval (0.6 s = 6 weaving cycles at 600 rpm, 7 at 700 rpm) or `--t-end`, and print
+
+    real-time factor = simulated time / wall time of the simulation
+
+(> 1: faster than real time), measured on the integration (the single ODE, or the co-simulation
+master with its units) alone; compile time and the post-processing into time series and reports are
+shown apart. Nothing is written to disk. Timings on a shared VM vary by ±30 %: `--repeat` reports
+the median. `--smoke` simulates `quick` for 20 ms only, to show that the script works.
+
+`--sensitivity` checks two numerical choices of the model on `quick` (docs/loom.md): the cut-off
+`f_load` of the low-pass that breaks the joint-load ↔ friction loop, and the friction smoothing
+speed `eps_f` of T = M·tanh(ω/eps_f); per value it prints the wall time and the bearing, seal and
+total dissipation, so the effect of each choice on the energy result can be read off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bgdsl.compiler.pipeline import compile_model, front_end  # noqa: E402
+from bgdsl.runner.simulate import run_variant  # noqa: E402
+
+MODEL = ROOT / "models" / "loom.bg"
+
+
+def measure(variant: str, t_end: float | None, repeat: int) -> dict:
+    t0 = time.perf_counter()
+    cm = compile_model(MODEL, variant)
+    compile_s = time.perf_counter() - t0
+    overrides = {} if t_end is None else {"t_end": t_end}
+    walls, totals, run = [], [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run = run_variant(cm, None, overrides)
+        totals.append(time.perf_counter() - t0)
+        walls.append(run.ode.stats.wall_time_s)
+    sim = float(run.ode.t[-1] - run.ode.t[0])
+    wall = statistics.median(walls)
+    return {"variant": variant, "ok": run.ok, "cosim": bool(cm.graph.cosim), "states": len(cm.x0),
+            "simulated_s": sim, "wall_s": wall, "rtf": sim / wall if wall > 0 else float("inf"),
+            "steps": run.ode.stats.n_steps, "compile_s": compile_s,
+            "post_s": statistics.median(totals) - wall}
+
+
+def sensitivity(t_end: float) -> None:
+    from bgdsl.compiler.units import Quantity, parse_unit
+    from bgdsl.energy.ledger import build_ledger
+
+    cases = [("f_load", "Hz", v) for v in (50.0, 100.0, 200.0, 400.0)]
+    cases += [("eps_f", "rad/s", v) for v in (1.0, 2.0, 5.0, 10.0)]
+    print(f"sensitivity of `quick` over {t_end} s (model values: f_load = 200 Hz, eps_f = 5 rad/s)")
+    print()
+    print("| parameter | value | wall [s] | bearings [W] | seals [W] | all losses [W] | balance |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, unit, value in cases:
+        factor, dim, _ = parse_unit(unit)
+        cm = compile_model(MODEL, "quick", sets={name: Quantity(value * factor, dim)})
+        t0 = time.perf_counter()
+        run = run_variant(cm, None, {"t_end": t_end})
+        wall = time.perf_counter() - t0
+        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
+        d = ledger.duration
+        cat = ledger.by_category
+        b = ledger.balance
+        print(f"| {name} | {value:g} {unit} | {wall:.1f} | {cat.get('bearings', 0) / d:.1f} | "
+              f"{cat.get('seals', 0) / d:.2f} | {b.dissipated_J / d:.1f} | {b.relative:.1e} |", flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variant", action="append", default=None, help="a variant (repeatable; default: all)")
+    parser.add_argument("--t-end", type=float, default=None, help="simulated time [s] (default: the model's)")
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--smoke", action="store_true", help="`quick` for 20 ms only")
+    parser.add_argument("--sensitivity", action="store_true", help="f_load and eps_f studies on `quick`")
+    args = parser.parse_args(argv)
+    if args.sensitivity:
+        sensitivity(args.t_end or 0.3)
+        return 0
+    if args.smoke:
+        variants, t_end = ["quick"], 0.02
+    else:
+        program, _ = front_end(MODEL)
+        variants, t_end = args.variant or [v for v in program.variants], args.t_end
+    print(f"bgdsl loom benchmark: Python {platform.python_version()} on {platform.machine()}, "
+          f"model {MODEL.relative_to(ROOT)}")
+    print()
+    print("| variant | kind | states | simulated [s] | wall [s] | real-time factor | steps | compile [s] | post [s] |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    failed = False
+    for v in variants:
+        r = measure(v, t_end, args.repeat)
+        failed |= not r["ok"]
+        kind = "co-simulation" if r["cosim"] else "one ODE"
+        print(f"| {v}{'' if r['ok'] else ' (FAILED)'} | {kind} | {r['states']} | {r['simulated_s']:.3g} | "
+              f"{r['wall_s']:.3g} | {r['rtf']:.3g} | {r['steps']} | {r['compile_s']:.2f} | {r['post_s']:.2f} |",
+              flush=True)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
