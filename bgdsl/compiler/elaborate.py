@@ -180,10 +180,10 @@ class Elaborator:
                 law = (arg.name, laws[arg.name], self._flatten(arg.value, ctx, law_var=laws[arg.name]))
         if spec.kind in ("C", "I", "R") and law is None and isinstance(value, bg.FConst) and value.value <= 0:
             what = {"C": "compliance", "I": "inertance", "R": "resistance"}[spec.kind]
-            if not (spec.kind == "R" and value.value == 0):
-                raise _fail("EU003", f"the {what} of `{name}` must be positive, it is {value.value:g}",
-                            (el.args or (el,))[0].span,
-                            help="a zero or negative storage parameter has no physical meaning")
+            raise _fail("EU003", f"the {what} of `{name}` must be positive, it is {value.value:g}",
+                        (el.args or (el,))[0].span,
+                        help="a zero resistance is no element (bond through directly); a negative one would "
+                             "create energy; zero or negative storage has no physical meaning")
         self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner, value, law, initial, dim)
 
     def _instance(self, el: ast.Element, ctx: _Ctx) -> None:
