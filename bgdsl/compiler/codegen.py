@@ -246,12 +246,15 @@ def _lti_lines(lti: LtiForm, names: Names, terms, integ) -> list[str]:
                   f"_INTEG = np.array({tuple(i for i, t in enumerate(terms) if t.integrate)!r}, dtype=int)"]
     else:  # without ledger states the Jacobian is A itself
         lines += ["", "", "def JAC(t, x):", "    return _A"]
-    us = ", ".join(emit_expr(u, names) for u in lti.inputs) if k else "0.0"
-    lines += ["", "", "def rhs(t, x):", f"    xs = x[:{n}]", f"    u = np.array(({us},), dtype=float)",
-              "    dx = _A @ xs + _B @ u + _C"]
+    lines += ["", "", "def rhs(t, x):", f"    xs = x[:{n}]"]
+    if k:  # time-dependent inputs; without them every constant is already folded into _C and _D
+        us = ", ".join(emit_expr(u, names) for u in lti.inputs)
+        lines += [f"    u = np.array(({us},), dtype=float)", "    dx = _A @ xs + _B @ u + _C"]
+    else:
+        lines.append("    dx = _A @ xs + _C")
     if m:
-        lines += ["    v = _M @ xs + _N @ u + _D", "    p = _SIGN * v[0::2] * v[1::2]",
-                  "    return np.concatenate((dx, p[_INTEG], np.abs(p)))"]
+        lines += ["    v = _M @ xs + _N @ u + _D" if k else "    v = _M @ xs + _D",
+                  "    p = _SIGN * v[0::2] * v[1::2]", "    return np.concatenate((dx, p[_INTEG], np.abs(p)))"]
     else:
         lines.append("    return dx")
     return lines
