@@ -90,6 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time-series file format: timeseries.csv (default) or timeseries.parquet")
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
+    p.add_argument("--sweep", action="append", default=[], metavar="NAME=START..STOP:N|NAME=a,b,c",
+                   help="sweep a model parameter (values with units; repeatable: full factorial); runs as a batch")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="run as a batch on N local processes (0: one per core), each job isolated")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="run as a batch on a dask scheduler")
+    p.add_argument("--force", action="store_true", help="batch: rerun jobs whose inputs are unchanged too")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
@@ -237,7 +243,29 @@ def _run_variants(args: argparse.Namespace) -> list[str | None] | None:
     return names or [None]
 
 
+def _run_as_batch(args: argparse.Namespace) -> int:
+    """`bgdsl run` with sweeps, --jobs, --dask or --force: the variants × sweep points as batch jobs
+    (bgdsl.runner.batch: each job its own process, resumable, a study report at the end)."""
+    from bgdsl.runner.batch import BatchError, parse_sweep, plan, run_batch
+
+    if args.jobs is not None and args.jobs < 0:
+        raise UsageError(f"--jobs takes a non-negative number of processes (0: one per core), got {args.jobs}")
+    try:
+        sweeps = [parse_sweep(text) for text in args.sweep]
+        jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
+                    all_variants=args.all_variants)
+        records = run_batch(jobs, args.jobs or 0, args.dask, force=args.force)
+    except BatchError as exc:
+        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        return EXIT_MODEL
+    failed = [r for r in records if r.get("status") != "ok"]
+    print(f"run: {len(records) - len(failed)} ok, {len(failed)} failed → {args.output}", file=sys.stderr)
+    return EXIT_SIM if failed else EXIT_OK
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.sweep or args.jobs is not None or args.dask or args.force:
+        return _run_as_batch(args)
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.report import write_comparison, write_variant_reports
     from bgdsl.runner.simulate import run_variant

@@ -546,3 +546,20 @@ def _alive(proc) -> bool:
         return proc.is_running() and proc.status() != psutil.STATUS_ZOMBIE
     except psutil.Error:
         return False
+
+
+def test_run_with_a_sweep_runs_as_a_resumable_batch(tmp_path):
+    """`bgdsl run … --sweep … --jobs N` plans variants × sweep points as isolated jobs."""
+    import pandas as pd
+
+    from bgdsl.cli import main as cli_main
+
+    model = Path(__file__).resolve().parents[1] / "models" / "examples" / "drivetrain.bg"
+    argv = ["run", str(model), "--variant", "baseline", "--sweep", "J_out=0.5 kg*m^2,1 kg*m^2", "--jobs", "2",
+            "-o", str(tmp_path)]
+    assert cli_main(argv) == 0
+    study = pd.read_csv(tmp_path / "drivetrain" / "study.csv")
+    assert list(study["status"]) == ["ok", "ok"] and sorted(study["param:J_out"]) == [0.5, 1.0]
+    assert cli_main(argv) == 0  # the rerun skips both jobs
+    again = pd.read_csv(tmp_path / "drivetrain" / "study.csv")
+    assert again["skipped"].all()
