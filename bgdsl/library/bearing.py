@@ -83,6 +83,7 @@ from pathlib import Path
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import choice, number, text
 from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
 ROT = PortSpec("rotational")
 DATA = Path(__file__).resolve().parent / "data"
@@ -782,16 +783,8 @@ def _opt(ctx, key: str, unit: str = "1") -> float | None:
     return number(ctx, key, None, _dim(unit), lo=0.0) if key in ctx.params else None
 
 
-def _resistor(ctx, law: bg.FExpr) -> None:
-    ctx.element("r", "R", law=("e", "f", law))
-    ctx.bond("shaft", "r")
-    if "T_loss" in ctx.outputs:
-        ctx.output("T_loss", ctx.var("r", "e"))
 
 
-def _ideal(ctx) -> None:
-    # a resistor with the law e = 0·f: no loss, but the causality of the lossy fidelities (flow in)
-    _resistor(ctx, bg.FBin("*", bg.FConst(0.0), ctx.law_var("f")))
 
 
 def _skf(ctx) -> None:
@@ -807,7 +800,7 @@ def _skf(ctx) -> None:
         raise ctx.fail(str(exc)) from None
     law = ctx.ext(f"{_MODULE}:skf_torque", setup.factory_params(_eps(ctx)), ctx.law_var("f"),
                   _load(ctx, "Fr"), _load(ctx, "Fa"))
-    _resistor(ctx, law)
+    loss_resistor(ctx, law)
 
 
 def _map(ctx) -> None:
@@ -828,7 +821,7 @@ def _map(ctx) -> None:
                        help=f"file {path}; format: see `bgdsl.library.bearing.load_loss_table`") from None
     law = ctx.ext(f"{_MODULE}:map_torque", table.factory_params(_eps(ctx)), ctx.law_var("f"),
                   _load(ctx, "Fr"), _load(ctx, "Fa"))
-    _resistor(ctx, law)
+    loss_resistor(ctx, law)
 
 
 _PORTS = {"shaft": ROT}
@@ -836,7 +829,7 @@ _SIGNALS = {"inputs": ("Fr", "Fa"), "outputs": ("T_loss",)}
 
 IMPLEMENTATIONS = (
     Implementation("bearing.ideal", _PORTS, **_SIGNALS, params=(),
-                   doc="lossless bearing: a resistor with T = 0", expand=_ideal, power_terms=("dissipate",)),
+                   doc="lossless bearing: a resistor with T = 0", expand=ideal_loss, power_terms=("dissipate",)),
     Implementation("bearing.skf", _PORTS, **_SIGNALS,
                    params=("series", "nu", "lubrication", "K_rs", "seal", "d_s", "oil_level", "mu_bl",
                            "mu_EHL", "K_Z", "eps"),

@@ -27,6 +27,7 @@ from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import number
 from bgdsl.library.bearing import EPS_SPEED, RPM_PER_RAD_S
 from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
 ROT = PortSpec("rotational")
 #: ISO/TR 14179-2 seal loss coefficient: P [W] = ISO_LIP_COEFF · d² [mm²] · n [r/min]
@@ -44,21 +45,13 @@ def lip_seal_power(d: float, omega: float) -> float:
     return ISO_LIP_COEFF * (d * 1e3) ** 2 * abs(omega) * RPM_PER_RAD_S
 
 
-def _resistor(ctx, law: bg.FExpr) -> None:
-    ctx.element("r", "R", law=("e", "f", law))
-    ctx.bond("shaft", "r")
-    if "T_loss" in ctx.outputs:
-        ctx.output("T_loss", ctx.var("r", "e"))
 
 
-def _ideal(ctx) -> None:
-    # e = 0·f: no loss, with the same causality as the lossy fidelities
-    _resistor(ctx, bg.FBin("*", bg.FConst(0.0), ctx.law_var("f")))
 
 
 def _viscous(ctx) -> None:
     c = number(ctx, "c", None, parse_unit("N*m*s")[1], lo=0.0)
-    _resistor(ctx, bg.FBin("*", bg.FConst(c), ctx.law_var("f")))
+    loss_resistor(ctx, bg.FBin("*", bg.FConst(c), ctx.law_var("f")))
 
 
 def _lip(ctx) -> None:
@@ -71,14 +64,14 @@ def _lip(ctx) -> None:
     m0 = count * lip_seal_moment(d)
     # T = M0·tanh(ω/ε): an expression, so the generated code inlines it
     law = bg.FBin("*", bg.FConst(m0), bg.FCall("tanh", (bg.FBin("/", ctx.law_var("f"), bg.FConst(eps)),)))
-    _resistor(ctx, law)
+    loss_resistor(ctx, law)
 
 
 _PORTS = {"shaft": ROT}
 
 IMPLEMENTATIONS = (
     Implementation("seal.ideal", _PORTS, outputs=("T_loss",), doc="lossless seal: a resistor with T = 0",
-                   expand=_ideal, power_terms=("dissipate",)),
+                   expand=ideal_loss, power_terms=("dissipate",)),
     Implementation("seal.viscous", _PORTS, outputs=("T_loss",), params=("c",), required=("c",),
                    doc="viscous seal drag T = c·ω", expand=_viscous, power_terms=("dissipate",)),
     Implementation("seal.lip", _PORTS, outputs=("T_loss",), params=("d", "count", "eps"), required=("d",),
