@@ -120,44 +120,90 @@ def _key(params: dict) -> tuple:
 # ---------------------------------------------------------------- run-time factories
 
 
+class _Bank:
+    """Every θ-curve of one geometry in one table, evaluated together: one cell lookup and one
+    vectorised Hermite combination per crank angle serve all ~60 curves that one RHS evaluation
+    asks for (the same periodic cubic Hermite interpolant as `_Periodic`, row by row). The last few
+    angles are cached, since the two drives of a loom pass their own θ in turn."""
+
+    def __init__(self, t: dict[str, np.ndarray]):
+        rows = [(t["J"], t["dJ"]), (t["Qg"], _slopes(t["Qg"]))]
+        for jid in JOINT_IDS:
+            r = t[f"r{jid}"]
+            rows.append((r, t["ddpsi"]) if jid in (5, 6) else (r, _slopes(r)))
+        self.load_row: dict[tuple[str, int, int], int] = {}
+        for name in ("A", "B", "G"):
+            for k in range(len(JOINT_IDS)):
+                for c in range(3):
+                    self.load_row[(name, k, c)] = len(rows)
+                    rows.append((t[name][k, :, c], _slopes(t[name][k, :, c])))
+        self.y = np.array([y for y, _ in rows])
+        self.m = np.array([m for _, m in rows])
+        self.n = self.y.shape[1]
+        self.h = TWO_PI / self.n
+        self.j = _Periodic(t["J"], t["dJ"])  # for J′, the exact derivative of row 0's interpolant
+        self._cache: dict[float, list[float]] = {}
+
+    def at(self, theta: float) -> list[float]:
+        hit = self._cache.get(theta)
+        if hit is not None:
+            return hit
+        u = (theta % TWO_PI) / self.h
+        i = min(int(u), self.n - 1)
+        k = (i + 1) % self.n
+        s = u - i
+        s2, s3 = s * s, s * s * s
+        h = self.h
+        values = ((2 * s3 - 3 * s2 + 1) * self.y[:, i] + (s3 - 2 * s2 + s) * h * self.m[:, i]
+                  + (-2 * s3 + 3 * s2) * self.y[:, k] + (s3 - s2) * h * self.m[:, k]).tolist()
+        if len(self._cache) >= 8:
+            self._cache.clear()
+        self._cache[theta] = values
+        return values
+
+
+@functools.lru_cache(maxsize=32)
+def _bank(key: tuple) -> _Bank:
+    return _Bank(_tables(key))
+
+
 def make_inertia(derivative: float = 0.0, **geometry: float):
     """θ ↦ J_red(θ) (derivative = 0) or its exact interpolant derivative J′(θ) (derivative = 1)."""
-    t = _tables(_key(geometry))
-    spline = _Periodic(t["J"], t["dJ"])
-    return spline.deriv if derivative else spline.value
+    bank = _bank(_key(geometry))
+    if derivative:
+        return bank.j.deriv
+    return lambda theta: bank.at(theta)[0]
 
 
 def make_curve(curve: float, **geometry: float):
     """θ ↦ a tabulated curve: 0 gravity torque Q_g, j = 1…6 joint speed ratio r_j."""
-    t = _tables(_key(geometry))
-    values = t["Qg"] if curve == 0 else t[f"r{int(curve)}"]
-    if curve in (5.0, 6.0):
-        return _Periodic(values, t["ddpsi"]).value  # r = ψ′ with its exact slope ψ″
-    return _Periodic(values, _slopes(values)).value
+    bank = _bank(_key(geometry))
+    row = 1 if curve == 0 else 1 + int(curve)
+    return lambda theta: bank.at(theta)[row]
 
 
 def make_load(joint: float, component: float, **geometry: float):
     """(θ, ω, θ̈) ↦ radial (component 0) or axial (component 1) load of a joint [N], local frame."""
     t = _tables(_key(geometry))
+    bank = _bank(_key(geometry))
     k = JOINT_IDS.index(int(joint))
     # the axial load of a shaft sits on its locating joint (1 or 6) in the solution; split it
     owner, share = {1: (0, float(t["split_crank"])), 2: (0, 1.0 - float(t["split_crank"])),
                     6: (5, float(t["split_rocker"])), 5: (5, 1.0 - float(t["split_rocker"]))}.get(
         int(joint), (k, 1.0))
     src = owner if component else k
-    curves = [[_Periodic(t[name][src, :, c], _slopes(t[name][src, :, c])).value for c in range(3)]
-              for name in ("A", "B", "G")]
-    (ax, ay, az), (bx, by, bz), (gx, gy, gz) = curves
+    (ax, ay, az), (bx, by, bz), (gx, gy, gz) = [[bank.load_row[(name, src, c)] for c in range(3)]
+                                                for name in ("A", "B", "G")]
     if component == 0.0:
         def radial(theta: float, omega: float, alpha: float) -> float:
+            v = bank.at(theta)
             w2 = omega * omega
-            fx = ax(theta) * alpha + bx(theta) * w2 + gx(theta)
-            fy = ay(theta) * alpha + by(theta) * w2 + gy(theta)
-            return math.hypot(fx, fy)
+            return math.hypot(v[ax] * alpha + v[bx] * w2 + v[gx], v[ay] * alpha + v[by] * w2 + v[gy])
         return radial
 
     def axial(theta: float, omega: float, alpha: float) -> float:
-        return share * abs(az(theta) * alpha + bz(theta) * omega * omega + gz(theta))
+        v = bank.at(theta)
+        return share * abs(v[az] * alpha + v[bz] * omega * omega + v[gz])
     return axial
 
 
