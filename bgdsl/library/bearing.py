@@ -723,6 +723,8 @@ def map_torque(**kw: float) -> Callable[[float, float, float], float]:
     s_r, s_w = na, nr * na
 
     def torque(w: float, Fr: float, Fa: float) -> float:
+        # the three axis lookups are written out, not a helper: this runs for every bearing at
+        # every RHS evaluation, and a call per axis costs more than the interpolation itself
         x = w if w >= 0.0 else -w
         if x <= w0:
             i, u = 0, 0.0

@@ -237,9 +237,9 @@ def _parametric_mech(w_eps: float, split: float, **kw: float):
     return model, mech
 
 
-def parametric_loss(w_eps: float, split: float, **kw: float):
-    """The law of `loss`: L(ω, T1) = T1 − T2(T1, ω)."""
-    _model, mech = _parametric_mech(w_eps, split, **kw)
+def _loss_law(mech):
+    """L(ω, T1) = T1 − T2 with T2 from the implicit shaft-torque equation (`solve_shaft_torque`),
+    memoised for the last (ω, T1): the generated code asks for it more than once per evaluation."""
     memo = [math.nan, math.nan, 0.0]
 
     def law(w: float, t1: float) -> float:
@@ -250,6 +250,12 @@ def parametric_loss(w_eps: float, split: float, **kw: float):
         return t1 - t2
 
     return law
+
+
+def parametric_loss(w_eps: float, split: float, **kw: float):
+    """The law of `loss`: L(ω, T1) = T1 − T2(T1, ω)."""
+    _model, mech = _parametric_mech(w_eps, split, **kw)
+    return _loss_law(mech)
 
 
 def parametric_residual(w_eps: float, split: float, u_dc: float, P0: float, k1: float, k2: float, **kw: float):
@@ -363,19 +369,10 @@ def map_loss(w_eps: float, **kw: float):
     """The law of `loss` for a CSV map: L(ω, T1) = T1 − T2, T2 = T1 − T_map(|ω|, T2)·tanh(ω/ε)."""
     table = LossMap.from_params(kw)
     inv = 1.0 / w_eps
-    memo = [math.nan, math.nan, 0.0]
-
     def mech(w: float, torque: float) -> float:
         return table(w, torque) * math.tanh(w * inv)
 
-    def law(w: float, t1: float) -> float:
-        if w == memo[0] and t1 == memo[1]:
-            return memo[2]
-        t2, _ok = solve_shaft_torque(t1, w, mech)
-        memo[:] = (w, t1, t1 - t2)
-        return t1 - t2
-
-    return law
+    return _loss_law(mech)
 
 
 def map_residual(w_eps: float, u_dc: float, P0: float, k1: float, k2: float, i0: float, T_N: float, **kw: float):
