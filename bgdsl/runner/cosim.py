@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bgdsl.ir import bondgraph as bg
-from solvers.cosim.unit import InputPoly, OdeUnit
+from solvers.cosim.unit import InputPoly, OdeUnit, UnitStepError
 from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats
 
 MODEL_UNIT = "model"
@@ -96,15 +96,20 @@ def _model_unit(compiled, settings: SolverSettings):
         return [v[i] for i in send_idx] + list(x)
 
     holds = {i: compiled.graph.holds[name] for i, name in enumerate(inputs) if name in compiled.graph.holds}
-    unit_class = _HoldingOdeUnit if holds else OdeUnit
     # Inside a macro step the 1D model is integrated by an explicit Runge–Kutta method stepped
     # directly (cosim { method = … } to choose; RK45 by default): a macro step is then mostly one
-    # internal step, where LSODA would restart its history at every communication point.
+    # internal step, where LSODA would restart its history at every communication point. With
+    # RK45 the model's native twin (bgdsl.native) integrates the macro step in C when it has one.
     method = str((compiled.graph.settings.get("cosim") or {}).get("method", "RK45"))
-    unit = unit_class(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
+    native = None
+    if method.upper() == "RK45":
+        from bgdsl.native.model import native_model
+
+        native = native_model(compiled)
+    unit = _ModelUnit(MODEL_UNIT, rhs, compiled.x0, inputs=inputs, outputs=out_names, output_map=output_map,
                       method=method, rtol=settings.rtol, atol=settings.atol, max_step=settings.max_step)
-    if holds:
-        unit.holds = {inputs[i]: h for i, h in holds.items()}
+    unit.holds = {inputs[i]: h for i, h in holds.items()}
+    unit.native = native
     return unit, sends
 
 
@@ -117,14 +122,42 @@ def _truncate(poly: InputPoly, hold: str) -> InputPoly:
     return InputPoly(poly.c0, poly.c1 if order >= 1 else 0.0, poly.c2 if order >= 2 else 0.0)
 
 
-class _HoldingOdeUnit(OdeUnit):
-    """The 1D model with per-input loop-breakers applied to the master's polynomials."""
+class _ModelUnit(OdeUnit):
+    """The 1D model: per-input loop-breakers applied to the master's polynomials, and the macro
+    step integrated by the model's native twin when there is one (the same RK45 as the Python
+    path's directly stepped scipy RK45, in one C call)."""
 
     holds: dict[str, str]  # input → loop-breaker, set right after construction
+    native: object = None  # bgdsl.native.model.NativeModel or None
 
     def do_step(self, t, h, inputs):
-        return super().do_step(t, h, {k: (_truncate(v, self.holds[k]) if k in self.holds else v)
-                                      for k, v in inputs.items()})
+        inputs = {k: (_truncate(v, self.holds[k]) if k in self.holds else v) for k, v in inputs.items()}
+        if self.native is None:
+            return super().do_step(t, h, inputs)
+        polys = [inputs[i] for i in self.inputs]
+        c0 = np.array([p.c0 for p in polys], dtype=float)
+        c1 = np.array([p.c1 for p in polys], dtype=float)
+        c2 = np.array([p.c2 for p in polys], dtype=float)
+        x = self._x.copy()
+        first = min(h, 2.0 * self._h_internal) if self._h_internal else h
+        p = self._settings_proto
+        code, st = self.native.advance(t, h, x, c0, c1, c2, p.rtol, p.atol, p.max_step, first)
+        if code != 0:
+            from bgdsl.native.model import failure_reason
+
+            where = self.state_names[st.bad] if 0 <= st.bad < len(self.state_names) else ""
+            raise UnitStepError(f"unit {self.name!r}: native RK45: {failure_reason(code)} after t = {st.t:.9g} s"
+                                f"{f' ({where})' if where else ''}", t_reached=st.t)
+        self._x = x
+        self._h_internal = st.h_last or h
+        self._t = t + h
+        self._u = c0 + h * (c1 + h * c2)
+
+    def get_outputs(self):
+        if self.native is None:
+            return super().get_outputs()
+        sends = self.native.values(self._t, self._x, self._u)
+        return dict(zip(self.outputs, [*sends.tolist(), *self._x.tolist()]))
 
 
 def run_cosim(compiled, settings: SolverSettings) -> CosimRun:

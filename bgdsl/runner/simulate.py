@@ -98,8 +98,22 @@ def table(compiled, ode: OdeResult, ext: np.ndarray | None = None) -> tuple[pd.D
 
 
 def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, OdeResult]:
+    """Integrate the model: in C (bgdsl.native) when the method is RK45 with an output grid and the
+    model compiles natively, else with scipy through solvers.ode (the same method and controller,
+    so both give the same steps up to rounding)."""
     settings = solver_settings(dict(compiled.graph.settings), overrides)
+    if _native_method(settings):
+        from bgdsl.native.model import native_model
+
+        native = native_model(compiled)
+        if native is not None:
+            return settings, native.integrate(settings, compiled.x0)
     return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names)
+
+
+def _native_method(settings: SolverSettings) -> bool:
+    return (isinstance(settings.method, str) and settings.method.upper() == "RK45"
+            and settings.output_step is not None)
 
 
 def _output_points(t: np.ndarray, settings: SolverSettings) -> np.ndarray:
