@@ -11,6 +11,7 @@ from bgdsl.compiler.check import check_file
 from bgdsl.compiler.elaborate import elaborate
 from bgdsl.compiler.pipeline import compile_model, front_end
 from bgdsl.compiler.variants import check_cli_uses
+from bgdsl.diagnostics import CompileError
 from bgdsl.library import registry
 from bgdsl.library.registry import Implementation, PortSpec
 
@@ -123,3 +124,50 @@ def test_without_the_plugin_the_builtin_is_unknown():
     registry.registry.cache_clear()
     _program, diags = check_file(HERE / "plugin_model.bg")
     assert [d.code for d in diags if d.is_error] == ["ER013"]
+
+
+# ---------------------------------------------------------------- variant simulate settings
+
+_VARIANT_SETTINGS = """\
+model vs
+param T = 2 s
+Se : Se(1 V)
+R1 : R(1 ohm)
+C1 : C(1 F)
+j : 1
+Se -> j
+j -> R1
+j -> C1
+variant fine "finer output"
+  simulate { output_step = 1 ms, rtol = 1e-9, cosim { macro_step = 0.2 ms } }
+end
+variant finer extends fine
+  simulate { t_end = T, cosim { scheme = jacobi } }
+end
+simulate { t_end = 1 s, output_step = 10 ms, cosim { macro_step = 50 us, scheme = gauss_seidel } }
+"""
+
+
+def test_variant_simulate_settings_override_and_merge(tmp_path):
+    path = tmp_path / "vs.bg"
+    path.write_text(_VARIANT_SETTINGS)
+    base = dict(compile_model(path).graph.settings)
+    fine = dict(compile_model(path, "fine").graph.settings)
+    finer = dict(compile_model(path, "finer").graph.settings)
+    assert base["output_step"] == 0.01 and base["cosim"] == {"macro_step": pytest.approx(50e-6),
+                                                             "scheme": "gauss_seidel"}
+    assert fine["output_step"] == 0.001 and fine["rtol"] == 1e-9 and fine["t_end"] == 1.0
+    # a cosim block is merged key by key: fine changes the macro step and keeps the scheme
+    assert fine["cosim"] == {"macro_step": pytest.approx(0.2e-3), "scheme": "gauss_seidel"}
+    # along extends: the base variant's settings first, the nearest variant's win; parameters allowed
+    assert finer["t_end"] == 2.0 and finer["rtol"] == 1e-9
+    assert finer["cosim"] == {"macro_step": pytest.approx(0.2e-3), "scheme": "jacobi"}
+
+
+def test_variant_simulate_settings_are_checked(tmp_path):
+    path = tmp_path / "vs.bg"
+    path.write_text(_VARIANT_SETTINGS.replace("rtol = 1e-9", "rtol = 1e-9, output_stp = 1 ms"))
+    with pytest.raises(CompileError) as exc:
+        compile_model(path)
+    (diag,) = [d for d in exc.value.diagnostics if d.is_error]
+    assert diag.code == "ER016" and "output_stp" in diag.message and diag.span.line == 11

@@ -8,15 +8,17 @@ agree to round-off amplified by the integration (tolerances below say how much).
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import numpy as np
+
 from bgdsl.compiler.pipeline import compile_model
 from bgdsl.native import build
 from bgdsl.native.model import native_model, native_reason
 from bgdsl.runner.simulate import simulate, solver_settings
 from solvers.ode import integrate
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _write(tmp_path, text: str, name: str = "m.bg"):

@@ -84,6 +84,10 @@ class Elaborator:
             self._expand(self.program.root.body, ctx)
             self._finish_inputs()
             settings = evaluate_settings(self.program.simulate, scope)
+            for variant in self.chain:  # base first: a derived variant's settings win
+                for item in variant.items:
+                    if isinstance(item, ast.Simulate):
+                        settings = merge_settings(settings, evaluate_settings(item.settings, scope))
         except ExprError as exc:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
@@ -499,6 +503,20 @@ def _same_dim(name: str, before: Value, value: Value, span: Span | None) -> None
                     span, help="a variant keeps the dimension of the value it changes")
     if isinstance(before, str) != isinstance(value, str):
         raise _fail("EU005", f"`{name}` changes between string and number", span)
+
+
+def merge_settings(base: dict[str, object], override: dict[str, object]) -> dict[str, object]:
+    """`override` over `base`; a settings block (`cosim { … }`) is merged key by key, any other
+    value (a number, a name, `adaptive(…)`) replaced whole."""
+    from bgdsl.compiler.variants import SIMULATE_KEYS
+
+    out = dict(base)
+    for key, value in override.items():
+        if SIMULATE_KEYS.get(key) == "block" and isinstance(out.get(key), dict) and isinstance(value, dict):
+            out[key] = merge_settings(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def evaluate_settings(settings: Sequence[ast.Setting], scope: ParamScope) -> dict[str, object]:

@@ -104,6 +104,8 @@ def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> 
         for item in v.items:
             if isinstance(item, ast.Use):
                 out.extend(_check_use(item, instances, types))
+            elif isinstance(item, ast.Simulate):
+                out.extend(check_simulate(item.settings, scope=ParamScope(dict(program.params))))
             else:
                 out.extend(_check_set(item, program, instances))
     return out

@@ -7,8 +7,11 @@ and the compiler command, through a temporary file and a rename, so concurrent p
 jobs) never load a half-written file. `kernel_source()` is the C text of every library kernel
 (bgdsl/native/kernels/*.c, in name order) that generated code and tests compile with.
 
-Flags: -O3 (measured 6 % faster than -O2 on the loom) without -ffast-math — fast-math would let the compiler reorder sums and drop NaN
-checks, and the integrator relies on NaN tests to report a non-finite state.
+Flags: -O3 (-O2, -funroll-loops, -fno-trapping-math: the same loom RHS time within the ±5 % noise
+of this VM; -O3 vectorises the integrator's loops) without -ffast-math — fast-math would let the
+compiler reorder sums and drop NaN checks, and the integrator relies on NaN tests to report a
+non-finite state. No -march=native: a cache directory shared between machines (a cluster's home)
+would otherwise hand one CPU's code to another.
 """
 
 from __future__ import annotations

@@ -23,13 +23,19 @@ from bgdsl.compiler.linear import extract_lti
 from bgdsl.constants import LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
-from bgdsl.native.registry import kernels
+from bgdsl.native.registry import kernels, packed
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2}
 #: The language's functions (bgdsl.compiler.expr.FUNCTIONS) in C; min/max take 1..16 arguments.
 _C_FUNCTIONS = {name: name for name in ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh",
                                         "exp", "log", "log10", "sqrt", "floor", "ceil", "atan2")}
 _C_FUNCTIONS.update({"abs": "fabs", "sign": "bg_sign", "hypot": "bg_hypot"})
+
+
+#: Parameter blocks up to this size are written into the C text as constants, so that the compiler
+#: folds them into the inlined kernels (a bearing's type branch and its constant factors vanish:
+#: measured 2.4 → 2.0 µs per loom RHS); larger ones (tables) are passed at run time as ctx->p[i].
+CONSTANT_BLOCK_MAX = 64
 
 
 class NativeUnsupported(ValueError):
@@ -41,6 +47,7 @@ class _Names:
         self.ids: dict[str, str] = {}
         self.externs: dict[tuple, int] = {}
         self.inputs = {name: i for i, name in enumerate(inputs)}
+        self.constant: dict[int, object] = {}  # extern index → its packed block, emitted as a C constant
 
     def __call__(self, var: str) -> str:
         ident = self.ids.get(var)
@@ -49,7 +56,13 @@ class _Names:
         return ident
 
     def extern(self, ref: str, params: tuple) -> int:
-        return self.externs.setdefault((ref, params), len(self.externs))
+        key = (ref, params)
+        if key not in self.externs:
+            i = self.externs[key] = len(self.externs)
+            block = packed(ref, dict(params))
+            if block.size <= CONSTANT_BLOCK_MAX:
+                self.constant[i] = block
+        return self.externs[key]
 
 
 def _const(value: float) -> str:
@@ -93,7 +106,8 @@ def emit(expr: bg.FExpr, names: _Names, parent: int = 0) -> str:
             raise NativeUnsupported(f"`{expr.ref}` has no C twin")
         i = names.extern(expr.ref, expr.params)
         args = ", ".join(emit(a, names) for a in expr.args) or "0.0"
-        return f"{kernel.c_name}(P[{i}], (const double[]){{{args}}})"
+        block = f"BGP{i}" if i in names.constant else f"P[{i}]"
+        return f"{kernel.c_name}({block}, (const double[]){{{args}}})"
     if isinstance(expr, bg.FCall):
         args = [emit(a, names) for a in expr.args]
         if expr.func in ("min", "max"):
@@ -145,4 +159,6 @@ def generate_c(system: EquationSystem, ledger: bool, inputs: tuple[str, ...],
     lines += [f"    out[{i}] = {names(v)};" for i, v in enumerate(selected)]
     lines += ["    return 0;", "}"]
     externs = sorted(names.externs, key=names.externs.get)
-    return "\n".join(lines) + "\n", externs
+    consts = [f"static const double BGP{i}[] = {{{', '.join(_const(v) for v in block) or '0.0'}}};"
+              for i, block in sorted(names.constant.items())]
+    return "\n".join([*consts, "", *lines]) + "\n", externs

@@ -191,3 +191,16 @@ def native_reason(compiled) -> str:
         return "BGDSL_NATIVE=0: running in Python"
     cached = compiled.__dict__.get("_native")
     return cached[1] if cached is not None else "not tried"
+
+
+def backend(compiled, method) -> str:
+    """Which back end integrated the model, for the reports: "C (RK45)" or "Python: <why>"."""
+    name = method if isinstance(method, str) else getattr(method, "__name__", str(method))
+    if compiled.graph.cosim:
+        name = str((compiled.graph.settings.get("cosim") or {}).get("method", "RK45"))
+    if name.upper() != "RK45":
+        return f"Python: method {name} (the native back end integrates RK45)"
+    cached = compiled.__dict__.get("_native")
+    if cached is not None and cached[0] is not None:
+        return "C (RK45)"
+    return f"Python: {native_reason(compiled)}"

@@ -2,8 +2,8 @@
 
 Contract: each packer takes exactly the keyword parameters `rt.bind` passes to the factory (the
 geometry plus `derivative` / `curve` / `joint, component`) and returns the block `p` that
-bgdsl/native/kernels/mechanism.c reads: [n, h, flag, share, rows…], each row its n table values
-followed by its n Hermite slopes. The rows are taken from the Python side's own tables of the
+bgdsl/native/kernels/mechanism.c reads: [n, h, flag, share, R, table…], the table cell-major
+(see `_block`). The rows are taken from the Python side's own tables of the
 geometry (`_bank` → `_Bank`, whose J row is `_Periodic`'s too), so the C kernel interpolates the
 very same numbers with the same cell lookup and Hermite formula.
 """
@@ -17,11 +17,14 @@ from bgdsl.native.registry import NativeKernel
 
 
 def _block(flag: float, share: float, rows: list[tuple[np.ndarray, np.ndarray]], n: int, h: float) -> list[float]:
-    out = [float(n), float(h), float(flag), float(share)]
-    for y, m in rows:
-        out.extend(float(v) for v in y)
-        out.extend(float(v) for v in m)
-    return out
+    """[n, h, flag, share, R] then, cell by cell, (y, m) of each of the R rows: one evaluation reads
+    two neighbouring cells, a few cache lines, where row-major tables cost a line per number (the
+    loom's 24 load kernels read 730 kB of tables)."""
+    table = np.empty((n, len(rows), 2))
+    for r, (y, m) in enumerate(rows):
+        table[:, r, 0] = y
+        table[:, r, 1] = m
+    return [float(n), float(h), float(flag), float(share), float(len(rows)), *table.ravel().tolist()]
 
 
 def pack_inertia(derivative: float = 0.0, **geometry: float) -> list[float]:

@@ -183,12 +183,21 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
                 continue;
             }
             double s2 = 0.0;
-            bg_combine(n, tmp, NULL, K, RK_E, 7, 1.0);  /* the error estimate / h */
-            for (long i = 0; i < n; i++) {
-                double ay = fabs(y[i]), an = fabs(y_new[i]);
-                double scale = atol[i] + (ay > an ? ay : an) * rtol;
-                double r = tmp[i] * h / scale;
-                s2 += r * r;
+            {   /* the error estimate h·Σ E_j K_j and its scaled RMS norm in one pass (E_1 = 0) */
+                const double *K0 = K, *K2 = K + 2 * n, *K3 = K + 3 * n, *K4 = K + 4 * n, *K5 = K + 5 * n,
+                             *K6 = K + 6 * n;
+                for (long i = 0; i < n; i++) {
+                    double e = K0[i] * RK_E[0];
+                    e += K2[i] * RK_E[2];
+                    e += K3[i] * RK_E[3];
+                    e += K4[i] * RK_E[4];
+                    e += K5[i] * RK_E[5];
+                    e += K6[i] * RK_E[6];
+                    double ay = fabs(y[i]), an = fabs(y_new[i]);
+                    double scale = atol[i] + (ay > an ? ay : an) * rtol;
+                    double r = e * h / scale;
+                    s2 += r * r;
+                }
             }
             error_norm = n ? sqrt(s2 / (double)n) : 0.0;
             if (error_norm < 1) {
@@ -201,18 +210,14 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
                 if (rejected && factor > 1) factor = 1;
                 /* dense output of this step for the grid points in (t, t_new] */
                 while (k_grid < n_grid && grid[k_grid] <= t_new) {
-                    double x = (grid[k_grid] - t) / h;
+                    /* y(t_old + x·h) = y_old + h·Σ_j K_j·(P_j0 x + P_j1 x² + P_j2 x³ + P_j3 x⁴): the
+                     * seven weights first, then one vectorised pass (scipy forms Q = KᵀP first;
+                     * the two orders agree to rounding) */
+                    double x = (grid[k_grid] - t) / h, wts[7];
                     double x2 = x * x, x3 = x2 * x, x4 = x3 * x;
-                    double *out = y_grid + k_grid * n;
-                    for (long i = 0; i < n; i++) {
-                        double q0 = 0, q1 = 0, q2 = 0, q3 = 0;
-                        for (int j = 0; j < 7; j++) {
-                            double kj = K[j * n + i];
-                            q0 += kj * RK_P[j][0]; q1 += kj * RK_P[j][1];
-                            q2 += kj * RK_P[j][2]; q3 += kj * RK_P[j][3];
-                        }
-                        out[i] = y[i] + h * (q0 * x + q1 * x2 + q2 * x3 + q3 * x4);
-                    }
+                    for (int j = 0; j < 7; j++)
+                        wts[j] = RK_P[j][0] * x + RK_P[j][1] * x2 + RK_P[j][2] * x3 + RK_P[j][3] * x4;
+                    bg_combine_strided(n, n, y_grid + k_grid * n, y, K, wts, 7, h);
                     k_grid++;
                 }
                 for (long i = 0; i < n; i++)

@@ -50,7 +50,8 @@ def _variant_line(v: dict) -> str:
 
 def _solver_line(s: dict) -> str:
     atol = num(s["atol"]) if isinstance(s["atol"], int | float) else "per state"
-    text = (f"{s['method']}, rtol {num(s['rtol'])}, atol {atol}, output step {num(s['output_step'])} s; "
+    where = f" in {_md(s['backend'])}" if s.get("backend") else ""
+    text = (f"{s['method']}{where}, rtol {num(s['rtol'])}, atol {atol}, output step {num(s['output_step'])} s; "
             f"{s['n_steps']} steps, {s['nfev']} rhs calls, {s['wall_time_s']:.3g} s wall time; ")
     if s["failure"]:
         f = s["failure"]

@@ -294,7 +294,7 @@ class Variant:
     name: str
     extends: str | None
     doc: str | None
-    items: tuple[Use | Set, ...]
+    items: tuple[Use | Set | Simulate, ...]  # Simulate: the settings this variant changes
     span: Span
     name_span: Span
     extends_span: Span | None

@@ -288,6 +288,9 @@ class AstBuilder:
         target, value = children
         return ast.Set(target, value, self._span(meta))
 
+    def variant_simulate(self, meta, children):
+        return ast.Simulate(children[0], self._span(meta))
+
     # ------------------------------------------------------------ simulate
     def simulate_stmt(self, meta, children):
         return ast.Simulate(children[0], self._span(meta))

@@ -3,12 +3,13 @@
  * Every kernel evaluates rows of the periodic cubic Hermite tables of one geometry (the Python
  * side's _Bank / _Periodic, packed unchanged). Block layout:
  *   p[0] n (points per revolution)   p[1] h = 2π/n (the Python float)   p[2], p[3] kernel-specific
- *   then rows, each n values y followed by n slopes m:  row r at p + 4 + 2·n·r.
+ *   p[4] R (rows), then cell by cell the (value, slope) pair of each row: row r of cell i at
+ *   p + 5 + 2·(R·i + r).
  * A NaN or infinite θ gives NaN (Python raises ValueError in int(u); NaN lets the integrator
  * report the non-finite state). */
 
 #define BGMECH_TWO_PI 6.283185307179586476925286766559  /* Python's 2.0 * math.pi */
-#define BGMECH_HEAD 4
+#define BGMECH_HEAD 5
 
 /* Python's float x % y for y > 0 (CPython float_rem): fmod, moved into [0, y) when negative
  * (can round up to y itself), an exact zero as +0.0. */
@@ -39,23 +40,23 @@ BG_INLINE int bgmech_cell(const double *p, double theta, int *i, int *k, double 
 /* The Hermite value of row `row` in cell (i, k, s) (_Bank.at's combination, same order):
  * (2s³ − 3s² + 1)y_i + (s³ − 2s² + s)h m_i + (−2s³ + 3s²)y_k + (s³ − s²)h m_k. */
 BG_INLINE double bgmech_value(const double *p, int row, int i, int k, double s) {
-    int n = (int)p[0];
+    const int R = (int)p[4];
     double h = p[1];
-    const double *y = p + BGMECH_HEAD + 2 * n * row, *m = y + n;
+    const double *ci = p + BGMECH_HEAD + 2 * (R * i + row), *ck = p + BGMECH_HEAD + 2 * (R * k + row);
     double s2 = s * s, s3 = s * s * s;
-    return (2 * s3 - 3 * s2 + 1) * y[i] + (s3 - 2 * s2 + s) * h * m[i]
-           + (-2 * s3 + 3 * s2) * y[k] + (s3 - s2) * h * m[k];
+    return (2 * s3 - 3 * s2 + 1) * ci[0] + (s3 - 2 * s2 + s) * h * ci[1]
+           + (-2 * s3 + 3 * s2) * ck[0] + (s3 - s2) * h * ck[1];
 }
 
 /* _Periodic.deriv: the exact derivative of the interpolant of row `row`:
  * (6s² − 6s)y_i/h + (3s² − 4s + 1)m_i + (−6s² + 6s)y_k/h + (3s² − 2s)m_k. */
 BG_INLINE double bgmech_deriv(const double *p, int row, int i, int k, double s) {
-    int n = (int)p[0];
+    const int R = (int)p[4];
     double h = p[1];
-    const double *y = p + BGMECH_HEAD + 2 * n * row, *m = y + n;
+    const double *ci = p + BGMECH_HEAD + 2 * (R * i + row), *ck = p + BGMECH_HEAD + 2 * (R * k + row);
     double s2 = s * s;
-    return (6 * s2 - 6 * s) * y[i] / h + (3 * s2 - 4 * s + 1) * m[i]
-           + (-6 * s2 + 6 * s) * y[k] / h + (3 * s2 - 2 * s) * m[k];
+    return (6 * s2 - 6 * s) * ci[0] / h + (3 * s2 - 4 * s + 1) * ci[1]
+           + (-6 * s2 + 6 * s) * ck[0] / h + (3 * s2 - 2 * s) * ck[1];
 }
 
 /* make_inertia: J_red(θ) (p[2] = 0) or its interpolant's derivative J′(θ) (p[2] = 1);
