@@ -1,17 +1,17 @@
 """Compile C source to a shared library once per content and load it with ctypes.
 
-Contract: `load_library(source)` returns a `ctypes.CDLL` or raises `NativeUnavailable` with a
-message a user can act on (no compiler, compiler error). The compiler is `$CC`, else the first of
-cc, gcc, clang on PATH; the library is written to the cache directory under the hash of the source
-and the compiler command, through a temporary file and a rename, so concurrent processes (batch
-jobs) never load a half-written file. `kernel_source()` is the C text of every library kernel
-(bgdsl/native/kernels/*.c, in name order) that generated code and tests compile with.
+Contract: `load_library(source, with_solver)` returns a `ctypes.CDLL` of `source` (linked with
+the RK45 integrator, rk45.c, when asked) or raises `NativeUnavailable` with a message a user can
+act on (no compiler, compiler error). The compiler is `$CC`, else the first of cc, gcc, clang on
+PATH. Object files and libraries are cached under the hash of their source, compiler and flags,
+written through a temporary file and a rename, so concurrent processes (batch jobs) never load a
+half-written file; the integrator's object is built once per machine. `kernel_source()` is the C
+text of every library kernel (bgdsl/native/kernels/*.c, in name order).
 
-Flags: -O3 (-O2, -funroll-loops, -fno-trapping-math: the same loom RHS time within the ±5 % noise
-of this VM; -O3 vectorises the integrator's loops) without -ffast-math — fast-math would let the
-compiler reorder sums and drop NaN checks, and the integrator relies on NaN tests to report a
-non-finite state. No -march=native: a cache directory shared between machines (a cluster's home)
-would otherwise hand one CPU's code to another.
+Flags (MODEL_FLAGS, SOLVER_FLAGS) without -ffast-math — fast-math would let the compiler reorder
+sums and drop NaN checks, and the integrator relies on NaN tests to report a non-finite state. No
+-march=native: a cache directory shared between machines (a cluster's home) would otherwise hand
+one CPU's code to another.
 """
 
 from __future__ import annotations
@@ -27,8 +27,15 @@ from pathlib import Path
 
 from bgdsl.compiler.codegen import cache_dir
 
-KERNEL_DIR = Path(__file__).resolve().parent / "kernels"
-CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno")
+NATIVE_DIR = Path(__file__).resolve().parent
+KERNEL_DIR = NATIVE_DIR / "kernels"
+SOLVER_SOURCE = NATIVE_DIR / "rk45.c"
+#: Model code is straight-line: -O1 runs the loom's RHS as fast as -O2/-O3 (2.21 / 2.14 / 2.15 µs,
+#: measured) and compiles in half the time (1.3 s against 2.6 s), which a parameter sweep pays per
+#: job. The integrator's loops vectorise at -O3 (10 % of a loom run); it is compiled once.
+MODEL_FLAGS = ("-O1",)
+SOLVER_FLAGS = ("-O3",)
+COMMON_FLAGS = ("-fPIC", "-std=c99", "-fno-math-errno", f"-I{NATIVE_DIR}")
 
 
 class NativeUnavailable(RuntimeError):
@@ -55,42 +62,65 @@ def kernel_source() -> str:
     return "\n".join(parts)
 
 
-def _cache_path(key: str) -> Path:
+def _cache_dir() -> Path:
     directory = cache_dir().parent / "native"
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError:
         directory = Path(tempfile.gettempdir()) / "bgdsl" / "native"
         directory.mkdir(parents=True, exist_ok=True)
-    return directory / f"bg_{key}.so"
+    return directory
+
+
+def _run(cmd: list[str], what: str) -> None:
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        first = "\n".join(proc.stderr.strip().splitlines()[:12])
+        raise NativeUnavailable(f"C compiler failed on {what} (running in Python):\n{first}")
+
+
+def _publish(built: Path, path: Path) -> None:
+    """Copy into the cache under a temporary name, then rename: never a half-written file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".tmp")
+    os.close(fd)
+    shutil.copyfile(built, tmp)
+    os.replace(tmp, path)
+
+
+def _object(cc: str, source: str, flags: tuple[str, ...], what: str) -> Path:
+    """The object file of `source`, compiled once per content, compiler and flags."""
+    key = hashlib.sha256("\0".join([cc, *flags, *COMMON_FLAGS, source]).encode()).hexdigest()[:24]
+    path = _cache_dir() / f"bg_{key}.o"
+    if not path.exists():
+        with tempfile.TemporaryDirectory() as tmp:
+            c_file, o_file = Path(tmp) / "unit.c", Path(tmp) / "unit.o"
+            c_file.write_text(source, encoding="utf-8")
+            _run([cc, *flags, *COMMON_FLAGS, "-c", "-o", str(o_file), str(c_file)], what)
+            _publish(o_file, path)
+    return path
 
 
 _LOADED: dict[str, ctypes.CDLL] = {}
 
 
-def load_library(source: str) -> ctypes.CDLL:
-    """Compile (unless cached) and load `source` as a shared library."""
+def load_library(source: str, with_solver: bool = False) -> ctypes.CDLL:
+    """Compile (unless cached) `source` — with the RK45 integrator linked in if asked — into a
+    shared library and load it."""
     cc = compiler()
     if cc is None:
         raise NativeUnavailable("no C compiler found (set CC, or install cc/gcc/clang); running in Python")
-    key = hashlib.sha256("\0".join([cc, *CFLAGS, source]).encode()).hexdigest()[:24]
+    objects = [_object(cc, source, MODEL_FLAGS, "the model")]
+    if with_solver:
+        objects.append(_object(cc, SOLVER_SOURCE.read_text(encoding="utf-8"), SOLVER_FLAGS, "rk45.c"))
+    key = hashlib.sha256("\0".join(str(o.name) for o in objects).encode()).hexdigest()[:24]
     if key in _LOADED:
         return _LOADED[key]
-    path = _cache_path(key)
+    path = _cache_dir() / f"bg_{key}.so"
     if not path.exists():
         with tempfile.TemporaryDirectory() as tmp:
-            c_file = Path(tmp) / "model.c"
-            c_file.write_text(source, encoding="utf-8")
             out = Path(tmp) / "model.so"
-            proc = subprocess.run([cc, *CFLAGS, "-o", str(out), str(c_file), "-lm"],
-                                  capture_output=True, text=True, check=False)
-            if proc.returncode != 0:
-                first = "\n".join(proc.stderr.strip().splitlines()[:12])
-                raise NativeUnavailable(f"C compiler {cc} failed (running in Python):\n{first}")
-            fd, tmp_so = tempfile.mkstemp(dir=path.parent, suffix=".so.tmp")
-            os.close(fd)
-            shutil.copyfile(out, tmp_so)
-            os.replace(tmp_so, path)
+            _run([cc, "-shared", "-o", str(out), *map(str, objects), "-lm"], "the link")
+            _publish(out, path)
     lib = ctypes.CDLL(str(path))
     _LOADED[key] = lib
     return lib

@@ -1,9 +1,9 @@
 """C code generation: an `EquationSystem` → the C text of its right-hand side (ledger included).
 
-Contract: `generate_c(system, ledger, inputs)` returns the C translation unit body (to be compiled
-after the kernels and before the integrator, see bgdsl.native.model) defining
+Contract: `generate_c(system, ledger, inputs)` returns the C translation unit body (compiled after
+the kernels and bgdsl_native.h, linked with the integrator: bgdsl.native.build) defining
 
-    static int bg_model_rhs(const bg_ctx *ctx, double t, const double *x, double *dx)
+    int bg_model_rhs(const bg_ctx *ctx, double t, const double *x, double *dx)
 
 which writes dx/dt for the whole state vector in the order of the Python module's `STATES` +
 ledger (the same assignments, in the same order, as bgdsl.compiler.codegen emits), and the list of
@@ -147,7 +147,7 @@ def generate_c(system: EquationSystem, ledger: bool, inputs: tuple[str, ...],
         raise NativeUnsupported("the model is linear time-invariant (its matrix form runs in numpy)")
     names = _Names(inputs)
     body = _body(system, names)
-    lines = ["static int bg_model_rhs(const bg_ctx *ctx, double t, const double *x, double *dx) {", *body]
+    lines = ["int bg_model_rhs(const bg_ctx *ctx, double t, const double *x, double *dx) {", *body]
     derivs = [emit(s.derivative, names) for s in system.states]
     powers = [f"{'-' if t.sign < 0 else ''}{names(t.e)} * {names(t.f)}" for t in terms]
     p_of = {t.key: p for t, p in zip(terms, powers)}

@@ -24,10 +24,6 @@ from bgdsl.native.build import NativeUnavailable, kernel_source, load_library
 from bgdsl.native.cgen import NativeUnsupported, generate_c
 from bgdsl.native.registry import packed
 
-_HEADER = """
-typedef struct { const double *const *p; const double *u; } bg_ctx;
-"""
-_RK45 = os.path.join(os.path.dirname(__file__), "rk45.c")
 _STATUS = {1: "step size too small", 2: "non-finite rhs", 3: "non-finite state"}
 
 
@@ -52,9 +48,7 @@ def source_of(compiled) -> tuple[str, list[tuple]]:
     module = compiled.code.module
     ledger = len(module.LEDGER) > 0
     body, externs = generate_c(compiled.system, ledger, tuple(module.EXT_INPUTS), selected_variables(compiled))
-    with open(_RK45, encoding="utf-8") as fh:
-        rk45 = fh.read()
-    return "\n".join([kernel_source(), _HEADER, body, rk45]), externs
+    return "\n".join([kernel_source(), '#include "bgdsl_native.h"', body]), externs
 
 
 def selected_variables(compiled) -> tuple[str, ...]:
@@ -71,7 +65,7 @@ class NativeModel:
 
     def __init__(self, compiled) -> None:
         source, externs = source_of(compiled)
-        lib = load_library(source)
+        lib = load_library(source, with_solver=True)
         self.n = len(compiled.x0)
         self.n_u = len(compiled.code.module.EXT_INPUTS)
         self.n_read = int(compiled.code.module.N_PHYSICAL)  # the RHS reads these states only

@@ -2,7 +2,8 @@
  * the quartic dense output of scipy.integrate.RK45 (same tableau, same constants SAFETY 0.9,
  * MIN_FACTOR 0.2, MAX_FACTOR 10, error exponent −1/5, RMS error norm with the scale
  * atol + rtol·max(|y|, |y_new|)), so that a native run takes the steps scipy would take, up to
- * rounding. Compiled after the model's bg_model_rhs (bgdsl/native/model.py).
+ * rounding. Compiled once per machine (-O3: its loops vectorise) and linked with each model's
+ * bg_model_rhs (bgdsl/native/build.py).
  *
  * One difference, on purpose: a non-finite derivative at a trial stage rejects the step (h × 0.2)
  * instead of stopping, so that a trial point outside a law's domain (a probe step that overshoots)
@@ -13,8 +14,11 @@
  * Inputs of a co-simulated model: u(τ) = c0 + c1·τ + c2·τ², τ = t − t0, evaluated at every stage
  * (the master's input polynomial over the macro step, see solvers/cosim/unit.py).
  */
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
+
+#include "bgdsl_native.h"
 
 typedef struct {
     long nfev, n_steps, n_rejected;

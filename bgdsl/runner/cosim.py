@@ -76,14 +76,15 @@ def send_signal(instance: str, port: str) -> str:
 
 def _model_unit(compiled, settings: SolverSettings):
     """The generated 1D model as an OdeUnit: inputs = its co-simulation inputs, outputs = what it
-    sends to the units plus every state (so the master records the 1D trajectory)."""
+    sends to the units. Its own trajectory it records itself (`_ModelUnit.history`): handing the
+    master every state as an output made the master record, extrapolate and check ~330 signals
+    per macro step, most of the co-simulation's Python time."""
     module = compiled.code.module
     inputs = tuple(module.EXT_INPUTS)
     variables = list(module.VARIABLES)
     sends = [(name, port) for name, spec in compiled.graph.cosim.items() for port in spec.sends]
     send_idx = [variables.index(f"s_{send_signal(n, p)}") for n, p in sends]
-    n_x = len(compiled.x0)
-    out_names = tuple(f"{n}.{p}" for n, p in sends) + tuple(f"x{i}" for i in range(n_x))
+    out_names = tuple(f"{n}.{p}" for n, p in sends)
     u_buf = module._U
 
     def rhs(t, x, u):
@@ -93,7 +94,7 @@ def _model_unit(compiled, settings: SolverSettings):
     def output_map(t, x, u):
         u_buf[:] = u
         v = module.outputs(t, x)
-        return [v[i] for i in send_idx] + list(x)
+        return [v[i] for i in send_idx]
 
     holds = {i: compiled.graph.holds[name] for i, name in enumerate(inputs) if name in compiled.graph.holds}
     # Inside a macro step the 1D model is integrated by an explicit Runge–Kutta method stepped
@@ -129,11 +130,27 @@ class _ModelUnit(OdeUnit):
 
     holds: dict[str, str]  # input → loop-breaker, set right after construction
     native: object = None  # bgdsl.native.model.NativeModel or None
+    history: list  # the state at t0 and after every step (rolled back with set_state)
+
+    def initialize(self, t0, inputs):
+        out = super().initialize(t0, inputs)
+        self.history = [self._x.copy()]
+        return out
+
+    def get_state(self):
+        return (*super().get_state(), len(self.history))
+
+    def set_state(self, state):
+        *inner, n_history = state
+        super().set_state(tuple(inner))
+        del self.history[n_history:]
 
     def do_step(self, t, h, inputs):
         inputs = {k: (_truncate(v, self.holds[k]) if k in self.holds else v) for k, v in inputs.items()}
         if self.native is None:
-            return super().do_step(t, h, inputs)
+            super().do_step(t, h, inputs)
+            self.history.append(self._x.copy())
+            return
         polys = [inputs[i] for i in self.inputs]
         c0 = np.array([p.c0 for p in polys], dtype=float)
         c1 = np.array([p.c1 for p in polys], dtype=float)
@@ -152,12 +169,12 @@ class _ModelUnit(OdeUnit):
         self._h_internal = st.h_last or h
         self._t = t + h
         self._u = c0 + h * (c1 + h * c2)
+        self.history.append(x.copy())
 
     def get_outputs(self):
         if self.native is None:
             return super().get_outputs()
-        sends = self.native.values(self._t, self._x, self._u)
-        return dict(zip(self.outputs, [*sends.tolist(), *self._x.tolist()]))
+        return dict(zip(self.outputs, self.native.values(self._t, self._x, self._u).tolist()))
 
 
 def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
@@ -192,8 +209,10 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     result = master.run(settings.t_start, settings.t_end, step)
     wall = time.perf_counter() - t0
     n_x = len(compiled.x0)
-    y = np.array([result.signals[f"{MODEL_UNIT}.x{i}"] for i in range(n_x)])
     t = np.asarray(result.t)
+    # the unit's own record: the state at t0 and after each accepted step (a failing later unit
+    # may leave one step more in it than the master accepted)
+    y = np.array(model.history[: len(t)]).T.reshape(n_x, len(t))
     steps = int(result.stats.macro_steps)
     failure = None
     if result.failure is not None:

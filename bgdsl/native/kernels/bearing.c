@@ -1,7 +1,7 @@
 /* C twins of bgdsl.library.bearing's run-time laws (packers: bgdsl/native/pack_bearing.py).
  * Every constant comes precomputed in p (read from the Python closure's cells), so these are the
- * per-call lines of the closures, operation for operation (same order of evaluation, Python's
- * `x ** y` as pow, math.exp/log/sin/tanh as their libm namesakes). */
+ * per-call lines of the closures (same branches; Python's `x ** y` as pow, math.exp/log/sin/tanh as
+ * their libm namesakes, except where a comment says how two calls are merged into one). */
 
 /* ---- skf_torque: T(w, Fr, Fa) = M(|w|, |Fr|, |Fa|) * tanh(w / eps), SKF four-component model.
  * p layout (pack_skf): kind (0 DGBB, 1 ACBB, 2 CRB), drag flag, the common constants, then the
@@ -26,23 +26,26 @@ BG_INLINE double bgk_bearing_skf_torque(const double *p, const double *a) {
     const double w = a[0];
     double Fr = a[1], Fa = a[2];
     const int kind = (int)p[SKF_KIND];
-    double G_rr, G_sl, n, n2 = 0.0;
+    /* G_rr = g_rr·X^e is carried as its logarithm l_rr = e·ln X: it only multiplies
+     * n^0.6·exp(−c_rs·n), so the three factors become one exp (the closures' pow and exp, merged;
+     * a few ulp apart). X = 0 gives l_rr = −∞ and G_rr = 0, as 0 ** e does. */
+    double g_rr, l_rr, G_sl, n, n2 = 0.0;
     /* the Python closures fold |.| with a test, not fabs: -0.0 stays -0.0 (pow gives +0 alike) */
     if (Fr < 0.0) Fr = -Fr;
     if (kind == 0) {
         /* DGBB: SKF's two rows, the Fa = 0 row only when Fa is exactly 0 (bearing.py reading 3) */
+        g_rr = p[SKF_DG_G_RR];
         if (Fa == 0.0) {
-            /* Fr^0.54 and Fr^(5/3) from one logarithm: two pow calls were the largest single cost
-             * of the loom's RHS; exp(y·ln Fr) differs from pow by a few ulp (Fr = 0: exp(−∞) = 0) */
+            /* Fr^0.54 and Fr^(5/3) from one logarithm */
             const double lf = log(Fr);
-            G_rr = p[SKF_DG_G_RR] * exp(0.54 * lf);
+            l_rr = 0.54 * lf;
             G_sl = p[SKF_DG_G_SL0] * exp(p[SKF_DG_FIVE_THIRDS] * lf);
         } else {
             double s, fa2;
             if (Fa < 0.0) Fa = -Fa;
             s = sin(p[SKF_DG_ALPHA] * pow(Fa * p[SKF_DG_INV_C0], 0.24));  /* sin(alpha_F) */
             fa2 = Fa * Fa;
-            G_rr = p[SKF_DG_G_RR] * pow(Fr + p[SKF_DG_R2] / s * Fa, 0.54);
+            l_rr = 0.54 * log(Fr + p[SKF_DG_R2] / s * Fa);
             G_sl = p[SKF_DG_G_SL1] * cbrt(bg_powi(Fr, 5) + p[SKF_DG_S2] / s * fa2 * fa2);  /* THIRD is 1/3 */
         }
         n = (w >= 0.0 ? w : -w) * p[SKF_KN];
@@ -51,13 +54,15 @@ BG_INLINE double bgk_bearing_skf_torque(const double *p, const double *a) {
         if (Fa < 0.0) Fa = -Fa;
         n = (w >= 0.0 ? w : -w) * p[SKF_KN];
         n2 = n * n;
-        G_rr = p[SKF_AC_G_RR] * pow(Fr + p[SKF_AC_FG_RR] * n2 + p[SKF_AC_R2] * Fa, 0.54);
+        g_rr = p[SKF_AC_G_RR];
+        l_rr = 0.54 * log(Fr + p[SKF_AC_FG_RR] * n2 + p[SKF_AC_R2] * Fa);
         G_sl = p[SKF_AC_G_SL] * (pow(Fr + p[SKF_AC_FG_SL] * n2, p[SKF_AC_FOUR_THIRDS])
                                  + p[SKF_AC_S2] * pow(Fa, p[SKF_AC_FOUR_THIRDS]));
     } else {
         /* CRB: G_rr = R1*dm^2.41*Fr^0.31, G_sl = S1*dm^0.9*Fa + S2*dm*Fr */
         if (Fa < 0.0) Fa = -Fa;
-        G_rr = p[SKF_CR_G_RR] * pow(Fr, 0.31);
+        g_rr = p[SKF_CR_G_RR];
+        l_rr = 0.31 * log(Fr);
         G_sl = p[SKF_CR_SA] * Fa + p[SKF_CR_SR] * Fr;
         n = (w >= 0.0 ? w : -w) * p[SKF_KN];
     }
@@ -66,7 +71,7 @@ BG_INLINE double bgk_bearing_skf_torque(const double *p, const double *a) {
         /* M = G_rr*nu^0.6*n^0.6*phi_rs/(1 + c_ish*n^1.28) + G_sl*(mu_EHL + (mu_bl - mu_EHL)*phi_bl)
          *     + M_seal [+ a*n^2 + b*n^0.621] */
         const double ln = log(n);
-        M = (G_rr * p[SKF_NU06] * exp(0.6 * ln - p[SKF_C_RS] * n) / (1.0 + p[SKF_C_ISH] * exp(1.28 * ln))
+        M = (g_rr * p[SKF_NU06] * exp(l_rr + 0.6 * ln - p[SKF_C_RS] * n) / (1.0 + p[SKF_C_ISH] * exp(1.28 * ln))
              + G_sl * (p[SKF_SL_EHL] + p[SKF_SL_D] * exp(-p[SKF_C_BL] * exp(1.4 * ln))) + p[SKF_SEAL]);
         if (p[SKF_DRAG] != 0.0)  /* da*n2 (ACBB) and da*n*n (the others) round differently */
             M += (kind == 1 ? p[SKF_DA] * n2 : p[SKF_DA] * n * n) + p[SKF_DB] * exp(0.621 * ln);
