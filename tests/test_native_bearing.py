@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from bgdsl.library.bearing import load_loss_table, map_torque, skf_setup, skf_torque, write_loss_table
-from bgdsl.native.registry import kernel_callable
+from bgdsl.native.registry import disagreements, kernel_callable
 
 REPO = Path(__file__).resolve().parents[1]
 LOOM_MAPS = sorted((REPO / "models" / "data" / "loom_bearings").glob("*.csv"))
@@ -35,15 +35,7 @@ NAN, INF = math.nan, math.inf
 
 def assert_agree(native, python, args) -> None:
     """native(*a) == python(*a) to RTOL/ATOL for every a in args (NaN where the closure gives NaN)."""
-    checked = 0
-    for a in args:
-        want, got = python(*a), native(*a)
-        if math.isnan(want):
-            assert math.isnan(got), (a, got, want)
-        else:
-            assert got == pytest.approx(want, rel=RTOL, abs=ATOL), a
-        checked += 1
-    assert checked > 0
+    assert not disagreements(native, python, args, RTOL, ATOL)
 
 
 # ---------------------------------------------------------------------------------- skf_torque

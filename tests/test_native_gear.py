@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from bgdsl.library.gear import efficiency_loss, mesh_geometry, mesh_loss, mesh_mu
-from bgdsl.native.registry import kernel_callable
+from bgdsl.native.registry import disagreements, kernel_callable
 
 EFFICIENCY = "bgdsl.library.gear:efficiency_loss"
 MESH = "bgdsl.library.gear:mesh_loss"
@@ -39,15 +39,7 @@ TORQUES = (0.0, -0.0, 1e-300, -1e-6, 1e-3, 0.3, -5.0, 50.0, -420.0, 3e3, -1e6)
 
 def assert_agree(native, python, args) -> None:
     """native(*a) == python(*a) to RTOL/ATOL for every a in args (NaN where the closure gives NaN)."""
-    checked = 0
-    for a in args:
-        want, got = python(*a), native(*a)
-        if math.isnan(want):
-            assert math.isnan(got), (a, got, want)
-        else:
-            assert got == pytest.approx(want, rel=RTOL, abs=ATOL), a
-        checked += 1
-    assert checked > 0
+    assert not disagreements(native, python, args, RTOL, ATOL)
 
 
 def random_args(seed: int, count: int = 2000) -> list[tuple[float, float]]:

@@ -63,23 +63,13 @@ def test_angles_cover_the_cell_edge_cases():
 
 
 @pytest.mark.parametrize("geometry", GEOMETRIES)
-@pytest.mark.parametrize("derivative", [0.0, 1.0])
-def test_inertia_agrees(geometry, derivative):
-    params = {**GEOMETRIES[geometry], "derivative": derivative}
-    py, c = make_inertia(**params), kernel_callable(REF + "make_inertia", params)
-    angles = _angles(1)
-    want = [py(th) for th in angles]
-    scale = max(abs(v) for v in want)
-    bad = [(th, c(th), w) for th, w in zip(angles, want, strict=True) if not _close(c(th), w, scale)]
-    assert not bad, bad[:5]
-
-
-@pytest.mark.parametrize("geometry", GEOMETRIES)
-@pytest.mark.parametrize("curve", [0.0, *map(float, JOINT_IDS)])
-def test_curve_agrees(geometry, curve):
-    params = {**GEOMETRIES[geometry], "curve": curve}
-    py, c = make_curve(**params), kernel_callable(REF + "make_curve", params)
-    angles = _angles(2)
+@pytest.mark.parametrize(("factory", "extra", "seed"),
+                         [(make_inertia, {"derivative": d}, 1) for d in (0.0, 1.0)]
+                         + [(make_curve, {"curve": c}, 2) for c in (0.0, *map(float, JOINT_IDS))])
+def test_inertia_and_curves_agree(geometry, factory, extra, seed):
+    params = {**GEOMETRIES[geometry], **extra}
+    py, c = factory(**params), kernel_callable(REF + factory.__name__, params)
+    angles = _angles(seed)
     want = [py(th) for th in angles]
     scale = max(abs(v) for v in want)
     bad = [(th, c(th), w) for th, w in zip(angles, want, strict=True) if not _close(c(th), w, scale)]

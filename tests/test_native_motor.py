@@ -195,7 +195,9 @@ def traced(fn: Callable[..., float], *args: float) -> tuple[float, collections.C
 
 @dataclass(frozen=True)
 class Case:
-    name: str
+    """One hand-built argument point and the branches of the Python closure it must take."""
+
+    name: str  # shown in the test id
     ref: str
     params: dict[str, float]
     args: tuple[float, ...]

@@ -8,7 +8,8 @@ factory precomputes, tables included). `a` holds the run-time arguments in the o
 callable. A twin must return what the Python callable returns (tests/test_native_kernels.py holds
 them equal); a reference without a twin makes its model run in Python.
 
-`kernel_callable(ref, params)` compiles one kernel behind a small wrapper, for tests.
+`kernel_callable(ref, params)` compiles one kernel behind a small wrapper, and `disagreements`
+compares it with its Python callable: for tests of the twins, a plug-in's included.
 """
 
 from __future__ import annotations
@@ -62,3 +63,21 @@ def kernel_callable(ref: str, params: dict[str, float]) -> Callable[..., float]:
 
     call.block = block  # keep the parameter block alive with the callable
     return call
+
+
+def disagreements(native: Callable[..., float], python: Callable[..., float], args, rtol: float = 1e-12,
+                  atol: float = 1e-300) -> list[tuple]:
+    """The argument tuples (at least one is required) at which the twin and the Python callable
+    differ by more than rtol·|python| + atol; a NaN from Python must be a NaN from C."""
+    import math
+
+    args = list(args)
+    if not args:
+        raise ValueError("no arguments to compare at")
+    bad = []
+    for a in args:
+        want, got = python(*a), native(*a)
+        same = math.isnan(got) if math.isnan(want) else (got == want or abs(got - want) <= rtol * abs(want) + atol)
+        if not same:
+            bad.append((a, got, want))
+    return bad
