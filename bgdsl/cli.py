@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run as a batch on N local processes (0: one per core), each job isolated")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run as a batch on a dask scheduler")
     p.add_argument("--force", action="store_true", help="batch: rerun jobs whose inputs are unchanged too")
+    p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
+                   help="batch: kill a job that runs longer and record it as failed (default: no limit)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
@@ -119,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="rerun every job, even unchanged ones")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="local processes (overrides the study)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
+                   help="kill a job that runs longer and record it as failed (overrides the study)")
     p.set_defaults(func=cmd_batch)
     p = sub.add_parser("components", help="list component types of a library and the built-in implementations",
                        description="List the component types of a library file (fidelities, ports, signals, "
@@ -163,8 +167,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_MODEL
     try:
+        timeout = _job_timeout(args.job_timeout if args.job_timeout is not None else study.job_timeout)
         records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
-                            force=args.force)
+                            force=args.force, timeout=timeout)
     except BatchError as exc:  # the dask scheduler cannot be reached
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -243,6 +248,15 @@ def _run_variants(args: argparse.Namespace) -> list[str | None] | None:
     return names or [None]
 
 
+def _job_timeout(value: float | None) -> float | None:
+    """A positive number of seconds, or None (no limit)."""
+    if value is None:
+        return None
+    if not value > 0 or value != value or value == float("inf"):
+        raise UsageError(f"--job-timeout takes a positive number of seconds, got {value:g}")
+    return float(value)
+
+
 def _run_as_batch(args: argparse.Namespace) -> int:
     """`bgdsl run` with sweeps, --jobs, --dask or --force: the variants × sweep points as batch jobs
     (bgdsl.runner.batch: each job its own process, resumable, a study report at the end)."""
@@ -254,7 +268,8 @@ def _run_as_batch(args: argparse.Namespace) -> int:
         sweeps = [parse_sweep(text) for text in args.sweep]
         jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
                     all_variants=args.all_variants)
-        records = run_batch(jobs, args.jobs or 0, args.dask, force=args.force)
+        records = run_batch(jobs, args.jobs or 0, args.dask, force=args.force,
+                            timeout=_job_timeout(args.job_timeout))
     except BatchError as exc:
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_MODEL
@@ -264,7 +279,7 @@ def _run_as_batch(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    if args.sweep or args.jobs is not None or args.dask or args.force:
+    if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
         return _run_as_batch(args)
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.report import write_comparison, write_variant_reports

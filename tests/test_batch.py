@@ -98,6 +98,8 @@ BAD_STUDIES = {
     "jobs": ("model: drivetrain.bg\njobs: -1\n", 2, "jobs", "non-negative integer"),
     "jobs text": ("model: drivetrain.bg\njobs: two\n", 2, "jobs", "non-negative integer"),
     "dask": ("model: drivetrain.bg\ndask: localhost\n", 2, "dask", "scheduler address"),
+    "job_timeout unit": ("model: drivetrain.bg\njob_timeout: 10 kg\n", 2, "job_timeout", "a time such as"),
+    "job_timeout zero": ("model: drivetrain.bg\njob_timeout: 0\n", 2, "job_timeout", "a positive time"),
     "use": ("model: drivetrain.bg\nuse: [gear]\n", 2, "use", "PATTERN: FIDELITY"),
     "use matching nothing": ("model: drivetrain.bg\nuse: {Gearz: ideal}\n", 2, "use",
                              "`Gearz` matches no component instance"),
@@ -256,6 +258,34 @@ def test_killed_job_process_fails_that_job_only(tmp_path: Path) -> None:
     assert second["status"] == "ok"
     assert not (jobs[0].directory / "job.json").exists()  # nothing published for the dead job
     assert "job process died" in (tmp_path / "out" / "drivetrain" / "study.csv").read_text()
+
+
+def test_a_job_over_its_time_limit_is_killed_and_the_batch_goes_on(tmp_path: Path) -> None:
+    """A job that would run for hours (a stiff shaft in Python RK23: microsecond steps over 1000 s)
+    is killed at the batch's job-timeout and recorded failed; the other job completes. The limit
+    (20 s) leaves the normal job, a 2 s drivetrain run, a wide margin on a slow machine."""
+    model = _short_drivetrain(tmp_path)
+    text = model.read_text(encoding="utf-8")
+    text = text.replace('simulate { t_end = 2 s, output_step = 10 ms, method = "LSODA" }',
+                        'simulate { t_end = 2 s, output_step = 10 ms, method = "LSODA" }\n'
+                        'variant hang extends baseline\n  set k_shaft = 2e9 N*m/rad\n'
+                        '  simulate { t_end = 1000 s, output_step = 1 s, method = RK23 }\nend\n')
+    model.write_text(text, encoding="utf-8")
+    jobs = plan(model, ["baseline", "hang"], out_root=tmp_path / "out")
+    t0 = time.monotonic()
+    ok, hung = run_batch(jobs, jobs_n=2, live=False, timeout=20.0)
+    assert time.monotonic() - t0 < 90
+    assert ok["status"] == "ok", ok
+    assert hung["status"] == "failed" and hung["error"].startswith("timed out after 20 s"), hung
+    assert not (jobs[1].directory / "job.json").exists()  # nothing published for the killed job
+
+
+def test_study_job_timeout_reads_a_time(study_dir: Path) -> None:
+    from bgdsl.runner.study import load_study
+
+    assert load_study(_study(study_dir, "model: drivetrain.bg\njob_timeout: 10 min\n")).job_timeout == 600.0
+    assert load_study(_study(study_dir, "model: drivetrain.bg\njob_timeout: 90\n")).job_timeout == 90.0
+    assert load_study(_study(study_dir, "model: drivetrain.bg\n")).job_timeout is None
 
 
 # -- resume, interrupt, progress ---------------------------------------------------------------

@@ -153,11 +153,13 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
 
 
 def run_batch(jobs: Sequence[Job], jobs_n: int = 0, dask: str | None = None, force: bool = False,
-              live: bool | None = None) -> list[dict]:
+              live: bool | None = None, timeout: float | None = None) -> list[dict]:
+    """Run `jobs` (local processes, or on a dask scheduler); a job running longer than `timeout`
+    seconds is killed and recorded as failed."""
     from bgdsl.runner.executors import DaskExecutor, LocalExecutor, run_jobs
     from bgdsl.runner.progress import BatchProgress
 
-    executor = DaskExecutor(dask) if dask else LocalExecutor(jobs_n)
+    executor = DaskExecutor(dask, timeout) if dask else LocalExecutor(jobs_n, timeout)
     workers = getattr(executor, "workers", 2)
     with BatchProgress(len(jobs), workers, live=live) as progress:
         records = run_jobs(jobs, executor, progress, force=force)

@@ -79,9 +79,10 @@ class _Processes:
 RUNNING = _Processes()
 
 
-def run_in_subprocess(job_json: str) -> dict:
-    """Run one job as its own Python process and return its record (a failure record if it died).
-    Top-level and picklable: dask workers call it too."""
+def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
+    """Run one job as its own Python process and return its record (a failure record if it died,
+    or if it ran longer than `timeout` seconds: then it is killed, with its children). Top-level
+    and picklable: dask workers call it too."""
     job = Job.from_json(job_json)
     fd, path = tempfile.mkstemp(prefix="bgdsl-job-", suffix=".json")
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
@@ -93,12 +94,21 @@ def run_in_subprocess(job_json: str) -> dict:
                                 stderr=subprocess.PIPE, text=True, env=env)
         if not RUNNING.add(proc):  # Ctrl-C came while this thread was starting its next job
             proc.terminate()
+        timed_out = False
         try:
-            out, err = proc.communicate()
+            try:
+                out, err = proc.communicate(timeout=timeout)
+            except subprocess.TimeoutExpired:  # a hung solver: this job fails, the batch goes on
+                timed_out = True
+                proc.kill()
+                out, err = proc.communicate()
         finally:
             RUNNING.remove(proc)
     finally:
         os.unlink(path)
+    if timed_out:
+        return {"key": job.key(), "job": json.loads(job_json), "status": "failed", "wall_s": time.time() - t0,
+                "error": f"timed out after {timeout:g} s (the job-timeout of the batch); killed"}
     if proc.returncode == 0:
         for line in reversed(out.strip().splitlines()):
             try:
@@ -115,6 +125,7 @@ def run_in_subprocess(job_json: str) -> dict:
 @dataclass
 class LocalExecutor:
     jobs: int = 0  # 0: one per core
+    timeout: float | None = None  # seconds per job; None: no limit
 
     @property
     def workers(self) -> int:
@@ -127,7 +138,7 @@ class LocalExecutor:
         try:
             futures = {}
             for i, job in enumerate(jobs):
-                futures[pool.submit(_supervised, job, on_event)] = i
+                futures[pool.submit(_supervised, job, on_event, self.timeout)] = i
             for fut in as_completed(futures):
                 i = futures[fut]
                 results[i] = fut.result()
@@ -140,14 +151,15 @@ class LocalExecutor:
         return results
 
 
-def _supervised(job: Job, on_event: Event) -> dict:
+def _supervised(job: Job, on_event: Event, timeout: float | None) -> dict:
     on_event("start", job, None)
-    return run_in_subprocess(job.to_json())
+    return run_in_subprocess(job.to_json(), timeout)
 
 
 @dataclass
 class DaskExecutor:
     address: str
+    timeout: float | None = None  # seconds per job, enforced on the worker; None: no limit
 
     def map(self, jobs: Sequence[Job], on_event: Event) -> dict[int, dict]:
         from dask.distributed import Client
@@ -164,8 +176,8 @@ class DaskExecutor:
         try:
             futures = {}
             for i, job in enumerate(jobs):
-                fut = client.submit(run_in_subprocess, job.to_json(), key=f"bgdsl-{job.key()[:16]}-{i}",
-                                    pure=False)
+                fut = client.submit(run_in_subprocess, job.to_json(), self.timeout,
+                                    key=f"bgdsl-{job.key()[:16]}-{i}", pure=False)
                 futures[fut] = i
                 on_event("start", job, None)
             for fut, res in dask_completed(futures, with_results=True, raise_errors=False):

@@ -28,7 +28,7 @@ import yaml
 
 from bgdsl.runner.batch import BatchError, Sweep, parse_sweep
 
-KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask"}
+KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask", "job_timeout"}
 SWEEP_KEYS = {"param", "start", "stop", "n", "values"}
 
 
@@ -49,6 +49,7 @@ class Study:
     jobs: int = 0
     dask: str | None = None
     extra: dict = field(default_factory=dict)
+    job_timeout: float | None = None  # seconds; a job running longer is killed and recorded failed
 
 
 def _line(node) -> int:
@@ -145,12 +146,37 @@ def load_study(path: str | Path) -> Study:
     dask = data.get("dask")
     if dask is not None and not (isinstance(dask, str) and "://" in dask):
         raise fail(nodes.get("dask"), "dask", "a scheduler address such as tcp://127.0.0.1:8786")
+    job_timeout = _timeout(data.get("job_timeout"), nodes.get("job_timeout"), fail)
     output = (base / str(data.get("output", "out"))).resolve()
     lines = {"model": _line(nodes.get("model")), "variants": _line(nodes.get("variants")) or _line(root),
              "use": _line(nodes.get("use")) or _line(root),
              "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
     return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
-                 {"lines": lines})
+                 {"lines": lines}, job_timeout)
+
+
+def _timeout(value, node, fail) -> float | None:
+    """`job_timeout`: seconds as a number, or a time with its unit ("10 min"); absent: no limit."""
+    if value is None:
+        return None
+    if isinstance(value, bool):
+        raise fail(node, "job_timeout", "a time such as 600 (seconds) or '10 min'")
+    if isinstance(value, int | float):
+        seconds = float(value)
+    else:
+        from bgdsl.compiler.units import TIME
+        from bgdsl.runner.batch import BatchError, parse_value
+
+        try:
+            q = parse_value(str(value))
+        except BatchError:
+            q = None
+        if q is None or q.dim != TIME:
+            raise fail(node, "job_timeout", "a time such as 600 (seconds) or '10 min'")
+        seconds = q.value
+    if not seconds > 0 or seconds == float("inf"):
+        raise fail(node, "job_timeout", "a positive time")
+    return seconds
 
 
 def plan_study(study: Study) -> list:
