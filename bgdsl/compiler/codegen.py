@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
+from bgdsl.cache import prune, touch
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
 from bgdsl.compiler.expr import FUNCTIONS
 from bgdsl.compiler.linear import LtiForm, extract_lti
@@ -285,11 +286,14 @@ def load(source: str) -> LoadedCode:
         directory = Path(tempfile.gettempdir()) / CACHE_DIR_NAME / "codegen"
         directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"bg_{digest}.py"
-    if not path.exists():
+    if path.exists():
+        touch(path)
+    else:
         fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(source)
         os.replace(tmp, path)
+        prune(directory, "bg_*.py")  # a sweep writes one module per point: keep the cache bounded
     name = f"bgdsl_generated_{digest}"
     if name in sys.modules:
         return LoadedCode(sys.modules[name], path, source)

@@ -3,9 +3,10 @@
 Contract: `load_library(source, with_solver)` returns a `ctypes.CDLL` of `source` (linked with
 the RK45 integrator, rk45.c, when asked) or raises `NativeUnavailable` with a message a user can
 act on (no compiler, compiler error). The compiler is `$CC`, else the first of cc, gcc, clang on
-PATH. Object files and libraries are cached under the hash of their source, compiler and flags,
-written through a temporary file and a rename, so concurrent processes (batch jobs) never load a
-half-written file; the integrator's object is built once per machine. `kernel_source()` is the C
+PATH. Libraries are cached under the hash of their sources, compiler and flags, written through
+a temporary file and a rename, so concurrent processes (batch jobs) never load a half-written
+file, and kept up to `bgdsl.cache.CACHE_KEEP`, least recently used out first; the integrator's
+object file is built once per machine. `kernel_source()` is the C
 text of every library kernel (bgdsl/native/kernels/*.c, in name order).
 
 Flags (MODEL_FLAGS, SOLVER_FLAGS) without -ffast-math — fast-math would let the compiler reorder
@@ -25,6 +26,7 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+from bgdsl.cache import prune, touch
 from bgdsl.compiler.codegen import cache_dir
 
 NATIVE_DIR = Path(__file__).resolve().parent
@@ -87,16 +89,25 @@ def _publish(built: Path, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _object(cc: str, source: str, flags: tuple[str, ...], what: str) -> Path:
-    """The object file of `source`, compiled once per content, compiler and flags."""
-    key = hashlib.sha256("\0".join([cc, *flags, *COMMON_FLAGS, source]).encode()).hexdigest()[:24]
-    path = _cache_dir() / f"bg_{key}.o"
+def _key(cc: str, flags: tuple[str, ...], source: str) -> str:
+    return hashlib.sha256("\0".join([cc, *flags, *COMMON_FLAGS, source]).encode()).hexdigest()[:24]
+
+
+def _compile(cc: str, source: str, flags: tuple[str, ...], what: str, out: Path) -> None:
+    c_file = out.with_suffix(".c")
+    c_file.write_text(source, encoding="utf-8")
+    _run([cc, *flags, *COMMON_FLAGS, "-c", "-o", str(out), str(c_file)], what)
+
+
+def _solver_object(cc: str) -> Path:
+    """The integrator's object file: compiled once per machine (compiler, flags, rk45.c text)."""
+    source = SOLVER_SOURCE.read_text(encoding="utf-8")
+    path = _cache_dir() / f"rk45_{_key(cc, SOLVER_FLAGS, source)}.o"
     if not path.exists():
         with tempfile.TemporaryDirectory() as tmp:
-            c_file, o_file = Path(tmp) / "unit.c", Path(tmp) / "unit.o"
-            c_file.write_text(source, encoding="utf-8")
-            _run([cc, *flags, *COMMON_FLAGS, "-c", "-o", str(o_file), str(c_file)], what)
-            _publish(o_file, path)
+            built = Path(tmp) / "rk45.o"
+            _compile(cc, source, SOLVER_FLAGS, "rk45.c", built)
+            _publish(built, path)
     return path
 
 
@@ -105,22 +116,31 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 
 def load_library(source: str, with_solver: bool = False) -> ctypes.CDLL:
     """Compile (unless cached) `source` — with the RK45 integrator linked in if asked — into a
-    shared library and load it."""
+    shared library and load it. Only the libraries are cached (bounded: bgdsl.cache), the model's
+    object file lives as long as its link."""
     cc = compiler()
     if cc is None:
         raise NativeUnavailable("no C compiler found (set CC, or install cc/gcc/clang); running in Python")
-    objects = [_object(cc, source, MODEL_FLAGS, "the model")]
-    if with_solver:
-        objects.append(_object(cc, SOLVER_SOURCE.read_text(encoding="utf-8"), SOLVER_FLAGS, "rk45.c"))
-    key = hashlib.sha256("\0".join(str(o.name) for o in objects).encode()).hexdigest()[:24]
+    solver = SOLVER_SOURCE.read_text(encoding="utf-8") if with_solver else ""
+    key = _key(cc, (*MODEL_FLAGS, *(SOLVER_FLAGS if with_solver else ())), source + "\0" + solver)
     if key in _LOADED:
         return _LOADED[key]
-    path = _cache_dir() / f"bg_{key}.so"
-    if not path.exists():
+    directory = _cache_dir()
+    path = directory / f"bg_{key}.so"
+    if path.exists():
+        touch(path)
+    else:
         with tempfile.TemporaryDirectory() as tmp:
+            model_o = Path(tmp) / "model.o"
+            _compile(cc, source, MODEL_FLAGS, "the model", model_o)
+            objects = [model_o, _solver_object(cc)] if with_solver else [model_o]
             out = Path(tmp) / "model.so"
             _run([cc, "-shared", "-o", str(out), *map(str, objects), "-lm"], "the link")
             _publish(out, path)
-    lib = ctypes.CDLL(str(path))
+        prune(directory, "bg_*.so")
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:  # pruned by another process between the check and the load
+        raise NativeUnavailable(f"cannot load {path.name} ({exc}); running in Python") from None
     _LOADED[key] = lib
     return lib
