@@ -79,8 +79,12 @@ static void bg_combine(long n, double *restrict out, const double *restrict base
     bg_combine_strided(n, n, out, base, K, c, m, h);
 }
 
-/* dx/dt with the inputs at time t; returns the index of the first non-finite entry or −1. */
-static long bg_eval(bg_run *run, long n, double t, const double *x, double *dx, long *nfev) {
+/* dx/dt with the inputs at time t; returns the index of the first non-finite entry among the
+ * first n_check (−1: none). The integrator checks the physical derivatives here; a non-finite
+ * ledger derivative (a product of finite physical variables, so only on overflow) shows up in
+ * the error norm instead, see bg_first_bad. */
+static long bg_eval(bg_run *run, long n_check, double t, const double *x, double *dx, long *nfev) {
+    const long n = n_check;
     double tau = t - run->t0;
     for (long j = 0; j < run->n_u; j++) run->u[j] = run->c0[j] + tau * (run->c1[j] + tau * run->c2[j]);
     bg_ctx ctx = {run->p, run->u};
@@ -96,6 +100,14 @@ static long bg_eval(bg_run *run, long n, double t, const double *x, double *dx, 
     if (hit)
         for (long i = 0; i < n; i++)
             if (!isfinite(dx[i])) return i;
+    return -1;
+}
+
+/* The first state whose derivative is non-finite in one of the seven stages (−1: none). */
+static long bg_first_bad(long n, const double *K) {
+    for (long i = 0; i < n; i++)
+        for (int j = 0; j < 7; j++)
+            if (!isfinite(K[j * n + i])) return i;
     return -1;
 }
 
@@ -173,11 +185,11 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
             for (int s = 1; s < 6 && bad_stage < 0; s++) {
                 /* only the states the RHS reads: the ledger's energies follow from the stages */
                 bg_combine_strided(n_read, n, tmp, y, K, RK_A[s], s, h);
-                bad_stage = bg_eval(&run, n, t + RK_C[s] * h, tmp, K + s * n, &st->nfev);
+                bad_stage = bg_eval(&run, n_read, t + RK_C[s] * h, tmp, K + s * n, &st->nfev);
             }
             if (bad_stage < 0) {
                 bg_combine(n, y_new, y, K, RK_B, 6, h);
-                bad_stage = bg_eval(&run, n, t + h, y_new, K + 6 * n, &st->nfev);
+                bad_stage = bg_eval(&run, n, t + h, y_new, K + 6 * n, &st->nfev);  /* FSAL: all of it */
             }
             if (bad_stage >= 0) {  /* reject: see the header */
                 st->bad = bad_stage;
@@ -204,6 +216,13 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
                 }
             }
             error_norm = n ? sqrt(s2 / (double)n) : 0.0;
+            if (!isfinite(error_norm)) {  /* a ledger derivative of a stage went non-finite */
+                st->bad = bg_first_bad(n, K);
+                st->n_rejected++;
+                h_abs *= BG_MIN_FACTOR;
+                rejected = 1;
+                continue;
+            }
             if (error_norm < 1) {
                 double factor;
                 if (error_norm == 0) factor = BG_MAX_FACTOR;
