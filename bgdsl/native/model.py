@@ -61,7 +61,8 @@ def selected_variables(compiled) -> tuple[str, ...]:
 
 
 class NativeModel:
-    """The C right-hand side and integrator of one compiled model."""
+    """The C right-hand side and integrator of one compiled model. One integration at a time per
+    instance (it owns its work and input buffers): batches run models in separate processes."""
 
     def __init__(self, compiled) -> None:
         source, externs = source_of(compiled)
