@@ -25,7 +25,7 @@ def closure_constants(fn: Callable) -> dict[str, object]:
 # The slots of bgk_bearing_skf_torque's block after (kind, drag flag): the order of its C enums.
 _SKF_COMMON = ("k_n", "inv_eps", "c_ish", "c_rs", "c_bl", "nu06", "sl_ehl", "sl_d", "sl_bl", "seal", "da", "db")
 _SKF_KIND = {
-    DGBB: ("g_rr", "g_sl0", "g_sl1", "s2", "inv_c0", "alpha", "third", "five_thirds", "R2"),
+    DGBB: ("g_rr", "g_sl0", "g_sl1", "s2", "inv_c0", "alpha", "five_thirds", "R2"),
     ACBB: ("g_rr", "g_sl", "fg_rr", "fg_sl", "four_thirds", "R2", "S2"),
     CRB: ("g_rr", "sa", "sr"),
 }

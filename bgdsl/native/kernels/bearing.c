@@ -10,9 +10,9 @@ enum {
     SKF_KIND, SKF_DRAG, SKF_KN, SKF_INV_EPS, SKF_C_ISH, SKF_C_RS, SKF_C_BL, SKF_NU06, SKF_SL_EHL,
     SKF_SL_D, SKF_SL_BL, SKF_SEAL, SKF_DA, SKF_DB, SKF_K0 /* first kind-specific slot */
 };
-/* deep groove ball: g_rr, g_sl0, g_sl1, s2, inv_c0, alpha, third, five_thirds, R2 */
+/* deep groove ball: g_rr, g_sl0, g_sl1, s2, inv_c0, alpha, five_thirds, R2 (the closure's 1/3 power is cbrt) */
 enum {
-    SKF_DG_G_RR = SKF_K0, SKF_DG_G_SL0, SKF_DG_G_SL1, SKF_DG_S2, SKF_DG_INV_C0, SKF_DG_ALPHA, SKF_DG_THIRD,
+    SKF_DG_G_RR = SKF_K0, SKF_DG_G_SL0, SKF_DG_G_SL1, SKF_DG_S2, SKF_DG_INV_C0, SKF_DG_ALPHA,
     SKF_DG_FIVE_THIRDS, SKF_DG_R2
 };
 /* angular contact ball: g_rr, g_sl, fg_rr, fg_sl, four_thirds, R2, S2 */
@@ -46,7 +46,7 @@ BG_INLINE double bgk_bearing_skf_torque(const double *p, const double *a) {
             s = sin(p[SKF_DG_ALPHA] * pow(Fa * p[SKF_DG_INV_C0], 0.24));  /* sin(alpha_F) */
             fa2 = Fa * Fa;
             l_rr = 0.54 * log(Fr + p[SKF_DG_R2] / s * Fa);
-            G_sl = p[SKF_DG_G_SL1] * cbrt(bg_powi(Fr, 5) + p[SKF_DG_S2] / s * fa2 * fa2);  /* THIRD is 1/3 */
+            G_sl = p[SKF_DG_G_SL1] * cbrt(bg_powi(Fr, 5) + p[SKF_DG_S2] / s * fa2 * fa2);
         }
         n = (w >= 0.0 ? w : -w) * p[SKF_KN];
     } else if (kind == 1) {
