@@ -2,6 +2,7 @@
 
     python benchmarks/loom.py [--variant NAME]… [--t-end 0.6] [--repeat 1] [--smoke]
     python benchmarks/loom.py --sensitivity [--t-end 0.3]
+    python benchmarks/loom.py --coupling [--variant baseline] [--t-end 0.6]
 
 For each variant (default: all that the model declares): compile it, simulate it over the model's
 own interval (0.6 s = 6 weaving cycles at 600 rpm, 7 at 700 rpm) or `--t-end`, and print
@@ -17,6 +18,13 @@ the median. `--smoke` simulates `quick` for 20 ms only, to show that the script 
 `f_load` of the low-pass that breaks the joint-load ↔ friction loop, and the friction smoothing
 speed `eps_f` of T = M·tanh(ω/eps_f); per value it prints the wall time and the bearing, seal and
 total dissipation, so the effect of each choice on the energy result can be read off.
+
+`--coupling` checks the co-simulation's numerical choices on `baseline` (or `--variant`): the macro
+step (1, 0.5, 0.25 ms) and which side steps first (`master = units`, the default, or `model`, the
+seed paper's order); per case the wall time, the input energy, the losses per category, the main
+shaft's kinetic-energy change and the global balance residual (in a co-simulation mostly the
+coupling's: energy the exchange created or lost), with the single-ODE `quick` (kinematic drives,
+the same equations) as the reference.
 """
 
 from __future__ import annotations
@@ -80,6 +88,37 @@ def sensitivity(t_end: float) -> None:
               f"{cat.get('seals', 0) / d:.2f} | {b.dissipated_J / d:.1f} | {b.relative:.1e} |", flush=True)
 
 
+def coupling(variant: str, t_end: float | None) -> None:
+    import dataclasses
+
+    from bgdsl.energy.ledger import build_ledger
+
+    overrides = {} if t_end is None else {"t_end": t_end}
+    cats = ("bearings", "cam_follower", "motor", "seals", "mechanisms")
+    print(f"co-simulation choices of `{variant}` against `quick` (energies in J over the run)")
+    print()
+    print("| case | wall [s] | RTF | supplied | " + " | ".join(cats) + " | ΔE J_main | residual | relative |")
+    print("|---|---:|---:|---:|" + "---:|" * len(cats) + "---:|---:|---:|")
+    cases = [("quick (reference)", "quick", None, None)]
+    cases += [(f"{master} first, {h * 1e3:g} ms", variant, h, master)
+              for master in ("units", "model") for h in (1e-3, 5e-4, 2.5e-4)]
+    for label, v, h, master in cases:
+        cm = compile_model(MODEL, v)
+        if h is not None:
+            settings = dict(cm.graph.settings)
+            settings["cosim"] = {**settings.get("cosim", {}), "macro_step": h, "master": master}
+            cm = dataclasses.replace(cm, graph=dataclasses.replace(cm.graph, settings=settings))
+        run = run_variant(cm, None, overrides)
+        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
+        wall = run.ode.stats.wall_time_s
+        sim = float(run.ode.t[-1] - run.ode.t[0])
+        stored = {r.element: r.stored_J for r in ledger.elements}
+        b = ledger.balance
+        print(f"| {label}{'' if run.ok else ' (FAILED)'} | {wall:.2f} | {sim / wall:.3g} | {b.supplied_J:.2f} | "
+              + " | ".join(f"{ledger.by_category.get(c, 0.0):.2f}" for c in cats)
+              + f" | {stored.get('J_main_I', 0.0):.2f} | {b.residual_J:.3f} | {b.relative:.1e} |", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variant", action="append", default=None, help="a variant (repeatable; default: all)")
@@ -87,9 +126,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--smoke", action="store_true", help="`quick` for 20 ms only")
     parser.add_argument("--sensitivity", action="store_true", help="f_load and eps_f studies on `quick`")
+    parser.add_argument("--coupling", action="store_true", help="macro step and stepping order of `baseline`")
     args = parser.parse_args(argv)
     if args.sensitivity:
         sensitivity(args.t_end or 0.3)
+        return 0
+    if args.coupling:
+        coupling((args.variant or ["baseline"])[0], args.t_end)
         return 0
     if args.smoke:
         variants, t_end = ["quick"], 0.02

@@ -20,10 +20,10 @@ HERE = Path(__file__).parent / "models" / "mechanism"
 MODEL = HERE / "cosim_rigid.bg"
 
 
-def cosim_run(macro_step: float, variant: str = "rigid", model: Path = MODEL):
+def cosim_run(macro_step: float, variant: str = "rigid", model: Path = MODEL, **cosim):
     cm = compile_model(model, variant)
     settings = dict(cm.graph.settings)
-    settings["cosim"] = {**settings["cosim"], "macro_step": macro_step}
+    settings["cosim"] = {**settings["cosim"], "macro_step": macro_step, **cosim}
     cm = dataclasses.replace(cm, graph=dataclasses.replace(cm.graph, settings=settings))
     run = run_variant(cm, None)
     assert run.ok, run.failure_text()
@@ -49,11 +49,11 @@ def _max_rel(run, ref, column):
 
 
 def test_rigid_cosimulation_agrees_with_the_kinematic_model(kinematic, rigid):
-    # Same drive, same shaft, same joint dampers. The difference is the co-simulation's coupling
-    # error (linear extrapolation: O(H²)) plus generalized-α's; measured 1.8 % → 0.22 % in speed and
-    # 7.7 % → 0.77 % in the crank-bearing load from H = 1 ms to 0.5 ms. The bounds leave 2× margin
-    # and demand the convergence.
-    errors = {h: (_max_rel(run, kinematic, "ws.f"), _max_rel(run, kinematic, "mech.joint1.Fr"))
+    # Same drive, same shaft end, same joint dampers. The difference is the co-simulation's coupling
+    # error (linear extrapolation: O(H²)) plus generalized-α's (the shaft end's 0.1 kHz mode is in
+    # Exudyn); measured 1.1 % → 0.21 % in crank speed and 5.0 % → 0.60 % in the crank-bearing load
+    # from H = 1 ms to 0.5 ms. The bounds leave 2× margin and demand the convergence.
+    errors = {h: (_max_rel(run, kinematic, "mech.crank_speed"), _max_rel(run, kinematic, "mech.joint1.Fr"))
               for h, (_cm, run, _l) in rigid.items()}
     assert errors[5e-4][0] < 5e-3 and errors[5e-4][1] < 2e-2
     assert errors[5e-4][0] < errors[1e-3][0] / 3 and errors[5e-4][1] < errors[1e-3][1] / 3
@@ -79,8 +79,14 @@ def test_coupling_residual_is_in_the_ledger_and_closes_the_global_balance(rigid)
     # supplied = Δstored(1D) + Δstored(3D) + dissipated + coupling residuals + 3D residual: what is
     # left over is the 1D integrator's error (rtol 1e-8) — the global residual is dominated by the
     # coupling and the 3D integrator, both reported
-    coupling = bonds["mech.crank"]["residual_J"] - sum(bonds[f"mech.joint{j}"]["residual_J"] for j in range(1, 7))
+    # the crank's energy goes into the unit, the joints' friction energy out of it
+    assert bonds["mech.crank"]["direction"] == 1 and {bonds[f"mech.joint{j}"]["direction"] for j in range(1, 7)} == {-1}
+    coupling = sum(b["direction"] * b["residual_J"] for b in bonds.values())
     unit = ledger.cosim["units"]["mech"]
+    # the unit's own dissipation (the crank shaft end's damper) is a ledger row of the mechanism
+    damping = next(r for r in ledger.elements if r.element == "mech.3D.damping")
+    assert damping.dissipated_J == pytest.approx(unit["damping_work"], rel=1e-12) and damping.dissipated_J > 0
+    assert damping.category == "mechanisms"
     explained = coupling + unit["residual"]
     assert ledger.balance.residual_J == pytest.approx(explained, abs=1e-4 * ledger.balance.supplied_J)
     assert ledger.balance.relative < 1e-3
@@ -132,3 +138,15 @@ def test_variable_macro_step_with_error_control(rigid):
     steps = np.diff(np.asarray(run.cosim.master.t))  # the communication grid (the table is on the output grid)
     assert steps.max() > 1.5 * steps.min()  # the controller did change the step
     assert ledger.balance.relative < 5e-3
+
+
+def test_master_chooses_which_side_steps_first(rigid):
+    """`cosim { master = model }` steps the 1D model first (the seed paper's order); the default
+    steps the units first. Both run and keep the balance; they are different couplings, so their
+    results differ by the coupling error (0.5 ms: a few 1e-3 in the crank speed)."""
+    _cm, units_first, _l = rigid[5e-4]
+    _cm, model_first, ledger = cosim_run(5e-4, master="model")
+    assert units_first.cosim.master.sequence[-1] == "model" and model_first.cosim.master.sequence[0] == "model"
+    assert ledger.balance.relative < 1e-3
+    a, b = (r.table["mech.crank_speed"].to_numpy() for r in (units_first, model_first))
+    assert 0 < np.max(np.abs(a - b)) < 2e-2 * np.max(np.abs(a))

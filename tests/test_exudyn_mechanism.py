@@ -361,6 +361,97 @@ def test_rigid_exudyn_agrees_with_the_numpy_model() -> None:
     assert errs[0.5e-3][1] < errs[1e-3][1]
 
 
+# ---------------------------------------------------------------------------------------- shaft drive
+def shaft_reference(g, th0: float, w_d: float, k: float, d: float, t_eval: np.ndarray):
+    """The crank driven at the constant speed w_d through a shaft end (k, d) that starts untwisted:
+    J(θ)θ̈ + ½J′θ̇² = T + Q_g, T = k(θ₀ + w_d·t − θ) + d(w_d − θ̇) (numpy Lagrange model, DOP853)."""
+    from scipy.integrate import solve_ivp
+
+    def torque(t, th, om):
+        return k * (th0 + w_d * t - th) + d * (w_d - om)
+
+    def rhs(t, y):
+        return [y[1], float(K.crank_acceleration(g, y[0], y[1], torque(t, y[0], y[1]))[0])]
+    sol = solve_ivp(rhs, (0.0, t_eval[-1]), [th0, w_d], t_eval=t_eval, rtol=1e-10, atol=1e-10, method="DOP853")
+    return sol, torque
+
+
+def test_shaft_drive_ports_and_bad_parameters() -> None:
+    unit = RigidMechanismUnit(geometry=GEOM, omega0=30.0, shaft_stiffness=2e4, shaft_damping=5.0)
+    assert unit.inputs[:2] == ("omega_shaft", "T_rocker") and "T_crank" not in unit.inputs
+    assert "T_shaft" in unit.outputs and ("omega_shaft", "T_shaft") in unit.feedthrough
+    for bad in ({"shaft_stiffness": -1.0}, {"shaft_stiffness": 1e4, "shaft_damping": -1.0},
+                {"shaft_stiffness": float("nan")}):
+        with pytest.raises(ValueError, match="shaft_stiffness"):
+            RigidMechanismUnit(geometry=GEOM, **bad)
+
+
+def test_shaft_driven_crank_agrees_with_the_lagrange_model() -> None:
+    """Drive speed 62.8 rad/s through k = 2e4 N·m/rad, d = 50 N·m·s/rad (GEOM: crank 0.5 kg·m², the
+    shaft mode at ~200 rad/s, ζ ≈ 0.25; the crank speed swings by ±15 %), gravity on, two
+    revolutions over 0.2 s — past θ − θ₀ = ±π, where a connector without its data node would jump
+    by 2πk. The speed error is generalized-α's, second order: measured 2.0e-3 of the drive speed at
+    1 ms and 4.9e-4 at 0.5 ms (at d = 5, ζ ≈ 0.03, the resonant swing makes it 3.0e-2 and 7.6e-3);
+    bounds 2× the 1 ms value and the convergence. T_shaft is k·x + d·ẋ of the unit's own state
+    exactly (x = φ_d − θ, φ_d = θ₀ + w_d·t)."""
+    th0, w_d, k, d = 0.3, 62.8, 2e4, 50.0
+    errs = {}
+    for h in (1e-3, 0.5e-3):
+        unit = RigidMechanismUnit(geometry=GEOM, theta0=th0, omega0=w_d, shaft_stiffness=k, shaft_damping=d)
+        u = zero_inputs(unit, omega_shaft=w_d)
+        t_eval = h * np.arange(1, round(0.2 / h) + 1)
+        ref, torque = shaft_reference(GEOM, th0, w_d, k, d, t_eval)
+        outs = []
+        run(unit, u, 0.2, h, outs.append)
+        om = np.array([o["omega_crank"] for o in outs])
+        errs[h] = float(np.max(np.abs(om - ref.y[1]))) / w_d
+        for o, t in zip(outs[::50], t_eval[::50]):
+            assert o["T_shaft"] == pytest.approx(torque(t, o["theta_crank"], o["omega_crank"]), rel=1e-9, abs=1e-9)
+        assert outs[-1]["theta_crank"] - th0 > 3 * math.pi  # past +π and +3π
+    assert errs[1e-3] < 4e-3
+    assert errs[0.5e-3] < errs[1e-3] / 3
+
+
+def test_shaft_drive_energy_balance_books_spring_and_damper() -> None:
+    """Drive work at the shaft end = Δ(KE + PE + ½k x²) + damper work + friction + residual, with
+    the Coulomb–viscous joint friction fed back as in the torque-driven test, 1 ms steps, 0.2 s:
+    |residual| < 0.5 % of the drive work (as the torque-driven bound) for GEOM with k = 2e4,
+    d = 50 (a resolved 0.2 kHz mode; measured 0.14 %) and for the loom's stiff shaft end, 3e5 N·m/rad
+    on the bare crank (a 0.8 kHz mode that 1 ms steps do not resolve, stable because Exudyn
+    integrates the connector implicitly; measured 0.025 %)."""
+    def balance(unit, t_end: float) -> tuple[float, float]:
+        stored0 = unit.initialize(0.0, zero_inputs(unit, omega_shaft=62.8))
+        e = energy_run(unit, 1e-3, t_end=t_end, drive={"omega_shaft": 62.8})
+        fric = sum(e[f"friction_work_{j}"] for j in JOINTS)
+        assert e["strain"] > 0 and e["damping_work"] > 0 and fric > 0
+        d_stored = e["_KE+PE"] + e["strain"] - (stored0["KE"] + stored0["PE"])
+        assert e["drive_work"] - d_stored - fric - e["damping_work"] == pytest.approx(
+            e["residual"], abs=1e-9 * e["drive_work"])
+        return e["residual"], e["drive_work"]
+
+    def unit(geometry, k: float, d: float) -> RigidMechanismUnit:
+        return RigidMechanismUnit(geometry=geometry, theta0=0.3, omega0=62.8, shaft_stiffness=k, shaft_damping=d)
+
+    for geometry, k, d in ((GEOM, 2e4, 50.0), (MechanismGeometry(), 3e5, 40.0)):
+        residual, work = balance(unit(geometry, k, d), 0.2)
+        assert abs(residual) < 5e-3 * work
+
+
+def test_shaft_drive_repeats_a_step_bit_identically_with_the_trapezoidal_rule() -> None:
+    unit = RigidMechanismUnit(geometry=GEOM, theta0=0.3, omega0=30.0, integrator="trapezoidal",
+                              shaft_stiffness=2e4, shaft_damping=5.0)
+    u = zero_inputs(unit, omega_shaft=30.0, Tf_1=1.0)
+    run(unit, u, 0.005, 1e-3)
+    state = unit.get_state()
+    unit.do_step(0.005, 1e-3, {**u, "omega_shaft": 40.0})  # a trial step, rejected
+    unit.set_state(state)
+    unit.do_step(0.005, 1e-3, u)
+    first = (unit.get_outputs(), unit.energy())
+    unit.set_state(state)
+    unit.do_step(0.005, 1e-3, u)
+    assert (unit.get_outputs(), unit.energy()) == first
+
+
 # ---------------------------------------------------------------------------------------- flexible
 def test_a_very_stiff_flexible_coupler_reproduces_the_rigid_one() -> None:
     """E ×100 (modes at ≈ 30 kHz), coarse 10×2×2 mesh, 2 eigenmodes, no Rayleigh damping; same run as
@@ -400,14 +491,18 @@ def coulomb_viscous(out: dict[str, float], mu: float = 0.05, r_bearing: float = 
     return tf
 
 
-def energy_run(unit, h: float, t_end: float = 0.2) -> dict[str, float]:
-    """Motor T = 300(1 − ω/70) N·m and Coulomb–viscous friction, both from the last outputs (ZOH)."""
-    out = unit.initialize(0.0, dict.fromkeys(unit.inputs, 0.0))
-    drive = {"T_crank": 300.0 * (1 - out["omega_crank"] / 70.0), "T_rocker": 0.0}
-    out = unit.initialize(0.0, {**drive, **coulomb_viscous(out)})  # start with the first step's inputs
+def energy_run(unit, h: float, t_end: float = 0.2, drive: dict | None = None) -> dict[str, float]:
+    """Motor T = 300(1 − ω/70) N·m (or the fixed inputs ``drive``) and Coulomb–viscous friction,
+    both from the last outputs (ZOH)."""
+    def inputs(out: dict) -> dict:
+        d = drive if drive is not None else {"T_crank": 300.0 * (1 - out["omega_crank"] / 70.0)}
+        return {**d, "T_rocker": 0.0, **coulomb_viscous(out)}
+
+    out = unit.initialize(0.0, {**dict.fromkeys(unit.inputs, 0.0), **(drive or {})})
+    out = unit.initialize(0.0, inputs(out))  # start with the first step's inputs
     t = 0.0
     for _ in range(round(t_end / h)):
-        u = {"T_crank": 300.0 * (1 - out["omega_crank"] / 70.0), "T_rocker": 0.0, **coulomb_viscous(out)}
+        u = inputs(out)
         unit.do_step(t, h, u)
         t += h
         out = unit.get_outputs()

@@ -1,5 +1,7 @@
 """The rapier drive's `kinematic` fidelity (1D, model exchange) against the numpy reference
-mechanics of solvers/exudyn/kinematics.py: crank motion, joint loads, stored energy."""
+mechanics of solvers/exudyn/kinematics.py: crank motion, joint loads, stored energy. The crank is
+driven at a constant speed w0 through its lossless shaft end (k = 2e4 N·m/rad): the shaft torque
+T = k(w0·t − θ) is the reference's drive torque."""
 
 from __future__ import annotations
 
@@ -16,7 +18,11 @@ from solvers.exudyn import kinematics as kin
 from solvers.exudyn.geometry import MechanismGeometry
 
 MODEL = Path(__file__).parent / "models" / "mechanism" / "spin_up.bg"
-T0, OMEGA0 = 20.0, 10.0
+OMEGA0, K_SHAFT = 10.0, 2e4
+
+
+def shaft_torque(t, theta):
+    return K_SHAFT * (OMEGA0 * t - theta)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +37,7 @@ def reference(t_eval):
     g = MechanismGeometry()
 
     def rhs(t, y):
-        return [y[1], float(kin.crank_acceleration(g, y[0], y[1], T0)[0])]
+        return [y[1], float(kin.crank_acceleration(g, y[0], y[1], shaft_torque(t, y[0]))[0])]
     return g, solve_ivp(rhs, (0, t_eval[-1]), [0.0, OMEGA0], t_eval=t_eval, rtol=1e-10, atol=1e-10, method="DOP853")
 
 
@@ -39,7 +45,7 @@ def test_crank_speed_matches_the_lagrange_equation(run):
     _cm, r = run
     t = r.table["time"].to_numpy()
     _g, ref = reference(t)
-    omega = r.table["w.f"].to_numpy()
+    omega = r.table["mech.crank_speed"].to_numpy()
     # J(θ) is interpolated from 720 points per revolution (cubic Hermite): the speed differs from the
     # exact-kinematics reference by the interpolation error, ~1e-6 relative; 1e-5 leaves margin
     assert np.max(np.abs(omega - ref.y[1])) <= 1e-5 * np.max(np.abs(ref.y[1]))
@@ -47,10 +53,11 @@ def test_crank_speed_matches_the_lagrange_equation(run):
 
 def test_joint_loads_match_inverse_dynamics(run):
     _cm, r = run
-    g, ref = reference(r.table["time"].to_numpy())
+    t = r.table["time"].to_numpy()
+    g, ref = reference(t)
     for i in (50, 200, 400):
         theta, omega = ref.y[0][i], ref.y[1][i]
-        alpha = float(kin.crank_acceleration(g, theta, omega, T0)[0])
+        alpha = float(kin.crank_acceleration(g, theta, omega, shaft_torque(t[i], theta))[0])
         exact = kin.inverse_dynamics(g, theta, omega, alpha)
         for j in (1, 3, 4, 6):
             got = r.table[f"mech.joint{j}.Fr"].to_numpy()[i]
@@ -62,12 +69,14 @@ def test_joint_loads_match_inverse_dynamics(run):
 def test_stored_energy_is_kinetic_plus_potential(run):
     cm, r = run
     ledger = build_ledger(cm, r.ode, r.table)
-    g, ref = reference(r.table["time"].to_numpy())
+    t = r.table["time"].to_numpy()
+    g, ref = reference(t)
     j, _ = kin.reduced_inertia(g, np.array([ref.y[0][0], ref.y[0][-1]]))
     v = kin.potential_energy(g, np.array([ref.y[0][0], ref.y[0][-1]]))
-    energy = 0.5 * j * np.array([ref.y[1][0], ref.y[1][-1]]) ** 2 + v
+    spring = 0.5 * np.array([shaft_torque(t[0], ref.y[0][0]), shaft_torque(t[-1], ref.y[0][-1])]) ** 2 / K_SHAFT
+    energy = 0.5 * j * np.array([ref.y[1][0], ref.y[1][-1]]) ** 2 + v + spring
     mech = next(c for c in ledger.components if c.name == "mech")
     assert mech.stored_J == pytest.approx(energy[1] - energy[0], rel=1e-5)
-    # frictionless: the drive's work all ends in kinetic and potential energy (exact ledger, rtol 1e-9)
+    # frictionless: the drive's work all ends in kinetic, potential and spring energy (exact ledger, rtol 1e-9)
     assert ledger.balance.relative < 1e-6
     assert mech.dissipated_J == 0.0

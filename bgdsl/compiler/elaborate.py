@@ -305,7 +305,9 @@ class Elaborator:
         lowpass   a first-order filter state on the 1D side (ODE and co-simulation alike);
         solve     the exact signal (an algebraic loop through it is solved in the ODE);
         previous  (co-simulated signal) the value received at the start of each macro step;
-        extrapolate(order = k)  (co-simulated) the master's extrapolation, truncated to order k;
+        extrapolate(order = k)  (co-simulated) the master's polynomial over the macro step (the
+                  units step first, so it interpolates through their fresh values), truncated to
+                  order k;
         postprocess  loss torque 0 during the run, the losses computed afterwards from the recorded
                   speed and loads (the target's resistors; valid when losses ≪ dynamic loads)."""
         via = conn.via
@@ -342,7 +344,7 @@ class Elaborator:
         else:  # extrapolate
             order = next((ctx.scope.evaluate(a.value).value for a in via.args if a.name == "order"), 2.0)
             self.holds[source.name] = f"extrapolate:{int(order)}"
-            self._breaker(conn, f"extrapolate: the master's extrapolation up to order {int(order)}")
+            self._breaker(conn, f"extrapolate: the master's polynomial up to order {int(order)}")
         return expr
 
     def _breaker(self, conn: ast.Connection, applied: str) -> None:

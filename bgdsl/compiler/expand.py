@@ -130,7 +130,8 @@ class ExpandContext:
     # ------------------------------------------------------------ co-simulation
     def received(self, output: str) -> bg.FExpr:
         """The value of output `output` of this instance's co-simulation unit, as received by the 1D
-        model (the master's extrapolation of it over the macro step)."""
+        model (the master's polynomial of it over the macro step: the units step first, so it
+        interpolates through their values at the step's end)."""
         return bg.FInput(f"{self.name}.{output}")
 
     def cosim_unit(self, kind: str, params: Mapping[str, float], sends: Mapping[str, bg.FExpr],

@@ -38,8 +38,7 @@ SIMULATE_KEYS: dict[str, str] = {
 }
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
-    "name:constant|linear|quadratic", "order": "number", "master": "name", "iterations": "number",
-    "method": "method",
+    "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
 }
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 

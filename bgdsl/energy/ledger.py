@@ -175,6 +175,7 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
                     b = dict(cosim["bonds"][key])
                     b["E_model_J"] = sign * energy[element]
                     b["residual_J"] = b["E_model_J"] - b["E_unit_J"]
+                    b["direction"] = sign  # +1: the bond's energy goes into the unit, −1: out of it
                     cosim["bonds"][key] = b
     for unit, e in (cosim or {}).get("units", {}).items():  # a co-simulated instance's own energy
         instance = next((n for n, sp in graph.cosim.items() if n.replace(".", "_") == unit), unit)
@@ -182,6 +183,13 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
                                   _category(graph, instance, "store"), stored_J=e.get("stored", 0.0),
                                   activity_J=abs(e.get("drive_work", 0.0)),
                                   mean_power_W=e.get("stored", 0.0) / duration))
+        # what the unit dissipates itself (its shaft end's damper, a flexible body's damping); the
+        # joints' friction work is not: the 1D bearing models dissipate it and count it already
+        damping = e.get("damping_work", 0.0)
+        if damping:
+            rows.append(ElementEnergy(f"{instance}.3D.damping", "unit", "dissipate", instance,
+                                      _category(graph, instance, "dissipate"), dissipated_J=damping,
+                                      mean_power_W=damping / duration))
     supplied = sum(r.supplied_J for r in rows)
     stored = sum(r.stored_J for r in rows)
     dissipated = sum(r.dissipated_J for r in rows)

@@ -194,15 +194,19 @@ class CosimSpec:
     `kind` names the unit class (`rigid`, `flexible`), `params` its construction parameters (SI
     floats); `sends` maps each unit input to the 1D quantity sent to it (an expression of 1D
     variables), `receives` lists the unit outputs the 1D model reads as `FInput("<name>.<out>")`;
-    `bonds` pairs (effort input, flow output) for the coupling-energy residual; `hold` maps unit
-    outputs to their loop-breaker on the 1D side ("extrapolate", "previous", "postprocess", …)."""
+    `bonds` pairs a unit's effort and flow ports (one an input, one an output) for the
+    coupling-energy residual; `hold` maps unit outputs to their loop-breaker on the 1D side
+    ("extrapolate", "previous", "postprocess", …)."""
 
     name: str
     kind: str
     params: Mapping[str, float]
     sends: Mapping[str, FExpr]
     receives: tuple[str, ...]
-    bonds: tuple[tuple, ...] = ()  # (label, unit effort input, unit flow output, 1D element, sign)
+    # (label, effort port, flow port of the unit — one its input, one its output —, the 1D element
+    # on the bond, sign: +1 if the bond's power e·f goes into the unit, −1 if out of it; the 1D
+    # element's ledger energy is energy into the unit, so sign × it is the bond's energy)
+    bonds: tuple[tuple, ...] = ()
     span: Span | None = None
 
 

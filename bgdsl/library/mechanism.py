@@ -1,18 +1,29 @@
 """The rapier-drive mechanism (spatial RSSR crank-rocker + gear segment + rapier wheel) in 1D:
 `mechanism.kinematic`, the model-exchange fidelity.
 
-Interface (every fidelity): `crank : rotational effort_in` (crank torque in → crank speed out),
-`joint1 … joint6 : rotational effort_in` (the relative angular velocity of each joint goes out as
-the flow, the friction torque of the joint's bearing model comes back as the effort — so a
-Bearing component bonds straight to it and its losses are ordinary dissipation in the ledger),
-and outputs `joint<j>.Fr`, `joint<j>.Fa` (radial and axial load in the joint's local frame, N).
+Interface (every fidelity): `crank : rotational flow_in` — the speed ω_d of the shaft that drives
+the crank comes in, the torque of the crank's compliant shaft end (stiffness `shaft_stiffness` k,
+damping `shaft_damping` d) goes out; `joint1 … joint6 : rotational effort_in` (the relative
+angular velocity of each joint goes out as the flow, the friction torque of the joint's bearing
+model comes back as the effort — so a Bearing component bonds straight to it and its losses are
+ordinary dissipation in the ledger), and outputs `joint<j>.Fr`, `joint<j>.Fa` (radial and axial
+load in the joint's local frame, N).
 Joints: 1, 2 crank-shaft bearings, 3 crank ball joint, 4 rocker ball joint, 5, 6 rocker-shaft
 bearings (solvers/exudyn/geometry.py). The axial load of a shaft is statically indeterminate
 between its two bearings in a rigid model: `axial_split_crank` / `axial_split_rocker` give the
 share of joint 1 / joint 6 (default 1: locating bearing takes all, the usual practice).
 
+The shaft end belongs to the mechanism because it decides how the mechanism can be simulated: the
+crank inertia is small (J(θ) ≈ 0.01–0.2 kg·m² in the loom) and the shaft stiff (3e5 N·m/rad),
+an 0.8 kHz mode. In a co-simulated fidelity the mode then stays inside the 3D solver, which
+integrates it implicitly, and only the main shaft's speed crosses to it: a spring on the 1D side
+against the crank inertia in Exudyn was an explicit coupling that limited the macro step to
+~0.25 ms. Outputs `crank_speed` (θ̇) and `shaft_torque` (T, the crank port's effort).
+
 Equations (solvers/exudyn/kinematics.py for J_red, ψ′ and the Newton–Euler loads):
-  Lagrange  J(θ) θ̈ + ½ J′(θ) θ̇² = T_crank + Q_g(θ) − Σ_j r_j(θ) T_j,   θ̇ = ω
+  shaft end T = k (φ_d − θ) + d (ω_d − θ̇),  φ̇_d = ω_d  (as shaft.compliant: 0-junction of T, C and R
+            on the 1-junction of the twist rate ω_d − θ̇, the C's state is the twist φ_d − θ)
+  Lagrange  J(θ) θ̈ + ½ J′(θ) θ̇² = T + Q_g(θ) − Σ_j r_j(θ) T_j,   θ̇ = ω
   as a bond graph: a 1-junction at ω with I (law f = p / J(θ)), an effort source ½ J′(θ) ω² (the
   second port of the configuration-dependent inertia — its power belongs to the stored energy:
   d/dt(p²/2J) = ω·T), gravity Q_g(θ) (potential energy), and per joint MTF(r_j(θ)) to the port.
@@ -33,7 +44,9 @@ import math
 import numpy as np
 
 from bgdsl.ir import bondgraph as bg
+from bgdsl.library.args import number
 from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.shaft import DAMPING, STIFFNESS
 
 N_TABLE = 720  # interpolation points per revolution: J error ~(2π/N)^4·J'''' ≪ 1e-6 J
 GEOMETRY_PARAMS = ("crank_radius", "coupler_length", "rocker_length", "axial_split_crank", "axial_split_rocker",
@@ -210,8 +223,17 @@ def make_load(joint: float, component: float, **geometry: float):
 # ---------------------------------------------------------------- expansion
 
 
+def _shaft_params(ctx) -> tuple[float, float]:
+    """(k, d) of the crank's shaft end, k > 0 (a rigid end would put the mechanism's inertia behind
+    an imposed speed: derivative causality) and d ≥ 0 (0: a lossless shaft end)."""
+    k = number(ctx, "shaft_stiffness", None, STIFFNESS, lo=0.0, lo_open=True)
+    d = number(ctx, "shaft_damping", None, DAMPING, lo=0.0)
+    return k, d
+
+
 def _kinematic(ctx) -> None:
     geom = {k: float(ctx.param(k)) for k in GEOMETRY_PARAMS if ctx.param(k) is not None}
+    k_shaft, d_shaft = _shaft_params(ctx)
     try:
         summary = _geometry(geom).check()
     except Exception as exc:  # the geometry refuses to assemble: say so at the fidelity's line
@@ -230,7 +252,18 @@ def _kinematic(ctx) -> None:
     ctx.element("Jdot", "MSe", bg.FBin("*", bg.FBin("*", bg.FConst(0.5), djred), bg.FBin("*", omega, omega)),
                 role="store")
     ctx.element("grav", "MSe", ctx.ext(f"{ref}:make_curve", {**geom, "curve": 0.0}, theta), role="store")
-    ctx.bond("crank", "w")
+    # the shaft end (shaft.compliant's frame): one torque through it, C and R on the twist rate
+    ctx.element("tq", "0")
+    ctx.element("dw", "1")
+    ctx.element("K", "C", 1.0 / k_shaft)
+    ctx.element("D", "R", d_shaft)
+    ctx.bond("crank", "tq")  # first bond at tq: `tq.e` is the shaft torque
+    ctx.bond("tq", "w")
+    ctx.bond("tq", "dw")
+    ctx.bond("dw", "K")
+    ctx.bond("dw", "D")
+    ctx.output("crank_speed", omega)
+    ctx.output("shaft_torque", ctx.var("tq", "e"))
     ctx.bond("Jdot", "w")
     ctx.bond("grav", "w")
     ctx.bond("w", "J")
@@ -249,20 +282,26 @@ def _kinematic(ctx) -> None:
 
 def _cosim(kind: str):
     """`mechanism.rigid` / `mechanism.flexible`: the mechanism runs in Exudyn as a co-simulation unit
-    (solvers/exudyn). On the 1D side every port becomes a flow source whose flow is what the unit
-    sends (crank speed, joint relative speeds); the port's effort (the drive torque, each bearing's
-    friction torque) is what the 1D side sends back. Power into the flow sources is energy crossing
-    to the 3D solver (ledger role "cosim"); the mechanism's own energy comes from the unit."""
+    (solvers/exudyn), its crank driven through the shaft end (an Exudyn torsional spring-damper).
+    On the 1D side the crank port is an effort source whose torque is the unit's shaft torque,
+    and the port's flow (the main-shaft speed) is sent to the unit; every joint port is a flow
+    source whose flow is the joint's relative speed from the unit, and its effort (the bearing's
+    friction torque) goes back. Power into the sources is energy crossing to the 3D solver (ledger
+    role "cosim"); the mechanism's own energy comes from the unit."""
     def expand(ctx) -> None:
         geom = {k: float(ctx.param(k)) for k in GEOMETRY_PARAMS if ctx.param(k) is not None}
         params = {**geom, **{k: float(ctx.param(k)) for k in UNIT_PARAMS if ctx.param(k) is not None}}
-        ctx.element("omega", "MSf", ctx.received("omega_crank"), role="cosim")
-        ctx.bond("crank", "omega")  # power from the 1D side into the mechanism is positive
-        sends = {"T_crank": ctx.port_var("crank", "e"), "T_rocker": ctx.const(0.0)}
-        receives = ["omega_crank"]
-        # (label, unit effort input, unit flow output, 1D element on the bond, sign of its power as
-        # energy INTO the unit): the ledger's exact 1D energy of each co-simulated bond
-        bonds = [("crank", "T_crank", "omega_crank", f"{ctx.name}.omega", 1.0)]
+        params["shaft_stiffness"], params["shaft_damping"] = _shaft_params(ctx)
+        ctx.element("T", "MSe", ctx.received("T_shaft"), role="cosim")
+        ctx.bond("crank", "T")  # power from the 1D side into the mechanism is positive
+        sends = {"omega_shaft": ctx.port_var("crank", "f"), "T_rocker": ctx.const(0.0)}
+        receives = ["T_shaft", "omega_crank"]
+        ctx.output("crank_speed", ctx.received("omega_crank"))
+        ctx.output("shaft_torque", ctx.received("T_shaft"))
+        # (label, the bond's effort and flow as unit port names — one a unit input, the other an
+        # output —, 1D element on the bond, +1 / −1: the bond's power e·f goes into / out of the
+        # unit): the ledger's exact 1D energy of each co-simulated bond
+        bonds = [("crank", "T_shaft", "omega_shaft", f"{ctx.name}.T", 1.0)]
         for jid in JOINT_IDS:
             ctx.element(f"w{jid}", "MSf", ctx.received(f"w_{jid}"), role="cosim")
             ctx.bond(f"w{jid}", f"joint{jid}")  # the mechanism drives the joint's bearing model
@@ -277,20 +316,22 @@ def _cosim(kind: str):
 
 #: co-simulation settings of the Exudyn units (floats; see solvers/exudyn/rigid.py)
 UNIT_PARAMS = ("theta0", "omega0", "substeps", "youngs_modulus", "n_modes")
+SHAFT_PARAMS = ("shaft_stiffness", "shaft_damping")
 
 ROT_IN = PortSpec("rotational", "effort_in")
-PORTS = {"crank": ROT_IN, **{f"joint{j}": ROT_IN for j in JOINT_IDS}}
-OUTPUTS = tuple(f"joint{j}.{q}" for j in JOINT_IDS for q in ("Fr", "Fa"))
+PORTS = {"crank": PortSpec("rotational", "flow_in"), **{f"joint{j}": ROT_IN for j in JOINT_IDS}}
+OUTPUTS = ("crank_speed", "shaft_torque", *(f"joint{j}.{q}" for j in JOINT_IDS for q in ("Fr", "Fa")))
 
 IMPLEMENTATIONS = (
-    Implementation("mechanism.kinematic", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, "theta0", "omega0"),
+    Implementation("mechanism.kinematic", PORTS, outputs=OUTPUTS,
+                   params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, "theta0", "omega0"),
                    doc="rapier drive as a configuration-dependent inertia with θ-modulated joint transformers "
                        "(model exchange, inside the 1D ODE)", expand=_kinematic,
-                   power_terms=("store", "lossless")),
-    Implementation("mechanism.rigid", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *UNIT_PARAMS),
+                   power_terms=("store", "dissipate", "lossless")),
+    Implementation("mechanism.rigid", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
                    doc="rapier drive as a rigid multibody model in Exudyn, co-simulated", expand=_cosim("rigid"),
                    power_terms=("cosim",)),
-    Implementation("mechanism.flexible", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *UNIT_PARAMS),
+    Implementation("mechanism.flexible", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
                    doc="rapier drive with an HCB-reduced flexible coupler (FFRF) in Exudyn, co-simulated",
                    expand=_cosim("flexible"), power_terms=("cosim",)),
 )

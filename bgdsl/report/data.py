@@ -202,5 +202,8 @@ def _cosim_dict(run, ledger: Ledger) -> dict | None:
             "rejected_steps": stats.rejected_steps, "unit_steps": dict(stats.unit_steps),
             "unit_wall_s": dict(stats.unit_wall_s), "master_us_per_step": stats.master_us_per_step,
             "bonds": ledger.cosim.get("bonds", {}),
-            "coupling_residual_J": sum(b["residual_J"] for b in ledger.cosim.get("bonds", {}).values()),
+            # energy the exchange created on its way into the units (a joint bond's energy
+            # leaves the unit: direction −1)
+            "coupling_residual_J": sum(b.get("direction", 1.0) * b["residual_J"]
+                                       for b in ledger.cosim.get("bonds", {}).values()),
             "units": units}

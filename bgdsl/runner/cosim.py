@@ -11,12 +11,21 @@ per-bond energies as seen from each side) and the units' own energies.
 
 Settings (`simulate { cosim { … } }`): method = the 1D integrator inside a macro step (RK45 by
 default, stepped directly; an implicit method such as "Radau" for a stiff 1D model);
-scheme = gauss_seidel (default; the 1D model steps first,
-as in the seed paper) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max, initial);
-extrapolation = constant | linear (default) | quadratic. The implicit loop between a joint's
-bearing torque (1D) and its load (3D) is broken by the Gauss-Seidel order: the 1D side uses the
-master's extrapolation of the loads; a `via previous` on a load connection holds the last
-received value instead (constant over the step).
+scheme = gauss_seidel (default) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max,
+initial); extrapolation = constant | linear (default) | quadratic; master = units (default) | model.
+
+Gauss–Seidel order (`master`): by default the co-simulated units step first, on the master's extrapolation of what the
+1D model sends them (a drive-shaft speed, joint friction torques), then the 1D model on an
+interpolation through the units' fresh outputs (shaft torques, joint speeds and loads). The seed
+paper steps the 1D model first (`master = model`); the other way round is measured better for the
+loom, because what
+the 1D side sends is smooth — the speed of the heavy main shaft, friction torques behind a load
+low-pass — while the units' shaft torques swing with the mechanisms' inertia forces within a
+macro step: at 1 ms the 1D-first order left a coupling residual of 5.2 J and +2.1 % input energy
+against the single-ODE `quick`, the units-first order −0.04 J and −0.17 % (docs/loom.md §3). The
+implicit loop between a joint's bearing torque (1D) and its load (3D) is broken by the same order:
+the units use the extrapolated friction torques; a `via previous` on a load connection makes the
+1D side hold the load received at the step's start instead (constant over the step).
 """
 
 from __future__ import annotations
@@ -56,7 +65,9 @@ def _mechanism_unit(spec: bg.CosimSpec):
 
     geometry = MechanismGeometry(**{k: v for k, v in spec.params.items() if k in GEOMETRY_PARAMS})
     common = {"theta0": spec.params.get("theta0", 0.0), "omega0": spec.params.get("omega0", 0.0),
-              "substeps": int(spec.params.get("substeps", 1))}
+              "substeps": int(spec.params.get("substeps", 1)),
+              "shaft_stiffness": spec.params.get("shaft_stiffness", 0.0),
+              "shaft_damping": spec.params.get("shaft_damping", 0.0)}
     if spec.kind == "rigid":
         from solvers.exudyn.rigid import RigidMechanismUnit
 
@@ -193,11 +204,19 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
             connections.append(((MODEL_UNIT, f"{name}.{port}"), (unit.name, port)))
         for out in spec.receives:
             connections.append(((unit.name, out), (MODEL_UNIT, f"{name}.{out}")))
-        for label, effort_in, flow_out, *_element in spec.bonds:
-            bonds.append(PowerBond((MODEL_UNIT, f"{name}.{effort_in}"), (unit.name, flow_out), f"{name}.{label}"))
+        for label, effort, flow, *_element in spec.bonds:
+            # the side that sends a quantity to the unit is the model: the effort is the model's
+            # when the unit takes it as an input (a joint's friction torque), else the unit's (the
+            # shaft torque, the model sending the speed)
+            if effort in spec.sends:
+                bonds.append(PowerBond((MODEL_UNIT, f"{name}.{effort}"), (unit.name, flow), f"{name}.{label}"))
+            else:
+                bonds.append(PowerBond((unit.name, effort), (MODEL_UNIT, f"{name}.{flow}"), f"{name}.{label}"))
     scheme = str(cfg.get("scheme", "gauss_seidel"))
     order = EXTRAPOLATION.get(str(cfg.get("extrapolation", "linear")), 1)
-    master = Master(list(units.values()), connections, scheme=scheme, sequence=list(units), extrapolation=order,
+    others = [name for name in units if name != MODEL_UNIT]
+    sequence = [MODEL_UNIT, *others] if str(cfg.get("master", "units")) == "model" else [*others, MODEL_UNIT]
+    master = Master(list(units.values()), connections, scheme=scheme, sequence=sequence, extrapolation=order,
                     power_bonds=bonds, allow_algebraic_loops=True)
     macro = cfg.get("macro_step", 1e-3)
     if isinstance(macro, dict):  # adaptive(tol, min, max, initial)

@@ -20,7 +20,17 @@ axisymmetric coupler; damped by ball-joint friction).
 Ports (j = 1…6, the joints of `solvers.exudyn.geometry.JOINTS`)
 
 inputs
-    ``T_crank``   drive torque on the crank about +u_a (from the main shaft) [N·m]
+    ``T_crank``   drive torque on the crank about +u_a (from the main shaft) [N·m] — or, with
+                  ``shaft_stiffness`` k > 0, the crank is driven through its compliant shaft end:
+    ``omega_shaft`` speed ω_d of the shaft's driven end about +u_a [rad/s] (the main shaft). The
+                  shaft end is an Exudyn `ObjectConnectorTorsionalSpringDamper` between the ground
+                  frame and the crank: T_shaft = k (φ_d − θ) + d (ω_d − θ̇) on the crank, with the
+                  drive angle φ_d = θ₀ + ∫ω_d dt integrated exactly from the input polynomial and
+                  given to the connector as its ``offset`` (``velocityOffset`` = ω_d) at the end of
+                  each internal step, so the stiff shaft–crank oscillation is integrated implicitly
+                  inside Exudyn; only the much slower main-shaft inertia sees the explicit coupling
+                  (a 1D spring against the crank inertia in Exudyn limits the macro step to
+                  ~0.25 ms at the loom's k = 3e5 N·m/rad).
     ``T_rocker``  torque on the rocker about +u_b from outside (the rapier-wheel shaft at joint 6) [N·m]
     ``Tf_j``      friction torque of joint j [N·m], acting *against* the relative rotation
                   (action on the marker-1 body, reaction on the marker-0 body), so Tf_j > 0 with
@@ -57,6 +67,8 @@ outputs
     ``w_j``       relative angular velocity of joint j [rad/s]: signed about the shaft axis for
                   the bearings (w₁ = w₂ = θ̇, w₅ = w₆ = ψ̇), the magnitude |ω_rel| for the ball joints.
     ``KE``, ``PE`` kinetic energy of all bodies and gravity potential V = −Σ m g·r_G [J].
+    ``T_shaft``   (shaft drive only) torque of the shaft end on the crank at the step end [N·m]; the
+                  main shaft feels −T_shaft, so T_shaft·ω_d is the power into the mechanism.
 
 Feedthrough: the joint loads depend on the accelerations, hence directly on every input torque;
 all (input, Fr_j/Fa_j) pairs are declared. With a load-dependent friction law on the other side
@@ -75,9 +87,14 @@ instead lags the applied load by h/2, a first-order error.)
 
 Energy (`energy()`, accumulated per internal step; J)
 
-    W_drive  = Σ T̄_crank·Δθ         W_rocker = Σ T̄_rocker·Δψ
+    W_drive  = Σ T̄_crank·Δθ  (shaft drive: Σ (T̄_k + T̄_d)·Δφ_d, the work at the shaft's driven end)
+    W_rocker = Σ T̄_rocker·Δψ
     W_f,j    = Σ T̄f_j·Δθ (j = 1, 2),  Σ T̄f_j·Δψ (j = 5, 6),  Σ T̄_j·½(ω_rel,0 + ω_rel,1)·h_i (3, 4)
-    balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping, flexible) + residual
+    balance  W_drive + W_rocker − Σ W_f,j = ΔKE + ΔPE (+ ΔU_strain + W_damping) + residual
+
+With the shaft drive the shaft end's spring energy ½k(φ_d − θ)² is part of U_strain and its
+damper work Σ T̄_d·(Δφ_d − Δθ) part of W_damping (T̄_k = filtered k x, T̄_d = filtered d ẋ,
+x = φ_d − θ, evaluated after each step as the implicit step does).
 
 The bar is the load the generalized-α step actually applied (`_LoadLag`: the held value filtered
 the way the algorithmic acceleration filters it; for the ball joints the damper torque d_j·ω_rel).
@@ -115,11 +132,14 @@ import numpy as np
 from exudyn.utilities import (
     LoadTorqueVector,
     MarkerBodyRigid,
+    NodeGenericData,
     ObjectConnectorRigidBodySpringDamper,
+    ObjectConnectorTorsionalSpringDamper,
     ObjectJointRevoluteZ,
     ObjectJointSpherical,
     RigidBodyInertia,
     VObjectConnectorRigidBodySpringDamper,
+    VObjectConnectorTorsionalSpringDamper,
     VObjectJointRevoluteZ,
     VObjectJointSpherical,
 )
@@ -137,11 +157,13 @@ _INTEGRATORS = ("generalized_alpha", "trapezoidal")
 _BALL = (3, 4)
 
 
-def _port_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
-    inputs = ("T_crank", "T_rocker", *(f"Tf_{j}" for j in JOINTS))
+def _port_names(shaft: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The unit's ports; the crank is driven by a torque (`T_crank`) or through its shaft end
+    (`omega_shaft` in, `T_shaft` out)."""
+    inputs = ("omega_shaft" if shaft else "T_crank", "T_rocker", *(f"Tf_{j}" for j in JOINTS))
     outputs = ("omega_crank", "theta_crank", "omega_rocker", "psi_rocker",
                *(f"Fr_{j}" for j in JOINTS), *(f"Fa_{j}" for j in JOINTS), *(f"w_{j}" for j in JOINTS),
-               "KE", "PE")
+               "KE", "PE", *(("T_shaft",) if shaft else ()))
     return inputs, outputs
 
 
@@ -161,6 +183,11 @@ def _mean(u: Any, a: float, b: float) -> float:
         return float(u)
     c0, c1, c2 = (float(getattr(u, name, 0.0)) for name in ("c0", "c1", "c2"))
     return c0 + c1 * (a + b) / 2 + c2 * (a * a + a * b + b * b) / 3
+
+
+def _integral(u: Any, a: float, b: float) -> float:
+    """∫_a^b of the input polynomial (the drive angle gained from a speed input)."""
+    return _mean(u, a, b) * (b - a)
 
 
 class _LoadLag:
@@ -198,7 +225,8 @@ class _LoadLag:
 
 
 #: held input torques, booked with the filtered load: (input, displacement, work key, sign of the
-#: power it delivers to the mechanism: +1 for the drive and rocker torques, −1 for friction)
+#: power it delivers to the mechanism: +1 for the drive and rocker torques, −1 for friction);
+#: `T_crank` only when the crank is torque-driven
 _HELD = (("T_crank", "theta", "drive", 1.0), ("T_rocker", "psi", "rocker", 1.0),
          ("Tf_1", "theta", 1, -1.0), ("Tf_2", "theta", 2, -1.0), ("Tf_5", "psi", 5, -1.0), ("Tf_6", "psi", 6, -1.0))
 
@@ -215,6 +243,7 @@ class _Items:
     markers: dict | None = None  # 'crank', 'A', 'B', 'rocker' -> MarkerIndex (coupler side at A, B)
     loads: dict | None = None  # 'crank', 'rocker' -> LoadIndex (drive and bearing friction torques)
     dampers: dict | None = None  # 3, 4 -> ObjectIndex (ball-joint friction)
+    shaft: Any = None  # ObjectIndex of the crank's shaft end (TorsionalSpringDamper), shaft drive only
 
 
 class MechanismUnitBase(CosimUnit):
@@ -233,6 +262,9 @@ class MechanismUnitBase(CosimUnit):
     spectral_radius : ρ∞ of generalized-α (1: no numerical dissipation, 0.9 Exudyn's default).
     modified_newton : Exudyn's modified Newton (default; full Newton is ~2× slower).
     ball_speed_eps : below this |ω_rel| [rad/s] the ball-joint damper coefficient stays at Tf/eps.
+    shaft_stiffness, shaft_damping : k [N·m/rad] and d [N·m·s/rad] of the crank's shaft end; k > 0
+        drives the crank through it (input ``omega_shaft``, output ``T_shaft``), k = 0 (default)
+        by the torque ``T_crank``. The shaft end starts untwisted.
     """
 
     input_hold = "mid"
@@ -241,7 +273,8 @@ class MechanismUnitBase(CosimUnit):
                  theta0: float = 0.0, omega0: float = 0.0,
                  gravity: tuple[float, float, float] = kinematics.DEFAULT_GRAVITY,
                  substeps: int = 1, integrator: str = "generalized_alpha", spectral_radius: float = 0.9,
-                 modified_newton: bool = True, ball_speed_eps: float = 0.1) -> None:
+                 modified_newton: bool = True, ball_speed_eps: float = 0.1,
+                 shaft_stiffness: float = 0.0, shaft_damping: float = 0.0) -> None:
         if not isinstance(name, str) or not name or "." in name:
             raise ValueError(f"unit name must be a non-empty string without '.', got {name!r}")
         if integrator not in _INTEGRATORS:
@@ -258,9 +291,17 @@ class MechanismUnitBase(CosimUnit):
         self.spectral_radius = float(spectral_radius)
         self.modified_newton = bool(modified_newton)
         self.ball_speed_eps = float(ball_speed_eps)
-        self.inputs, self.outputs = _port_names()
-        self.feedthrough = frozenset((i, o) for i in self.inputs for o in self.outputs
-                                     if o.startswith(("Fr_", "Fa_")))
+        k, d = float(shaft_stiffness), float(shaft_damping)
+        if not (math.isfinite(k) and k >= 0.0 and math.isfinite(d) and d >= 0.0):
+            raise ValueError(f"shaft_stiffness and shaft_damping must be finite and >= 0, got {k!r}, {d!r}")
+        self.shaft = (k, d) if k > 0.0 else None
+        self.inputs, self.outputs = _port_names(self.shaft is not None)
+        # the loads follow the accelerations, hence every input; the shaft torque the drive speed
+        # (its damper term d·ω_d at the step end)
+        self.feedthrough = frozenset({(i, o) for i in self.inputs for o in self.outputs
+                                      if o.startswith(("Fr_", "Fa_"))}
+                                     | ({("omega_shaft", "T_shaft")} if self.shaft else set()))
+        self._held = tuple(h for h in _HELD if h[0] in self.inputs)
         g = self.geometry
         self._ua, self._ub = g.crank_frame[:, 2].copy(), g.rocker_frame[:, 2].copy()
         self._oa, self._ob = np.asarray(g.crank_axis_point, float), np.asarray(g.rocker_axis_point, float)
@@ -283,11 +324,13 @@ class MechanismUnitBase(CosimUnit):
         self._t_exu = 0.0
         self._psi0 = float(kinematics.rocker_angle(self.geometry, self.theta0)[0])
         self._theta, self._psi = self.theta0, self._psi0
+        self._phi = self.theta0  # the shaft's driven end (starts untwisted)
+        self._omega_d = float(inputs["omega_shaft"]) if self.shaft else 0.0
         self._read_speeds()
         self._work = dict.fromkeys(("drive", "rocker", "damping", "hold_defect", *JOINTS), 0.0)
         self._damping: dict[int, float] = {}
         u0 = {k: float(inputs[k]) for k in self.inputs}
-        d0 = self._apply(u0)
+        d0 = self._apply(u0, self._phi)
         self._lag = _LoadLag(*self._lag_parameters())
         self._lag.reset(self._lag_vector(u0, d0))
         s = self.settings
@@ -307,8 +350,10 @@ class MechanismUnitBase(CosimUnit):
         for k in range(self.substeps):
             tau = (k + 1) * hi  # the end value: the step applies it filtered, ≈ u at mid-step (_LoadLag)
             u = {name: _value(inputs[name], tau) for name in self.inputs}
-            u_mean = {name: _mean(inputs[name], k * hi, tau) for name, *_ in _HELD}
-            damping = self._apply(u)
+            u_mean = {name: _mean(inputs[name], k * hi, tau) for name, *_ in self._held}
+            phi0 = self._phi
+            phi1 = phi0 + _integral(inputs["omega_shaft"], k * hi, tau) if self.shaft else phi0
+            damping = self._apply(u, phi1)
             w_rel0 = self._w_rel.copy()
             theta0, psi0 = self._theta, self._psi
             self.solver.it.endTime = self._t_exu + hi
@@ -321,16 +366,23 @@ class MechanismUnitBase(CosimUnit):
                 raise UnitStepError(f"unit {self.name!r}: Exudyn step failed at t = {t + k * hi:.9g} s: "
                                     f"{self.solver.GetErrorString()}", t_reached=t + k * hi)
             self._t_exu += hi
+            self._phi = phi1
             self._read_speeds()
             disp = {"theta": self._theta - theta0, "psi": self._psi - psi0}
             eff = self._lag.step(self._lag_vector(u, damping))
-            for i, (name, q, key, sign) in enumerate(_HELD):
+            for i, (name, q, key, sign) in enumerate(self._held):
                 w_eff = eff[i] * disp[q]
                 self._work[key] += w_eff
                 # what the input polynomial would have delivered minus what the step applied
                 self._work["hold_defect"] += sign * (u_mean[name] * disp[q] - w_eff)
+            n = len(self._held)
+            if self.shaft:  # filtered spring and damper torques of the shaft end
+                t_k, t_d = eff[n], eff[n + 1]
+                self._work["drive"] += (t_k + t_d) * (phi1 - phi0)
+                self._work["damping"] += t_d * ((phi1 - phi0) - disp["theta"])
+                n += 2
             for i, j in enumerate(_BALL):  # implicit damper: filtered torque × rotation increment
-                t_eff = eff[6 + 3 * i: 9 + 3 * i]
+                t_eff = eff[n + 3 * i: n + 3 + 3 * i]
                 self._work[j] += float(t_eff @ (0.5 * (w_rel0[i] + self._w_rel[i]))) * hi
             self._work["damping"] += self._damping_power_step(hi)
         self._t = t + h
@@ -356,23 +408,26 @@ class MechanismUnitBase(CosimUnit):
         if not self.can_rollback:
             return super().get_state()
         sd = self.mbs.systemData
-        return (self._t, self._t_exu, self._theta, self._psi, dict(self._work), dict(self._out),
-                sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()), self._lag.state())
+        return (self._t, self._t_exu, self._theta, self._psi, self._phi, self._omega_d, dict(self._work),
+                dict(self._out), sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()), self._lag.state())
 
     def set_state(self, state: tuple) -> None:
         if not self.can_rollback:
             super().set_state(state)
             return
-        t, t_exu, theta, psi, work, out, sys_state, q_tt, lag = state
+        t, t_exu, theta, psi, phi, omega_d, work, out, sys_state, q_tt, lag = state
         sd = self.mbs.systemData
         sd.SetSystemState(sys_state)
         sd.SetODE2Coordinates_tt(list(q_tt))
         sd.SetTime(t_exu)
         self.solver.it.currentTime = t_exu
         self._t, self._t_exu, self._theta, self._psi = t, t_exu, theta, psi
+        self._phi, self._omega_d = phi, omega_d
         self._work, self._out = dict(work), dict(out)
         self._lag.restore(lag)
         self._damping = {}  # the damper coefficients live in the model, not in the state: set them anew
+        if self.shaft:  # and so do the shaft end's offsets
+            self._set_shaft_offsets(phi, omega_d)
         self._read_speeds(unwrap=False)
         self._reset_step_bookkeeping()
 
@@ -439,11 +494,11 @@ class MechanismUnitBase(CosimUnit):
             return mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=ht))
 
         ef, ff, eye, zero = g.crank_frame, g.rocker_frame, np.eye(3), np.zeros(3)
+        crank_frames = [frame_marker(it.ground, zero, eye, pts[1], ef),
+                        frame_marker(it.crank, c.position, c.rotation, pts[1], ef)]
         it.joints = {
             "crank": mbs.AddObject(ObjectJointRevoluteZ(
-                markerNumbers=[frame_marker(it.ground, zero, eye, pts[1], ef),
-                               frame_marker(it.crank, c.position, c.rotation, pts[1], ef)],
-                visualization=VObjectJointRevoluteZ(show=False))),
+                markerNumbers=crank_frames, visualization=VObjectJointRevoluteZ(show=False))),
             "rocker": mbs.AddObject(ObjectJointRevoluteZ(
                 markerNumbers=[frame_marker(it.ground, zero, eye, pts[6], ff),
                                frame_marker(it.rocker, r.position, r.rotation, pts[6], ff)],
@@ -461,6 +516,14 @@ class MechanismUnitBase(CosimUnit):
             markerNumbers=[m0, m1], stiffness=zero6, damping=zero6,
             visualization=VObjectConnectorRigidBodySpringDamper(show=False)))
             for j, (m0, m1) in ((3, (m_a, m_crank)), (4, (m_b, m_rocker)))}
+        if self.shaft:
+            # the shaft end about the crank axis; the data node continues the measured relative
+            # rotation beyond ±π, so θ − θ₀ stays continuous over any number of revolutions
+            k, d = self.shaft
+            node = mbs.AddNode(NodeGenericData(initialCoordinates=[0.0], numberOfDataCoordinates=1))
+            it.shaft = mbs.AddObject(ObjectConnectorTorsionalSpringDamper(
+                markerNumbers=crank_frames, nodeNumber=node, stiffness=k, damping=d,
+                visualization=VObjectConnectorTorsionalSpringDamper(show=False)))
         self.items = it
         mbs.Assemble()
         self.settings = self._make_settings()
@@ -507,18 +570,36 @@ class MechanismUnitBase(CosimUnit):
         return am, af, 0.5 + af - am
 
     def _lag_vector(self, u: Mapping[str, float], damping: Mapping[int, float]) -> np.ndarray:
-        """The loads that enter the equations at the end of the coming step: the six held torques
-        and the two ball-joint damper torques d_j·ω_rel,j (at the current state, as the implicit step
-        evaluates them at its end: the caller passes the state after the step)."""
-        held = [u[name] for name, *_ in _HELD]
+        """The loads that enter the equations at the end of the coming step: the held torques, the
+        shaft end's spring and damper torques k·x, d·ẋ (shaft drive) and the two ball-joint damper
+        torques d_j·ω_rel,j (at the current state, as the implicit step evaluates them at its end:
+        the caller passes the state after the step)."""
+        held = [u[name] for name, *_ in self._held]
+        if self.shaft:
+            held += list(self._shaft_torques())
         return np.concatenate([held, *(damping[j] * self._w_rel[i] for i, j in enumerate(_BALL))])
 
-    def _apply(self, u: Mapping[str, float]) -> dict[int, float]:
-        """Set the shaft torque loads and the ball-joint damper coefficients from the input values
-        (held over the next internal step); returns the damper coefficients d_j [N·m·s]."""
+    def _shaft_torques(self) -> tuple[float, float]:
+        """(k·x, d·ẋ) of the shaft end at the current state, x = φ_d − θ, ẋ = ω_d − θ̇."""
+        k, d = self.shaft
+        return k * (self._phi - self._theta), d * (self._omega_d - float(self._w_crank @ self._ua))
+
+    def _set_shaft_offsets(self, phi: float, omega_d: float) -> None:
+        """The connector's spring acts on (θ − θ₀) − offset, its damper on θ̇ − velocityOffset."""
+        oid = self.items.shaft
+        self.mbs.SetObjectParameter(oid, "offset", phi - self.theta0)
+        self.mbs.SetObjectParameter(oid, "velocityOffset", omega_d)
+
+    def _apply(self, u: Mapping[str, float], phi: float) -> dict[int, float]:
+        """Set the shaft torque loads, the shaft end's drive angle φ and speed (shaft drive) and
+        the ball-joint damper coefficients from the input values at the end of the next internal
+        step (held over it); returns the damper coefficients d_j [N·m·s]."""
         ua, ub = self._ua, self._ub
         mbs, it = self.mbs, self.items
-        t_crank = (u["T_crank"] - u["Tf_1"] - u["Tf_2"]) * ua
+        if self.shaft:
+            self._omega_d = u["omega_shaft"]
+            self._set_shaft_offsets(phi, self._omega_d)
+        t_crank = (u.get("T_crank", 0.0) - u["Tf_1"] - u["Tf_2"]) * ua
         t_rocker = (u["T_rocker"] - u["Tf_5"] - u["Tf_6"]) * ub
         mbs.SetLoadParameter(it.loads["crank"], "loadVector", t_crank.tolist())
         mbs.SetLoadParameter(it.loads["rocker"], "loadVector", t_rocker.tolist())
@@ -562,6 +643,8 @@ class MechanismUnitBase(CosimUnit):
             pe = -(g.crank_mass * float((self._oa + self._rot_crank @ self._com_crank) @ self._gv)
                    + g.rocker_mass * float((self._ob + self._rot_rocker @ self._com_rocker) @ self._gv))
             kc, pc, uc = self._coupler_energies()
+            if self.shaft:
+                uc += 0.5 * self.shaft[0] * (self._phi - self._theta) ** 2
             self._energies = (ke + kc, pe + pc, uc)
         return self._energies
 
@@ -627,6 +710,8 @@ class MechanismUnitBase(CosimUnit):
         out.update({f"Fa_{j}": float(fa[j]) for j in JOINTS})
         out.update({f"w_{j}": float(w[j]) for j in JOINTS})
         out["KE"], out["PE"] = ke, pe
+        if self.shaft:
+            out["T_shaft"] = sum(self._shaft_torques())
         return out
 
     # ------------------------------------------------------------------ helpers for tests/benchmarks
