@@ -529,6 +529,15 @@ class Master:
 
     def _checked_outputs(self, ui: int, out: Any, phase: str, t: float) -> dict[str, float]:
         unit = self._units[ui]
+        if isinstance(out, dict):  # the common case, checked in one pass: every output a finite float
+            try:
+                vals = [float(out[o]) for o in unit.outputs]
+            except (KeyError, TypeError, ValueError):
+                vals = None
+            if vals is not None and math.isfinite(sum(vals)):  # a NaN or an infinity makes the sum non-finite
+                return dict(zip(unit.outputs, vals))
+        # otherwise find what is wrong, output by output (finite values that sum to inf land here
+        # too, and pass)
 
         def fail(reason: str, message: str) -> _UnitFailure:
             return _UnitFailure(CosimFailure(unit.name, phase, t, None, reason, message))
@@ -640,7 +649,8 @@ class Master:
         unit_steps = [0] * n_units
         wall_start = time.perf_counter()
 
-        out_keys = [f"{u.name}.{o}" for u in units for o in u.outputs]
+        out_names = [[f"{u.name}.{o}" for o in u.outputs] for u in units]
+        out_keys = [key for names in out_names for key in names]
         signals: dict[str, list[float]] = {key: [] for key in out_keys}
         predicted: dict[int, list[float]] = {i: [] for i in range(len(self.connections))}
         t_list: list[float] = []
@@ -671,7 +681,9 @@ class Master:
             for key in out_keys:
                 signals[key].append(values[key])
             hist_t: list[float] = [t0]  # most recent first, at most k + 1 points
-            hist_y: dict[str, list[float]] = {key: [values[key]] for key in out_keys}
+            # the outputs at those points (one dict per point); a signal's history is gathered only
+            # when an input needs it, instead of shifting every output's list every step
+            hist_v: list[dict[str, float]] = [values]
 
             ramp = self.startup_steps(h_first, span)
             n_startup = len(ramp) - 1 if len(ramp) > 1 else 0
@@ -717,13 +729,14 @@ class Master:
                             if gs and inp.source_pos < ui:
                                 poly = interp.get(src)
                                 if poly is None:
-                                    poly = interpolate(hist_t, hist_y[src], hn, fresh[src], min(k, n_hist))
+                                    d = min(k, n_hist)
+                                    poly = interpolate(hist_t, [hv[src] for hv in hist_v[:d]], hn, fresh[src], d)
                                     interp[src] = poly
                             else:
                                 cached = extrap.get(src)
                                 if cached is None:
                                     d = min(k, n_hist - 1)
-                                    cached = (extrapolate(hist_t, hist_y[src], d), d)
+                                    cached = (extrapolate(hist_t, [hv[src] for hv in hist_v[: d + 1]], d), d)
                                     extrap[src] = cached
                                 poly = cached[0]
                             inputs[inp.port] = poly
@@ -731,8 +744,7 @@ class Master:
                         unit_steps[ui] += 1
                         self._call(ui, "do_step", tn, u.do_step, tn, hn, inputs)
                         out = self._checked_outputs(ui, self._call(ui, "get_outputs", tn, u.get_outputs), "do_step", tn)
-                        for o, v in out.items():
-                            fresh[f"{u.name}.{o}"] = v
+                        fresh.update(zip(out_names[ui], out.values()))  # out is in u.outputs order
 
                     # (E2): prediction at the end of the step against the value received.
                     sq, defect, degree = 0.0, 0.0, (k if extrap else -1)
@@ -784,10 +796,8 @@ class Master:
                     signals[key].append(fresh[key])
                 hist_t.insert(0, tn)
                 del hist_t[k + 1 :]
-                for key in out_keys:
-                    hy = hist_y[key]
-                    hy.insert(0, fresh[key])
-                    del hy[k + 1 :]
+                hist_v.insert(0, fresh)
+                del hist_v[k + 1 :]
                 for name, e in energies.items():
                     for key, series in unit_energy[name].items():
                         series.append(e[key])

@@ -155,6 +155,8 @@ OVT = exu.OutputVariableType
 
 _INTEGRATORS = ("generalized_alpha", "trapezoidal")
 _BALL = (3, 4)
+# port names per joint, formatted once (read every step)
+_FR, _FA, _W, _TF = ({j: f"{q}_{j}" for j in JOINTS} for q in ("Fr", "Fa", "w", "Tf"))
 
 
 def _port_names(shaft: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -309,6 +311,7 @@ class MechanismUnitBase(CosimUnit):
         self._gv = np.asarray(self.gravity, float)
         self._m_coupler = g.coupler_mass
         self._energies: tuple[float, float, float] | None = None
+        self._damper_matrix = np.zeros((6, 6))  # the ball-joint dampers' matrix, refilled per step
         self.mbs: Any = None
         self.solver: Any = None
         self.settings: Any = None
@@ -582,7 +585,7 @@ class MechanismUnitBase(CosimUnit):
     def _shaft_torques(self) -> tuple[float, float]:
         """(k·x, d·ẋ) of the shaft end at the current state, x = φ_d − θ, ẋ = ω_d − θ̇."""
         k, d = self.shaft
-        return k * (self._phi - self._theta), d * (self._omega_d - float(self._w_crank @ self._ua))
+        return k * (self._phi - self._theta), d * (self._omega_d - self._wc)
 
     def _set_shaft_offsets(self, phi: float, omega_d: float) -> None:
         """The connector's spring acts on (θ − θ₀) − offset, its damper on θ̇ − velocityOffset."""
@@ -605,9 +608,11 @@ class MechanismUnitBase(CosimUnit):
         mbs.SetLoadParameter(it.loads["rocker"], "loadVector", t_rocker.tolist())
         damping = {}
         for i, j in enumerate(_BALL):
-            d = max(u[f"Tf_{j}"], 0.0) / max(math.sqrt(self._w_rel[i] @ self._w_rel[i]), self.ball_speed_eps)
+            d = max(u[_TF[j]], 0.0) / max(self._w_ball[i], self.ball_speed_eps)
             if d != self._damping.get(j):
-                mbs.SetObjectParameter(it.dampers[j], "damping", np.diag([0.0, 0.0, 0.0, d, d, d]))
+                matrix = self._damper_matrix
+                matrix[3, 3] = matrix[4, 4] = matrix[5, 5] = d
+                mbs.SetObjectParameter(it.dampers[j], "damping", matrix)
             damping[j] = d
         self._damping = damping
         return damping
@@ -619,10 +624,11 @@ class MechanismUnitBase(CosimUnit):
         f1, f2, _ = g.rocker_frame.T
         rc = self._rot_crank = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.RotationMatrix)).reshape(3, 3)
         rr = self._rot_rocker = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.RotationMatrix)).reshape(3, 3)
-        th = math.atan2(rc[:, 0] @ e2, rc[:, 0] @ e1)
-        ps = math.atan2(rr[:, 0] @ f2, rr[:, 0] @ f1)
-        self._pin_a = self._oa + g.crank_radius * rc[:, 0]
-        self._pin_b = self._ob + g.rocker_length * rr[:, 0]
+        xc, xr = rc[:, 0], rr[:, 0]  # body x: towards the crank pin, the rocker pin
+        th = math.atan2(xc @ e2, xc @ e1)
+        ps = math.atan2(xr @ f2, xr @ f1)
+        self._pin_a = self._oa + g.crank_radius * xc
+        self._pin_b = self._ob + g.rocker_length * xr
         self._energies = None  # the state changed
         self._theta += math.remainder(th - self._theta, 2 * math.pi)
         self._psi = ps if not unwrap else self._psi + math.remainder(ps - self._psi, 2 * math.pi)
@@ -630,7 +636,10 @@ class MechanismUnitBase(CosimUnit):
         self._w_rocker = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.AngularVelocity))
         wa = np.asarray(mbs.GetMarkerOutput(it.markers["A"], OVT.AngularVelocity))
         wb = wa if self._coupler_rigid else np.asarray(mbs.GetMarkerOutput(it.markers["B"], OVT.AngularVelocity))
-        self._w_rel = np.array([self._w_crank - wa, self._w_rocker - wb])
+        w_rel = self._w_rel = np.array([self._w_crank - wa, self._w_rocker - wb])
+        # the scalar speeds every step needs, once: about the shaft axes, and |ω_rel| of the balls
+        self._wc, self._wr = float(self._w_crank @ self._ua), float(self._w_rocker @ self._ub)
+        self._w_ball = [math.hypot(*v) for v in w_rel.tolist()]
 
     def _stored_energies(self) -> tuple[float, float, float]:
         """(kinetic, gravity potential, strain) at the current state, cached until the next step.
@@ -688,27 +697,25 @@ class MechanismUnitBase(CosimUnit):
 
     def _read_outputs(self) -> dict[str, float]:
         g = self.geometry
-        f = self._bearing_loads()
+        f = {j: v.tolist() for j, v in self._bearing_loads().items()}
         fr = {j: math.hypot(v[0], v[1]) for j, v in f.items()}
         fa_c, fa_r = abs(f[1][2]), abs(f[6][2])  # the locating bearings carry a shaft's axial load
         fa = {1: g.axial_split_crank * fa_c, 2: (1 - g.axial_split_crank) * fa_c,
               5: (1 - g.axial_split_rocker) * fa_r, 6: g.axial_split_rocker * fa_r}
         # ball joints: axial = along the chord e = (B − A)/|B − A| between the two ball centres
         e = self._pin_b - self._pin_a
-        e /= math.sqrt(e @ e)
+        e = (e / math.sqrt(e @ e)).tolist()
         for j in _BALL:
-            v = np.asarray(self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force))
-            a = float(v @ e)
-            r = v - a * e
-            fa[j], fr[j] = abs(a), math.sqrt(r @ r)
-        wc, wr = float(self._w_crank @ self._ua), float(self._w_rocker @ self._ub)
-        w3, w4 = (math.sqrt(v @ v) for v in self._w_rel)
+            v = self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force).tolist()
+            a = v[0] * e[0] + v[1] * e[1] + v[2] * e[2]
+            fa[j], fr[j] = abs(a), math.hypot(v[0] - a * e[0], v[1] - a * e[1], v[2] - a * e[2])
+        wc, wr = self._wc, self._wr
+        w3, w4 = self._w_ball
         w = {1: wc, 2: wc, 3: w3, 4: w4, 5: wr, 6: wr}
         ke, pe, _ = self._stored_energies()
         out = {"omega_crank": wc, "theta_crank": self._theta, "omega_rocker": wr, "psi_rocker": self._psi}
-        out.update({f"Fr_{j}": float(fr[j]) for j in JOINTS})
-        out.update({f"Fa_{j}": float(fa[j]) for j in JOINTS})
-        out.update({f"w_{j}": float(w[j]) for j in JOINTS})
+        for j in JOINTS:
+            out[_FR[j]], out[_FA[j]], out[_W[j]] = fr[j], fa[j], w[j]
         out["KE"], out["PE"] = ke, pe
         if self.shaft:
             out["T_shaft"] = sum(self._shaft_torques())
