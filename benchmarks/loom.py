@@ -10,9 +10,10 @@ own interval (0.6 s = 6 weaving cycles at 600 rpm, 7 at 700 rpm) or `--t-end`, a
     real-time factor = simulated time / wall time of the simulation
 
 (> 1: faster than real time), measured on the integration (the single ODE, or the co-simulation
-master with its units) alone; compile time and the post-processing into time series and reports are
-shown apart. Nothing is written to disk. Timings on a shared VM vary by ±30 %: `--repeat` reports
-the median. `--smoke` simulates `quick` for 20 ms only, to show that the script works.
+master with its units) alone — for a co-simulation also split by unit and master; compile time
+and the post-processing into time series and reports are shown apart. Nothing is written to
+disk. Timings on a shared VM vary by ±30 %: `--repeat` reports the median. `--smoke` simulates
+`quick` for 20 ms only, to show that the script works.
 
 `--sensitivity` checks two numerical choices of the model on `quick` (docs/loom.md): the cut-off
 `f_load` of the low-pass that breaks the joint-load ↔ friction loop, and the friction smoothing
@@ -58,7 +59,11 @@ def measure(variant: str, t_end: float | None, repeat: int) -> dict:
         walls.append(run.ode.stats.wall_time_s)
     sim = float(run.ode.t[-1] - run.ode.t[0])
     wall = statistics.median(walls)
-    return {"variant": variant, "ok": run.ok, "cosim": bool(cm.graph.cosim), "states": len(cm.x0),
+    split = None
+    if run.cosim is not None:  # where a co-simulation's time goes (the last run's master statistics)
+        st = run.cosim.master.stats
+        split = {**{name: w for name, w in st.unit_wall_s.items()}, "master": st.master_wall_s}
+    return {"split": split, "variant": variant, "ok": run.ok, "cosim": bool(cm.graph.cosim), "states": len(cm.x0),
             "simulated_s": sim, "wall_s": wall, "rtf": sim / wall if wall > 0 else float("inf"),
             "steps": run.ode.stats.n_steps, "compile_s": compile_s,
             "post_s": statistics.median(totals) - wall}
@@ -145,13 +150,19 @@ def main(argv: list[str] | None = None) -> int:
     print("| variant | kind | states | simulated [s] | wall [s] | real-time factor | steps | compile [s] | post [s] |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     failed = False
+    splits = []
     for v in variants:
         r = measure(v, t_end, args.repeat)
+        if r["split"]:
+            splits.append((v, r["split"]))
         failed |= not r["ok"]
         kind = "co-simulation" if r["cosim"] else "one ODE"
         print(f"| {v}{'' if r['ok'] else ' (FAILED)'} | {kind} | {r['states']} | {r['simulated_s']:.3g} | "
               f"{r['wall_s']:.3g} | {r['rtf']:.3g} | {r['steps']} | {r['compile_s']:.2f} | {r['post_s']:.2f} |",
               flush=True)
+    for v, split in splits:
+        print(f"\n{v}, wall time of its last run by unit [s]: "
+              + ", ".join(f"{name} {w:.3f}" for name, w in split.items()))
     return 1 if failed else 0
 
 
