@@ -21,11 +21,12 @@ speed `eps_f` of T = M·tanh(ω/eps_f); per value it prints the wall time and th
 total dissipation, so the effect of each choice on the energy result can be read off.
 
 `--coupling` checks the co-simulation's numerical choices on `baseline` (or `--variant`): the macro
-step (1, 0.5, 0.25 ms) and which side steps first (`master = units`, the default, or `model`, the
-seed paper's order); per case the wall time, the input energy, the losses per category, the main
-shaft's kinetic-energy change and the global balance residual (in a co-simulation mostly the
-coupling's: energy the exchange created or lost), with the single-ODE `quick` (kinematic drives,
-the same equations) as the reference.
+step (1, 0.5, 0.25 ms), which side steps first (`master = units`, the default, or `model`, the
+seed paper's order) and, at 1 ms, two Exudyn steps per macro step (the units' `substeps`); per
+case the wall time, the input energy, the losses per category, the main shaft's kinetic-energy
+change and the global balance residual (in a co-simulation mostly the coupling's: energy the
+exchange created or lost), with the single-ODE `quick` (kinematic drives, the same equations) as
+the reference.
 """
 
 from __future__ import annotations
@@ -104,15 +105,18 @@ def coupling(variant: str, t_end: float | None) -> None:
     print()
     print("| case | wall [s] | RTF | supplied | " + " | ".join(cats) + " | ΔE J_main | residual | relative |")
     print("|---|---:|---:|---:|" + "---:|" * len(cats) + "---:|---:|---:|")
-    cases = [("quick (reference)", "quick", None, None)]
-    cases += [(f"{master} first, {h * 1e3:g} ms", variant, h, master)
+    cases = [("quick (reference)", "quick", None, None, 1)]
+    cases += [(f"{master} first, {h * 1e3:g} ms", variant, h, master, 1)
               for master in ("units", "model") for h in (1e-3, 5e-4, 2.5e-4)]
-    for label, v, h, master in cases:
+    cases.append(("units first, 1 ms, 2 Exudyn steps each", variant, 1e-3, "units", 2))
+    for label, v, h, master, substeps in cases:
         cm = compile_model(MODEL, v)
         if h is not None:
             settings = dict(cm.graph.settings)
             settings["cosim"] = {**settings.get("cosim", {}), "macro_step": h, "master": master}
-            cm = dataclasses.replace(cm, graph=dataclasses.replace(cm.graph, settings=settings))
+            cosim = {name: dataclasses.replace(spec, params={**spec.params, "substeps": float(substeps)})
+                     for name, spec in cm.graph.cosim.items()}
+            cm = dataclasses.replace(cm, graph=dataclasses.replace(cm.graph, settings=settings, cosim=cosim))
         run = run_variant(cm, None, overrides)
         ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
         wall = run.ode.stats.wall_time_s
