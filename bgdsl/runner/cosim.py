@@ -14,18 +14,18 @@ default, stepped directly; an implicit method such as "Radau" for a stiff 1D mod
 scheme = gauss_seidel (default) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max,
 initial); extrapolation = constant | linear (default) | quadratic; master = units (default) | model.
 
-Gauss–Seidel order (`master`): by default the co-simulated units step first, on the master's extrapolation of what the
-1D model sends them (a drive-shaft speed, joint friction torques), then the 1D model on an
-interpolation through the units' fresh outputs (shaft torques, joint speeds and loads). The seed
-paper steps the 1D model first (`master = model`); the other way round is measured better for the
-loom, because what
-the 1D side sends is smooth — the speed of the heavy main shaft, friction torques behind a load
-low-pass — while the units' shaft torques swing with the mechanisms' inertia forces within a
-macro step: at 1 ms the 1D-first order left a coupling residual of 5.2 J and +2.1 % input energy
-against the single-ODE `quick`, the units-first order −0.04 J and −0.17 % (docs/loom.md §3). The
-implicit loop between a joint's bearing torque (1D) and its load (3D) is broken by the same order:
-the units use the extrapolated friction torques; a `via previous` on a load connection makes the
-1D side hold the load received at the step's start instead (constant over the step).
+Gauss–Seidel order (`master`): by default the co-simulated units step first, on the master's
+extrapolation of what the 1D model sends them (a drive-shaft speed, joint friction torques), then
+the 1D model on an interpolation through the units' fresh outputs (shaft torques, joint speeds and
+loads). The seed paper steps the 1D model first (`master = model`). The units-first order is
+measured better for the loom, because what the 1D side sends is smooth — the speed of the heavy
+main shaft, friction torques behind a load low-pass — while the units' shaft torques swing with
+the mechanisms' inertia forces within a macro step: at 1 ms the 1D-first order left a balance
+residual of 5.2 J and +2.1 % input energy against the single-ODE `quick`, the units-first order
+−0.04 J and −0.17 % (docs/loom.md §3). The implicit loop between a joint's bearing torque (1D) and
+its load (3D) is broken by the same order: the units use the extrapolated friction torques; a
+`via previous` on a load connection makes the 1D side hold the load received at the step's start
+instead (constant over the step).
 """
 
 from __future__ import annotations
