@@ -92,15 +92,20 @@ def test_coupling_residual_is_in_the_ledger_and_closes_the_global_balance(rigid)
     assert ledger.balance.relative < 1e-3
 
 
-def test_loop_breakers_are_applied_and_listed(tmp_path):
-    model = tmp_path / "loops.bg"
+def bearing_on_joint6(path: Path, connections: str) -> Path:
+    """The test model with a library `Bearing` on joint 6 instead of its damper, its load
+    connections given as .bg lines; written to `path`."""
     lib = Path(__file__).parents[1] / "models" / "lib"
-    model.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
-                                               f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
-                     .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
-                     .replace("mech.joint6 -> D6", "mech.joint6 -> D6.shaft\n"
-                              "mech.joint6.Fr -> D6.Fr via postprocess\n"
-                              "mech.joint1.Fr -> D6.Fa via previous"))
+    path.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
+                                              f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
+                    .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
+                    .replace("mech.joint6 -> D6", f"mech.joint6 -> D6.shaft\n{connections}"))
+    return path
+
+
+def test_loop_breakers_are_applied_and_listed(tmp_path):
+    model = bearing_on_joint6(tmp_path / "loops.bg", "mech.joint6.Fr -> D6.Fr via postprocess\n"
+                                                     "mech.joint1.Fr -> D6.Fa via previous")
     for variant, expected in (("rigid", "previous: the value"), (None, "exact (model exchange")):
         cm = compile_model(model, variant)
         applied = {b["connection"]: b["applied"] for b in cm.graph.loop_breakers}
@@ -114,12 +119,7 @@ def test_loop_breakers_are_applied_and_listed(tmp_path):
 
 
 def test_solve_on_a_cosimulated_signal_is_refused(tmp_path):
-    model = tmp_path / "solve.bg"
-    lib = Path(__file__).parents[1] / "models" / "lib"
-    model.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
-                                               f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
-                     .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
-                     .replace("mech.joint6 -> D6", "mech.joint6 -> D6.shaft\nmech.joint6.Fr -> D6.Fr via solve"))
+    model = bearing_on_joint6(tmp_path / "solve.bg", "mech.joint6.Fr -> D6.Fr via solve")
     with pytest.raises(CompileError) as exc:
         compile_model(model, "rigid")
     assert [d.code for d in exc.value.diagnostics if d.is_error] == ["ER018"]
