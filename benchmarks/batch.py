@@ -87,7 +87,7 @@ def choose_model(n: int, tmp: Path, smoke: bool, which: str = "auto") -> tuple[s
 def _param_text(program, name: str) -> str | None:
     """A sweep of ±20 % around a parameter's value, in SI (a `NAME=a..b:N` template without N)."""
     from bgdsl.compiler.scope import ParamScope
-    from bgdsl.compiler.units import Quantity
+    from bgdsl.units import Quantity
 
     value = ParamScope(dict(program.params)).value(name)
     if not isinstance(value, Quantity) or value.value == 0:
@@ -158,7 +158,7 @@ def overheads(job: Job, tmp: Path, repeats: int) -> list[tuple[str, float]]:
                             " bgdsl.energy.ledger, bgdsl.report"], repeats) - start
     lark_s = _inner([py, "-c", "import bgdsl.syntax.parser as p, time; t = time.perf_counter(); p.lark_parser();"
                      " print(time.perf_counter() - t)"], repeats)
-    pint_s = _inner([py, "-c", "import bgdsl.compiler.units as u, time; import pint; t = time.perf_counter();"
+    pint_s = _inner([py, "-c", "import bgdsl.units as u, time; import pint; t = time.perf_counter();"
                      " u._registry()('kg'); print(time.perf_counter() - t)"], repeats)
     return [("job as its own process (wall)", process), ("execute_job in a warm process", warm),
             ("overhead per job (difference)", process - warm),

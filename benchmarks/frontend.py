@@ -35,7 +35,7 @@ from pathlib import Path
 
 import lark
 
-from bgdsl.compiler import units
+from bgdsl import units
 from bgdsl.compiler.check import check_file
 from bgdsl.diagnostics import render_concise
 from bgdsl.source import read_source

@@ -71,8 +71,8 @@ def measure(variant: str, t_end: float | None, repeat: int) -> dict:
 
 
 def sensitivity(t_end: float) -> None:
-    from bgdsl.compiler.units import Quantity, parse_unit
     from bgdsl.energy.ledger import build_ledger
+    from bgdsl.units import Quantity, parse_unit
 
     cases = [("f_load", "Hz", v) for v in (50.0, 100.0, 200.0, 400.0)]
     cases += [("eps_f", "rad/s", v) for v in (1.0, 2.0, 5.0, 10.0)]

@@ -109,7 +109,7 @@ def bind(ref: str, **params: float):
     loaded through the `bgdsl.implementations` entry points) can be bound."""
     import importlib
 
-    from bgdsl.library.registry import extern_allowed
+    from bgdsl.ir.registry import extern_allowed
 
     module_name, _, func_name = ref.partition(":")
     if not extern_allowed(module_name):

@@ -12,8 +12,8 @@ from bgdsl.compiler.elaborate import elaborate
 from bgdsl.compiler.pipeline import compile_model, front_end
 from bgdsl.compiler.variants import check_cli_uses
 from bgdsl.diagnostics import CompileError
-from bgdsl.library import registry
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.ir import registry
+from bgdsl.ir.registry import Implementation, PortSpec
 
 HERE = Path(__file__).parent / "models" / "components"
 

@@ -62,7 +62,7 @@ def run(unit, inputs: dict[str, float], t_end: float, h: float, each=None) -> di
 
 # ---------------------------------------------------------------------------------------- kinematics
 def test_default_geometry_assembles_with_the_estimated_swing() -> None:
-    s = MechanismGeometry().check()
+    s = K.check_linkage(MechanismGeometry())
     assert math.degrees(s.swing) == pytest.approx(83.7, abs=0.1)  # loom-data §6 row 17: 80° (60–90)
     assert math.degrees(s.transmission_min) > 40.0
     assert s.ratio_max == pytest.approx(-s.ratio_min, rel=1e-3)
@@ -70,9 +70,9 @@ def test_default_geometry_assembles_with_the_estimated_swing() -> None:
 
 def test_a_linkage_that_cannot_turn_round_is_refused() -> None:
     with pytest.raises(LinkageError, match="does not assemble at crank angle"):
-        dataclasses.replace(MechanismGeometry(), coupler_length=0.10).check()
+        K.check_linkage(dataclasses.replace(MechanismGeometry(), coupler_length=0.10))
     with pytest.raises(LinkageError, match="triangle"):
-        dataclasses.replace(MechanismGeometry(), rocker_inertia=(0.001, 0.001, 0.01)).check()
+        K.check_linkage(dataclasses.replace(MechanismGeometry(), rocker_inertia=(0.001, 0.001, 0.01)))
 
 
 def test_kinematic_derivatives_match_finite_differences() -> None:

@@ -32,12 +32,12 @@ from hypothesis import strategies as st
 from bgdsl.compiler.check import check_file
 from bgdsl.compiler.expr import FUNCTIONS
 from bgdsl.compiler.primitives import PRIMITIVES
-from bgdsl.compiler.units import DOMAINS
 from bgdsl.compiler.variants import COSIM_KEYS, SIMULATE_KEYS, VIA_KINDS
 from bgdsl.diagnostics import Diagnostic
 from bgdsl.source import Span
 from bgdsl.syntax.builder import KEYWORDS
 from bgdsl.syntax.parser import lark_parser
+from bgdsl.units import DOMAINS
 
 THOROUGH = os.environ.get("BGDSL_FUZZ") == "thorough"
 #: Inputs per test: 2 tests × 150 = 300 in short mode, 2 × 6000 = 12,000 in thorough mode.

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from bgdsl.compiler.pipeline import compile_model
-from bgdsl.compiler.units import DIMENSIONLESS, POWER, TORQUE, Dim, Quantity
 from bgdsl.diagnostics import CompileError
 from bgdsl.energy.ledger import build_ledger
 from bgdsl.library.motor import (
@@ -30,6 +29,7 @@ from bgdsl.library.motor import (
     solve_shaft_torque,
 )
 from bgdsl.runner.simulate import run_variant
+from bgdsl.units import DIMENSIONLESS, POWER, TORQUE, Dim, Quantity
 
 MODELS = Path(__file__).parent / "models" / "machinery"
 W_N = 1460 * math.pi / 30

@@ -1,4 +1,4 @@
-"""Tests for bgdsl.compiler.units: dimensions, quantities, unit parsing and bond-graph domains."""
+"""Tests for bgdsl.units: dimensions, quantities, unit parsing and bond-graph domains."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bgdsl.compiler import units as U
-from bgdsl.compiler.units import (
+from bgdsl import units as U
+from bgdsl.units import (
     ANGULAR_VELOCITY,
     CURRENT,
     DIMENSIONLESS,
@@ -313,7 +313,7 @@ def test_many_conversions_are_fast() -> None:
 
 
 def test_import_does_not_build_registry() -> None:
-    code = ("import sys, bgdsl.compiler.units as u; assert 'pint' not in sys.modules; "
+    code = ("import sys, bgdsl.units as u; assert 'pint' not in sys.modules; "
             "assert u._registry.cache_info().currsize == 0")
     # A fresh interpreter (this one has pint loaded already) that finds the same bgdsl package.
     root = str(Path(U.__file__).resolve().parents[2])

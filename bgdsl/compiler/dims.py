@@ -24,10 +24,10 @@ from fractions import Fraction
 
 from bgdsl.compiler.expr import ExprError, evaluate
 from bgdsl.compiler.primitives import PRIMITIVES
-from bgdsl.compiler.units import DOMAINS, POWER, TIME, Dim, Quantity, element_param_dims
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+from bgdsl.units import DOMAINS, POWER, TIME, Dim, Quantity, element_param_dims
 
 _HALF = Fraction(1, 2)
 #: The dimensionless Dim that junctions relate their bonds with. `_scaled` compares it by

@@ -22,13 +22,13 @@ from bgdsl.compiler.dims import const_dim
 from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, literal
 from bgdsl.compiler.primitives import PRIMITIVES
 from bgdsl.compiler.scope import Override, ParamScope
-from bgdsl.compiler.units import Quantity
 from bgdsl.compiler.variants import fidelity_choice
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.program import ComponentType, Program
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+from bgdsl.units import Quantity
 
 
 def _fail(code: str, message: str, span: Span | None, help: str | None = None,
@@ -237,8 +237,8 @@ class Elaborator:
         self._expand(impl.body, inner)
 
     def _builtin(self, name: str, ref: ast.BuiltinRef, inner: _Ctx, scope: ParamScope) -> None:
-        from bgdsl.compiler.expand import ExpandContext, source_dir
-        from bgdsl.library.registry import lookup_builtin
+        from bgdsl.ir.expand import ExpandContext, source_dir
+        from bgdsl.ir.registry import lookup_builtin
 
         impl, _ = lookup_builtin(ref.dotted)
         if impl is None or impl.expand is None:

@@ -21,9 +21,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from bgdsl.compiler.units import DIMENSIONLESS, Dim, DimensionError, Quantity, UnitError, parse_unit
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+from bgdsl.units import DIMENSIONLESS, Dim, DimensionError, Quantity, UnitError, parse_unit
 
 Value = Quantity | str
 
@@ -168,7 +168,7 @@ def _dim_product(a: Dim, b: Dim, sign: int) -> Dim:
 def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value]) -> Quantity:
     spec = FUNCTIONS.get(expr.func)
     if spec is None:
-        from bgdsl.compiler.names import did_you_mean
+        from bgdsl.names import did_you_mean
 
         raise ExprError("EU003", f"unknown function `{expr.func}`", expr.func_span,
                         help=did_you_mean(expr.func, FUNCTIONS) or

@@ -12,8 +12,8 @@ from __future__ import annotations
 from collections import defaultdict
 
 from bgdsl.compiler import dims
-from bgdsl.compiler.units import DOMAINS, POWER, Dim
 from bgdsl.ir.bondgraph import BondGraph
+from bgdsl.units import DOMAINS, POWER, Dim
 
 
 def bond_dims(graph: BondGraph) -> list[tuple[Dim | None, Dim | None]]:

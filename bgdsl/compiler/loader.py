@@ -115,7 +115,7 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
         if not target.is_file():
             hint = None
             if target.parent.is_dir():
-                from bgdsl.compiler.names import did_you_mean
+                from bgdsl.names import did_you_mean
 
                 hint = did_you_mean(target.name, [p.name for p in target.parent.glob("*.bg")])
             result.diagnostics.append(error(

@@ -19,10 +19,10 @@ from bgdsl.compiler.check import check_file
 from bgdsl.compiler.codegen import LoadedCode, generate_source, load, variables
 from bgdsl.compiler.elaborate import elaborate
 from bgdsl.compiler.equations import EquationSystem, generate_equations
-from bgdsl.compiler.units import Quantity
 from bgdsl.diagnostics import CompileError, Diagnostic, Note
 from bgdsl.ir.bondgraph import BondGraph
 from bgdsl.ir.program import Program
+from bgdsl.units import Quantity
 
 
 @dataclass(frozen=True)

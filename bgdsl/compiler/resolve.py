@@ -21,15 +21,15 @@ from dataclasses import dataclass, field
 from bgdsl.compiler import dims as dimcheck
 from bgdsl.compiler.expr import ExprError, Value, evaluate, references
 from bgdsl.compiler.loader import gc_paused
-from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.primitives import ELEMENT_VARIABLES, PRIMITIVES
 from bgdsl.compiler.scope import ParamScope, annotation_dim, check_annotation
-from bgdsl.compiler.units import DIMENSIONLESS, DOMAINS, TIME, Quantity
 from bgdsl.diagnostics import Diagnostic, DiagnosticBag, Note, error, warning
 from bgdsl.ir.program import ComponentType, Program, frozen
-from bgdsl.library.registry import lookup_builtin
+from bgdsl.ir.registry import lookup_builtin
+from bgdsl.names import did_you_mean
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+from bgdsl.units import DIMENSIONLESS, DOMAINS, TIME, Quantity
 
 PORT_CAUSALITIES = ("effort_in", "flow_in")
 

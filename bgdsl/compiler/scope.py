@@ -16,9 +16,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from bgdsl.compiler.expr import ExprError, Value, evaluate, references
-from bgdsl.compiler.names import did_you_mean
-from bgdsl.compiler.units import DimensionError, Quantity, UnitError, parse_unit
+from bgdsl.names import did_you_mean
 from bgdsl.syntax import ast
+from bgdsl.units import DimensionError, Quantity, UnitError, parse_unit
 
 
 @dataclass(frozen=True)

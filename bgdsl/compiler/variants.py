@@ -17,12 +17,12 @@ import fnmatch
 from collections.abc import Iterable, Mapping, Sequence
 
 from bgdsl.compiler.expr import ExprError
-from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.scope import ParamScope
-from bgdsl.compiler.units import DIMENSIONLESS, TIME, Quantity
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir.program import ComponentType, Program
+from bgdsl.names import did_you_mean
 from bgdsl.syntax import ast
+from bgdsl.units import DIMENSIONLESS, TIME, Quantity
 
 #: Loop-breakers for signal connections (issue: implicit loops), with their arguments and dims.
 VIA_KINDS: dict[str, dict[str, object]] = {

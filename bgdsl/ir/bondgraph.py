@@ -231,3 +231,8 @@ class BondGraph:
             out[b.src].append(b)
             out[b.dst].append(b)
         return out
+
+
+def send_signal(instance: str, port: str) -> str:
+    """The name of the 1D signal that carries what the model sends to a unit input."""
+    return f"{instance}~send.{port}"

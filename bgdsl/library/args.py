@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from bgdsl.compiler.expand import ExpandContext, fail_unknown
-from bgdsl.compiler.units import DIMENSIONLESS, Dim, Quantity
+from bgdsl.ir.expand import ExpandContext, fail_unknown
+from bgdsl.units import DIMENSIONLESS, Dim, Quantity
 
 _MISSING = object()
 

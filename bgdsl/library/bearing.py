@@ -81,8 +81,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import choice, number, text
-from bgdsl.library.registry import Implementation, PortSpec
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
 ROT = PortSpec("rotational")
@@ -605,7 +605,7 @@ def load_loss_table(path: str | Path) -> LossTable:
                      increasing and ≥ 0; T is the magnitude of the loss torque at speed |omega|
                      under loads |Fr|, |Fa| (≥ 0); no NaN or infinite value.
     """
-    from bgdsl.compiler.units import UnitError, parse_unit
+    from bgdsl.units import UnitError, parse_unit
 
     try:
         content = Path(path).read_text(encoding="utf-8")
@@ -775,7 +775,7 @@ def _eps(ctx) -> float:
 
 
 def _dim(unit: str):
-    from bgdsl.compiler.units import parse_unit
+    from bgdsl.units import parse_unit
 
     return parse_unit(unit)[1]
 

@@ -47,10 +47,10 @@ from __future__ import annotations
 import functools
 import math
 
-from bgdsl.compiler.units import DIMENSIONLESS, FORCE, LENGTH, PRESSURE, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import choice, number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.units import DIMENSIONLESS, FORCE, LENGTH, PRESSURE, TORQUE, Dim
 
 ROT = PortSpec("rotational")
 TRANS = PortSpec("translational")

@@ -17,7 +17,7 @@ from pathlib import Path
 from bgdsl.compiler.check import check_file
 from bgdsl.diagnostics import Diagnostic
 from bgdsl.ir.program import ComponentType
-from bgdsl.library.registry import Implementation, registry
+from bgdsl.ir.registry import Implementation, registry
 from bgdsl.source import SourceFile
 from bgdsl.syntax import ast
 

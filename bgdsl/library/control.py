@@ -30,10 +30,10 @@ from __future__ import annotations
 
 import math
 
-from bgdsl.compiler.units import DIMENSIONLESS, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.units import DIMENSIONLESS, TORQUE, Dim
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)

@@ -36,9 +36,9 @@ from __future__ import annotations
 
 import math
 
-from bgdsl.compiler.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import choice, number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)

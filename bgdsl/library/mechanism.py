@@ -44,8 +44,8 @@ import math
 import numpy as np
 
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
 from bgdsl.library.shaft import DAMPING, STIFFNESS
 
 N_TABLE = 720  # interpolation points per revolution: J error ~(2π/N)^4·J'''' ≪ 1e-6 J
@@ -232,10 +232,12 @@ def _shaft_params(ctx) -> tuple[float, float]:
 
 
 def _kinematic(ctx) -> None:
+    from solvers.exudyn import kinematics as kin
+
     geom = {k: float(ctx.param(k)) for k in GEOMETRY_PARAMS if ctx.param(k) is not None}
     k_shaft, d_shaft = _shaft_params(ctx)
     try:
-        summary = _geometry(geom).check()
+        summary = kin.check_linkage(_geometry(geom))
     except Exception as exc:  # the geometry refuses to assemble: say so at the fidelity's line
         raise ctx.fail(f"the mechanism geometry does not assemble over a revolution: {exc}") from None
     del summary

@@ -49,11 +49,11 @@ import csv
 import math
 from pathlib import Path
 
-from bgdsl.compiler.units import DIMENSIONLESS, POWER, TORQUE, VOLTAGE, Dim
 from bgdsl.constants import LOCAL_MAX_EXPAND, LOCAL_MAX_ITER, LOCAL_RTOL
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import choice, number, text
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.units import DIMENSIONLESS, POWER, TORQUE, VOLTAGE, Dim
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)

@@ -22,12 +22,12 @@ dependence (the ISO/TR method has none); for a seal whose loss dominates, use a 
 
 from __future__ import annotations
 
-from bgdsl.compiler.units import parse_unit
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import number
 from bgdsl.library.bearing import EPS_SPEED, RPM_PER_RAD_S
-from bgdsl.library.registry import Implementation, PortSpec
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
+from bgdsl.units import parse_unit
 
 ROT = PortSpec("rotational")
 #: ISO/TR 14179-2 seal loss coefficient: P [W] = ISO_LIP_COEFF · d² [mm²] · n [r/min]

@@ -14,10 +14,10 @@ both in integral causality (docs/language.md §13).
 
 from __future__ import annotations
 
-from bgdsl.compiler.units import DIMENSIONLESS, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.registry import Implementation, PortSpec
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.units import DIMENSIONLESS, TORQUE, Dim
 
 ROT = PortSpec("rotational")
 STIFFNESS = TORQUE  # N·m/rad: the radian is dimensionless

@@ -26,18 +26,21 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+import solvers
 from bgdsl.cache import prune, touch
 from bgdsl.compiler.codegen import cache_dir
 
 NATIVE_DIR = Path(__file__).resolve().parent
 KERNEL_DIR = NATIVE_DIR / "kernels"
-SOLVER_SOURCE = NATIVE_DIR / "rk45.c"
+#: The C integrator and its interface to generated models live with the other integrators.
+SOLVER_DIR = Path(solvers.__file__).resolve().parent / "native"
+SOLVER_SOURCE = SOLVER_DIR / "rk45.c"
 #: Model code is straight-line: -O1 runs the loom's RHS as fast as -O2/-O3 (2.21 / 2.14 / 2.15 µs,
 #: measured) and compiles in half the time (1.3 s against 2.6 s), which a parameter sweep pays per
 #: job. The integrator's loops vectorise at -O3 (10 % of a loom run); it is compiled once.
 MODEL_FLAGS = ("-O1",)
 SOLVER_FLAGS = ("-O3",)
-COMMON_FLAGS = ("-fPIC", "-std=c99", "-fno-math-errno", f"-I{NATIVE_DIR}")
+COMMON_FLAGS = ("-fPIC", "-std=c99", "-fno-math-errno", f"-I{SOLVER_DIR}")
 
 
 class NativeUnavailable(RuntimeError):

@@ -54,7 +54,7 @@ def source_of(compiled) -> tuple[str, list[tuple]]:
 def selected_variables(compiled) -> tuple[str, ...]:
     """The variables `NativeModel.values` returns: what a co-simulated model sends to its units
     (in `compiled.graph.cosim` order, as bgdsl.runner.cosim reads them)."""
-    from bgdsl.runner.cosim import send_signal
+    from bgdsl.ir.bondgraph import send_signal
 
     return tuple(f"s_{send_signal(name, port)}" for name, spec in compiled.graph.cosim.items()
                  for port in spec.sends)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from bgdsl.library.bearing import ACBB, CRB, DGBB, map_torque, skf_torque
-from bgdsl.native.registry import NativeKernel
+from bgdsl.native.kernel import NativeKernel
 
 
 def closure_constants(fn: Callable) -> dict[str, object]:

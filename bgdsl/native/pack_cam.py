@@ -8,7 +8,7 @@ in the C file's header) and, for `cam_loss`, the loss constants the Python closu
 from __future__ import annotations
 
 from bgdsl.library.cam import CamLaw
-from bgdsl.native.registry import NativeKernel
+from bgdsl.native.kernel import NativeKernel
 
 
 def _law_block(law: float, stroke: float, rise: float, dwell: float, ret: float, phase: float) -> list[float]:

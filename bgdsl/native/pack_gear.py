@@ -9,8 +9,8 @@ precomputation is written once, in bgdsl/library/gear.py).
 from __future__ import annotations
 
 from bgdsl.library.gear import efficiency_loss, mesh_loss
+from bgdsl.native.kernel import NativeKernel
 from bgdsl.native.pack_bearing import closure_constants
-from bgdsl.native.registry import NativeKernel
 
 
 def pack_efficiency(**params: float) -> list[float]:

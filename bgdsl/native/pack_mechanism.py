@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from bgdsl.library import mechanism as mech
-from bgdsl.native.registry import NativeKernel
+from bgdsl.native.kernel import NativeKernel
 
 
 def _block(flag: float, share: float, rows: list[tuple[np.ndarray, np.ndarray]], n: int, h: float) -> list[float]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from bgdsl.constants import LOCAL_MAX_EXPAND, LOCAL_MAX_ITER, LOCAL_RTOL
 from bgdsl.library.motor import LossMap, ParametricLosses, parametric_model
-from bgdsl.native.registry import NativeKernel
+from bgdsl.native.kernel import NativeKernel
 
 
 def _solver() -> list[float]:

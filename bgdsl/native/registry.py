@@ -15,17 +15,12 @@ compares it with its Python callable: for tests of the twins, a plug-in's includ
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable
 from functools import cache
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class NativeKernel:
-    c_name: str
-    pack: Callable[..., Sequence[float]]
+from bgdsl.native.kernel import NativeKernel
 
 
 @cache

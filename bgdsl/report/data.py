@@ -18,7 +18,6 @@ import pandas as pd
 import bgdsl
 from bgdsl.constants import BALANCE_TOL_COSIM, BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS
 from bgdsl.energy.ledger import Balance, Ledger
-from bgdsl.native.model import backend
 
 #: energy.csv, one row per element that carries power (junctions carry none):
 ENERGY_COLUMNS = (
@@ -162,7 +161,7 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
         "t_end": ledger.t_end,
         "ledger": {"method": ledger.method, "balance_tol": tol},
         "solver": {"t_start": run.settings.t_start, "t_end": run.settings.t_end, **solver_dict(run.settings, run.ode),
-                   "backend": backend(cm, run.settings.method)},
+                   "backend": run.backend},
         "totals": {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
                    "activity_J": activity, "duration_s": ledger.duration,
                    "mean_input_power_W": ledger.mean_input_power_W},

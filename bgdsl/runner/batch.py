@@ -21,17 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bgdsl.compiler.units import Quantity
-from bgdsl.runner.jobs import Job, files_hash, point_label
-
-
-class BatchError(Exception):
-    """A batch that cannot start: the message says why and what to do. `key` names the part of the
-    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line."""
-
-    def __init__(self, message: str, key: str | None = None):
-        super().__init__(message)
-        self.key = key
+from bgdsl.runner.jobs import BatchError, Job, files_hash, point_label
+from bgdsl.units import Quantity
 
 
 @dataclass(frozen=True)
@@ -101,7 +92,7 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         names = list(variants or ["default"])
     for v in names:
         if v != "default" and v not in program.variants:
-            from bgdsl.compiler.names import did_you_mean
+            from bgdsl.names import did_you_mean
 
             hint = did_you_mean(v, program.variants) or f"its variants: {', '.join(program.variants) or 'none'}"
             raise BatchError(f"model `{program.name}` has no variant `{v}` ({hint})", "variants")
@@ -123,7 +114,7 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
     scope = ParamScope(dict(program.params))
     for i, s in enumerate(sweeps):
         if s.name not in program.params:
-            from bgdsl.compiler.names import did_you_mean
+            from bgdsl.names import did_you_mean
 
             raise BatchError(f"sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
                              + (f" ({did_you_mean(s.name, program.params)})"

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from bgdsl.compiler.flatdims import bond_dims
-from bgdsl.compiler.units import POWER, TIME, Dim
+from bgdsl.units import POWER, TIME, Dim
 
 
 @dataclass(frozen=True)

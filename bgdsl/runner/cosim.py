@@ -80,11 +80,6 @@ def _mechanism_unit(spec: bg.CosimSpec):
     return FlexibleMechanismUnit(unit_name(spec.name), geometry, **common, **extra)
 
 
-def send_signal(instance: str, port: str) -> str:
-    """The name of the 1D signal that carries what the model sends to a unit input."""
-    return f"{instance}~send.{port}"
-
-
 def _model_unit(compiled, settings: SolverSettings):
     """The generated 1D model as an OdeUnit: inputs = its co-simulation inputs, outputs = what it
     sends to the units. Its own trajectory it records itself (`_ModelUnit.history`): handing the
@@ -94,7 +89,7 @@ def _model_unit(compiled, settings: SolverSettings):
     inputs = tuple(module.EXT_INPUTS)
     variables = list(module.VARIABLES)
     sends = [(name, port) for name, spec in compiled.graph.cosim.items() for port in spec.sends]
-    send_idx = [variables.index(f"s_{send_signal(n, p)}") for n, p in sends]
+    send_idx = [variables.index(f"s_{bg.send_signal(n, p)}") for n, p in sends]
     out_names = tuple(f"{n}.{p}" for n, p in sends)
     u_buf = module._U
 

@@ -27,7 +27,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 
-from bgdsl.runner.jobs import Job, is_done, read_status
+from bgdsl.runner.jobs import BatchError, Job, is_done, read_status
 
 Event = Callable[[str, Job, dict | None], None]
 
@@ -168,8 +168,6 @@ class DaskExecutor:
         try:
             client = Client(self.address, timeout="20s")
         except (OSError, ValueError) as exc:  # unreachable, refused, or not an address
-            from bgdsl.runner.batch import BatchError
-
             raise BatchError(f"cannot reach the dask scheduler at {self.address} ({exc}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS` (docs/batch.md)") from None
         results: dict[int, dict] = {}

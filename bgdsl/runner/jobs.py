@@ -18,6 +18,15 @@ from pathlib import Path
 from bgdsl import __version__
 
 
+class BatchError(Exception):
+    """A batch that cannot start: the message says why and what to do. `key` names the part of the
+    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
 @dataclass(frozen=True)
 class Job:
     model: str  # absolute path of the model file

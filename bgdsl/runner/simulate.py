@@ -46,6 +46,7 @@ class VariantRun:
     directory: Path | None
     timeseries: Path | None = None  # the written time-series file
     cosim: object = None  # bgdsl.runner.cosim.CosimRun when components ran in their own solvers
+    backend: str = ""  # which back end integrated it, for the reports: "C (RK45)" or "Python: <why>"
 
     @property
     def ok(self) -> bool:
@@ -170,5 +171,8 @@ def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = 
         meta = pd.DataFrame([{"column": c.name, "unit": c.unit, "quantity": c.quantity, "element": c.element,
                               "component": c.component} for c in cols])
         write_csv(meta, directory / "columns.csv")
-    return VariantRun(compiled, settings, ode, df, tuple(cols), directory, timeseries, crun)
+    from bgdsl.native.model import backend
+
+    return VariantRun(compiled, settings, ode, df, tuple(cols), directory, timeseries, crun,
+                      backend(compiled, settings.method))
 

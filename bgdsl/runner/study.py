@@ -82,7 +82,7 @@ def load_study(path: str | Path) -> Study:
     nodes = _mapping(root)
     for key in data:
         if key not in KEYS:
-            from bgdsl.compiler.names import did_you_mean
+            from bgdsl.names import did_you_mean
 
             raise fail(nodes.get(key), str(key), "unknown key" + (f" ({did_you_mean(str(key), KEYS)})"
                                                                   if did_you_mean(str(key), KEYS) else
@@ -115,7 +115,7 @@ def load_study(path: str | Path) -> Study:
             raise fail(node, key, "needs `param: NAME` and either start/stop/n or values")
         for k in s:
             if k not in SWEEP_KEYS:
-                from bgdsl.compiler.names import did_you_mean
+                from bgdsl.names import did_you_mean
 
                 hint = did_you_mean(str(k), SWEEP_KEYS) or f"a sweep has {', '.join(sorted(SWEEP_KEYS))}"
                 raise fail(_mapping(node).get(k, node), f"{key}.{k}", f"unknown key ({hint})")
@@ -164,8 +164,8 @@ def _timeout(value, node, fail) -> float | None:
     if isinstance(value, int | float):
         seconds = float(value)
     else:
-        from bgdsl.compiler.units import TIME
         from bgdsl.runner.batch import BatchError, parse_value
+        from bgdsl.units import TIME
 
         try:
             q = parse_value(str(value))

@@ -2,10 +2,11 @@
 
 Modules
     `geometry`    `MechanismGeometry`: plain-float geometry and mass data (SI), joint numbering and
-                  frames, `check()` that the linkage turns round (numpy only).
+                  frames, `validate()` of the data alone (numpy only).
     `kinematics`  closed-form ψ(θ), ψ′, ψ″, reduced inertia J_red(θ) and J_red′, gravity torque,
-                  Lagrange equation, Newton–Euler joint reactions (numpy only) — the 1-D
-                  ``kinematic`` fidelity and the reference for the Exudyn models.
+                  Lagrange equation, Newton–Euler joint reactions, `check_linkage` that the linkage
+                  turns round (numpy only) — the 1-D ``kinematic`` fidelity and the reference for
+                  the Exudyn models.
     `rigid`       `RigidMechanismUnit`: the mechanism in Exudyn as a `solvers.cosim.unit.CosimUnit`.
     `flexible`    `FlexibleMechanismUnit`: the same with an HCB-reduced elastic coupler (FFRF).
     `brick_fem`   structured Hex8 mesh + M, K for Exudyn's FEMinterface (numpy/scipy).

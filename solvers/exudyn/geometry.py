@@ -204,19 +204,10 @@ class MechanismGeometry:
         return {1: oa + s1 * ua, 2: oa + s2 * ua, 5: ob + s5 * ub, 6: ob + s6 * ub}
 
     # ------------------------------------------------------------------ validation
-    def check(self, n: int = 360, min_transmission_deg: float = 1.0) -> LinkageSummary:
-        """Validate the data and solve the position problem at ``n`` crank angles over 2π.
-
-        Assembly condition (the spatial analogue of Grashof's rule for a full-turning crank): with
-        d = A(θ) − O_B, P = d·f₁, Q = d·f₂, R = (|d|² + c² − b²)/(2c), the closure reads
-        P cos ψ + Q sin ψ = R, which has a real solution iff |R| ≤ ρ = √(P² + Q²). It must hold for
-        every θ; |R| = ρ is a dead point (the transmission angle, between the coupler and the
-        rocker-tip velocity, is 0 there and dψ/dθ is unbounded). Raises `LinkageError` naming the
-        first crank angle where the linkage does not assemble, where the transmission angle drops
-        below ``min_transmission_deg``, or where ψ jumps across ±π (rotate ``rocker_zero``).
-        """
-        from solvers.exudyn import kinematics  # local import: kinematics imports this module
-
+    def validate(self) -> None:
+        """Check the data alone (positive sizes and masses, fractions, physical inertias, axes that
+        are not parallel); raises `LinkageError` naming the first bad field. Whether the linkage
+        assembles over a revolution is `solvers.exudyn.kinematics.check_linkage`."""
         for name in ("crank_radius", "coupler_length", "rocker_length", "crank_mass", "rocker_mass",
                      "coupler_section", "coupler_density"):
             v = getattr(self, name)
@@ -241,31 +232,3 @@ class MechanismGeometry:
         if abs(self.crank_frame[:, 2] @ self.rocker_frame[:, 2]) > 1 - 1e-12:
             raise LinkageError("crank and rocker axes are parallel: use a planar four-bar model")
 
-        theta = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-        p, q, r = kinematics.closure_coefficients(self, theta)
-        rho = np.hypot(p, q)
-        bad = np.nonzero(np.abs(r) > rho)[0]
-        if bad.size:
-            k = bad[0]
-            too = "long" if r[k] > rho[k] else "short"
-            raise LinkageError(
-                f"the linkage does not assemble at crank angle {math.degrees(theta[k]):.1f}° "
-                f"(|R| = {abs(r[k]):.4g} m > ρ = {rho[k]:.4g} m: the rocker cannot reach; coupler "
-                f"length {self.coupler_length} m is too {too} for this crank/rocker/offset); "
-                f"{bad.size} of {n} angles fail"
-            )
-        mu = kinematics.transmission_angle(self, theta)
-        k = int(np.argmin(mu))
-        if math.degrees(mu[k]) < min_transmission_deg:
-            raise LinkageError(
-                f"the linkage locks: transmission angle {math.degrees(mu[k]):.2f}° at crank angle "
-                f"{math.degrees(theta[k]):.1f}° (dead point; dψ/dθ unbounded)"
-            )
-        psi = kinematics.rocker_angle(self, theta)
-        jumps = np.abs(np.diff(np.concatenate([psi, psi[:1]])))
-        if np.any(jumps > np.pi):
-            raise LinkageError("the rocker angle crosses ±π within the swing; rotate rocker_zero")
-        _, dpsi, _ = kinematics.transmission(self, theta)
-        jr, _ = kinematics.reduced_inertia(self, theta)
-        return LinkageSummary(float(psi.min()), float(psi.max()), float(dpsi.min()), float(dpsi.max()),
-                              float(mu.min()), float(jr.max()))

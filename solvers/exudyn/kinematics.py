@@ -47,17 +47,19 @@ convention, in the joint frames listed in `solvers.exudyn.geometry`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from solvers.exudyn.geometry import JOINTS, MechanismGeometry
+from solvers.exudyn.geometry import JOINTS, LinkageError, LinkageSummary, MechanismGeometry
 
 __all__ = [
     "DEFAULT_GRAVITY",
     "BodyState",
     "InverseDynamics",
     "body_states",
+    "check_linkage",
     "closure_coefficients",
     "coupler_frame",
     "crank_acceleration",
@@ -120,8 +122,6 @@ def linkage_state(g: MechanismGeometry, theta: float | np.ndarray) -> _Kin:
     """Closed-form position, velocity and acceleration analysis at the crank angles θ.
 
     Raises `solvers.exudyn.geometry.LinkageError` where the linkage does not assemble."""
-    from solvers.exudyn.geometry import LinkageError
-
     th = np.atleast_1d(np.asarray(theta, dtype=float))
     e1, e2, _ = g.crank_frame.T
     f1, f2, _ = g.rocker_frame.T
@@ -385,3 +385,46 @@ def inverse_dynamics(g: MechanismGeometry, theta: float, omega: float, alpha: fl
     axial[1], axial[2] = g.axial_split_crank * fa_c, (1 - g.axial_split_crank) * fa_c
     axial[6], axial[5] = g.axial_split_rocker * fa_r, (1 - g.axial_split_rocker) * fa_r
     return InverseDynamics(float(x[16]), forces, local, radial, axial, residual)
+
+
+def check_linkage(g: MechanismGeometry, n: int = 360, min_transmission_deg: float = 1.0) -> LinkageSummary:
+    """Validate the data (`MechanismGeometry.validate`), then solve the position problem at ``n``
+    crank angles over 2π and return the swing, transmission and reduced-inertia summary.
+
+    Assembly condition (the spatial analogue of Grashof's rule for a full-turning crank): with
+    d = A(θ) − O_B, P = d·f₁, Q = d·f₂, R = (|d|² + c² − b²)/(2c), the closure reads
+    P cos ψ + Q sin ψ = R, which has a real solution iff |R| ≤ ρ = √(P² + Q²). It must hold for
+    every θ; |R| = ρ is a dead point (the transmission angle, between the coupler and the
+    rocker-tip velocity, is 0 there and dψ/dθ is unbounded). Raises `LinkageError` naming the
+    first crank angle where the linkage does not assemble, where the transmission angle drops
+    below ``min_transmission_deg``, or where ψ jumps across ±π (rotate ``rocker_zero``).
+    """
+    g.validate()
+    theta = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    p, q, r = closure_coefficients(g, theta)
+    rho = np.hypot(p, q)
+    bad = np.nonzero(np.abs(r) > rho)[0]
+    if bad.size:
+        k = bad[0]
+        too = "long" if r[k] > rho[k] else "short"
+        raise LinkageError(
+            f"the linkage does not assemble at crank angle {math.degrees(theta[k]):.1f}° "
+            f"(|R| = {abs(r[k]):.4g} m > ρ = {rho[k]:.4g} m: the rocker cannot reach; coupler "
+            f"length {g.coupler_length} m is too {too} for this crank/rocker/offset); "
+            f"{bad.size} of {n} angles fail"
+        )
+    mu = transmission_angle(g, theta)
+    k = int(np.argmin(mu))
+    if math.degrees(mu[k]) < min_transmission_deg:
+        raise LinkageError(
+            f"the linkage locks: transmission angle {math.degrees(mu[k]):.2f}° at crank angle "
+            f"{math.degrees(theta[k]):.1f}° (dead point; dψ/dθ unbounded)"
+        )
+    psi = rocker_angle(g, theta)
+    jumps = np.abs(np.diff(np.concatenate([psi, psi[:1]])))
+    if np.any(jumps > np.pi):
+        raise LinkageError("the rocker angle crosses ±π within the swing; rotate rocker_zero")
+    _, dpsi, _ = transmission(g, theta)
+    jr, _ = reduced_inertia(g, theta)
+    return LinkageSummary(float(psi.min()), float(psi.max()), float(dpsi.min()), float(dpsi.max()),
+                          float(mu.min()), float(jr.max()))

@@ -254,7 +254,7 @@ class MechanismUnitBase(CosimUnit):
     Parameters
     ----------
     name : unit name (no ``"."``).
-    geometry : `MechanismGeometry` (default: the reference estimates); ``geometry.check()`` is run.
+    geometry : `MechanismGeometry` (default: the reference estimates); ``kinematics.check_linkage(geometry)`` is run.
     theta0, omega0 : initial crank angle [rad] and speed [rad/s]; all bodies start with the
         consistent velocities of `kinematics.body_states` (flexible coordinates at rest).
     gravity : gravity vector in the mechanism frame [m/s²] (default −9.81 along y, see
@@ -285,7 +285,7 @@ class MechanismUnitBase(CosimUnit):
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.name = name
         self.geometry = geometry if geometry is not None else MechanismGeometry()
-        self.linkage = self.geometry.check()
+        self.linkage = kinematics.check_linkage(self.geometry)
         self.theta0, self.omega0 = float(theta0), float(omega0)
         self.gravity = tuple(float(x) for x in gravity)
         self.substeps = int(substeps)

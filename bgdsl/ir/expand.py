@@ -18,10 +18,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from bgdsl.compiler.units import Quantity
 from bgdsl.diagnostics import CompileError, error
 from bgdsl.ir import bondgraph as bg
 from bgdsl.source import Span
+from bgdsl.units import Quantity
 
 
 class ExpandError(Exception):
@@ -139,10 +139,8 @@ class ExpandContext:
         """Declare that this instance runs in its own solver (see bgdsl.ir.bondgraph.CosimSpec).
         What it sends becomes a named 1D signal each (`<instance>~send.<input>`), so the generated
         code computes it with everything else."""
-        from bgdsl.runner.cosim import send_signal
-
         for port, expr in sends.items():
-            q = send_signal(self.name, port)
+            q = bg.send_signal(self.name, port)
             self._el.signals[q] = bg.FlatSignal(q, expr, self.span, self.owner)
         self._el.cosim[self.name] = bg.CosimSpec(self.name, kind, dict(params), dict(sends), tuple(receives),
                                                  tuple(bonds), self.span)
@@ -172,7 +170,7 @@ def source_dir(span: Span | None) -> Path:
 
 
 def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> CompileError:
-    from bgdsl.compiler.names import did_you_mean
+    from bgdsl.names import did_you_mean
 
     return ctx.fail(f"unknown {what} `{value}`", did_you_mean(str(value), choices)
                     or f"choose one of {', '.join(sorted(choices))}")

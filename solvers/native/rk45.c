@@ -3,7 +3,8 @@
  * MIN_FACTOR 0.2, MAX_FACTOR 10, error exponent −1/5, RMS error norm with the scale
  * atol + rtol·max(|y|, |y_new|)), so that a native run takes the steps scipy would take, up to
  * rounding. Compiled once per machine (-O3: its loops vectorise) and linked with each model's
- * bg_model_rhs (bgdsl/native/build.py).
+ * bg_model_rhs (bgdsl/native/build.py). It knows nothing of bgdsl beyond the interface in
+ * bgdsl_native.h that generated models implement.
  *
  * One difference, on purpose: a non-finite derivative at a trial stage rejects the step (h × 0.2)
  * instead of stopping, so that a trial point outside a law's domain (a probe step that overshoots)

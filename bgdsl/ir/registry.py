@@ -41,7 +41,7 @@ class Implementation:
     doc: str = ""
     extra: Mapping[str, object] = field(default_factory=dict)
     #: expand(ctx) builds the implementation's flat elements through an `ExpandContext`
-    #: (bgdsl.compiler.expand); None for an interface-only declaration.
+    #: (bgdsl.ir.expand); None for an interface-only declaration.
     expand: Callable[..., None] | None = None
     #: the power terms the implementation contributes, by element role, for `bgdsl components`
     power_terms: tuple[str, ...] = ()
@@ -86,7 +86,7 @@ class Implementation:
             if a.name is None:
                 out.append(error("ER007", f"arguments of `{self.name}` must be named", a.span))
             elif a.name not in self.params:
-                from bgdsl.compiler.names import did_you_mean
+                from bgdsl.names import did_you_mean
 
                 out.append(error("ER007", f"`{self.name}` has no parameter `{a.name}`", a.name_span,
                                  help=did_you_mean(a.name, self.params)
