@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from bgdsl.compiler.loader import load
-from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.resolve import resolve
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.ir.program import Program
+from bgdsl.names import did_you_mean
 from bgdsl.source import SourceFile
 
 
