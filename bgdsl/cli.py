@@ -69,8 +69,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
                    help="choose a fidelity for instances or a component type (repeatable)")
     p.add_argument("--emit", choices=("math", "py"), default="math", help="what to print")
+    p.add_argument("--form", choices=("equations", "state-space"), default="equations",
+                   help="`state-space`: the matrices A, B, C, D of a linear time-invariant model")
     _add_format(p)
     p.set_defaults(func=cmd_equations)
+
+    p = sub.add_parser("linearize", help="linearise at an operating point: eigenvalues, frequencies, damping",
+                       description="Compile a model variant, integrate it to the operating point (--at; "
+                       "default: the initial state), linearise its right-hand side numerically and print "
+                       "the modes: eigenvalues, natural and damped frequencies, damping ratios, time "
+                       "constants and the states that take part most.")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("--at", type=float, default=None, metavar="SECONDS",
+                   help="time of the operating point (default: t_start, the initial state)")
+    p.add_argument("--matrix", action="store_true", help="also print the Jacobian A")
+    _add_format(p)
+    p.set_defaults(func=cmd_linearize)
 
     p = sub.add_parser("run", help="simulate model variants and write their results and energy reports",
                        description="Compile and simulate each variant; writes DIR/<model>/<variant>/ with the "
@@ -225,12 +242,50 @@ def cmd_equations(args: argparse.Namespace) -> int:
     if args.emit == "py":
         print(cm.code.source)
         return EXIT_OK
+    if args.form == "state-space":
+        from bgdsl.runner.linearize import state_space, state_space_text
+
+        ss = state_space(cm)
+        if ss is None:
+            print(f"bgdsl: error: {args.model} (variant {cm.graph.variant}) is not linear time-invariant "
+                  "(a nonlinear law, a modulated element, an algebraic loop or co-simulated units): "
+                  "`bgdsl linearize` linearises it at an operating point", file=sys.stderr)
+            return EXIT_MODEL
+        print(state_space_text(ss, cm.graph.model, cm.graph.variant))
+        return EXIT_OK
     from bgdsl.compiler.show import causality_table, equations_text
 
     print("## causality\n")
     print(causality_table(cm))
     print()
     print(equations_text(cm))
+    return EXIT_OK
+
+
+def cmd_linearize(args: argparse.Namespace) -> int:
+    cm, code = _compile(args)
+    if cm is None:
+        return code
+    if cm.graph.cosim:
+        print(f"bgdsl: error: {args.model} (variant {cm.graph.variant}) co-simulates "
+              f"{', '.join(sorted(cm.graph.cosim))} in their own solvers: there is no single Jacobian to "
+              "take; linearise a variant whose mechanisms run at the `kinematic` fidelity", file=sys.stderr)
+        return EXIT_MODEL
+    from bgdsl.runner.linearize import jacobian, matrix_text, modes, modes_text, operating_point
+
+    try:
+        t, x = operating_point(cm, args.at)
+    except ValueError as exc:
+        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        return EXIT_SIM
+    a = jacobian(cm, t, x)
+    names = cm.state_names[: cm.n_physical]
+    print(f"# model {cm.graph.model}, variant {cm.graph.variant}: linearised at t = {t:g} s, "
+          f"{cm.n_physical} states")
+    if args.matrix:
+        print("\n".join(matrix_text("A = df/dx", a, names, names)))
+    print()
+    print(modes_text(modes(a, names)))
     return EXIT_OK
 
 

@@ -79,7 +79,7 @@ class _Extractor:
                 return (out, a0 + sign * b0)
             if e.op in "*/" or e.op == "^":
                 if _time_only(e) and not isinstance(e, bg.FConst):
-                    return self._input(e) if bg.fexpr_refs(e) else ({}, _fold(e))
+                    return self._input(e) if bg.fexpr_refs(e) else ({}, fold_constant(e))
                 fa, fb = self.form(e.left), self.form(e.right)
                 if e.op == "*":
                     if not fa[0]:
@@ -95,7 +95,7 @@ class _Extractor:
                 raise _NotLinear
         if isinstance(e, bg.FCall):
             if _time_only(e):
-                return self._input(e) if bg.fexpr_refs(e) else ({}, _fold(e))
+                return self._input(e) if bg.fexpr_refs(e) else ({}, fold_constant(e))
             forms = [self.form(a) for a in e.args]
             if all(not f[0] for f in forms):
                 return ({}, float(FUNCTIONS[e.func].impl(*(f[1] for f in forms))))
@@ -106,27 +106,37 @@ def _scale(f: Form, s: float) -> Form:
     return ({k: v * s for k, v in f[0].items()}, f[1] * s)
 
 
-def _fold(e: bg.FExpr) -> float:
+def fold_constant(e: bg.FExpr) -> float:
+    """The value of an expression of constants only (raises for anything else)."""
     if isinstance(e, bg.FConst):
         return float(e.value)
     if isinstance(e, bg.FNeg):
-        return -_fold(e.operand)
+        return -fold_constant(e.operand)
     if isinstance(e, bg.FBin):
-        a, b = _fold(e.left), _fold(e.right)
+        a, b = fold_constant(e.left), fold_constant(e.right)
         return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else math.nan, "^": a ** b}[e.op]
     if isinstance(e, bg.FCall):
-        return float(FUNCTIONS[e.func].impl(*(_fold(a) for a in e.args)))
+        return float(FUNCTIONS[e.func].impl(*(fold_constant(a) for a in e.args)))
     raise _NotLinear
 
 
-def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = ()) -> LtiForm | None:
-    """The LTI form of `system` (None when it is not LTI), with rows for the variables `outputs`."""
+def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = (),
+                sources: tuple[str, ...] = ()) -> LtiForm | None:
+    """The LTI form of `system` (None when it is not LTI), with rows for the variables `outputs`.
+
+    `sources`: variables (a source's effort or flow) to keep as inputs of their own, whatever their
+    expression, instead of folding a constant into `c`: the inputs are then `FSig(var)`, one per
+    source, in the given order, before any other input (for the state-space view; generated code
+    folds constants)."""
     if not all(isinstance(b, Assignment) for b in system.blocks) or not system.states:
         return None
     ex = _Extractor(system)
     try:
+        for var in sources:
+            ex.forms[var] = ex._input(bg.FSig(var))
         for a in system.blocks:
-            ex.forms[a.target] = ex.form(a.expr)
+            if a.target not in ex.forms:
+                ex.forms[a.target] = ex.form(a.expr)
         rows_a, rows_b, c = [], [], []
         for i, s in enumerate(system.states):
             coefs, const = ex.form(s.derivative)

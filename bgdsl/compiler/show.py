@@ -42,7 +42,8 @@ def readable_names(cm) -> dict[str, str]:
     return names
 
 
-def _expr(expr, names: dict[str, str]) -> str:
+def expression_text(expr, names: dict[str, str]) -> str:
+    """An expression in math notation with readable variable names (`K.e`, `M.p`)."""
     text = emit_expr(expr, lambda v: names.get(v, v))
     return text.replace("math.", "").replace("rt._sign", "sign").replace("rt._pow", "pow").replace("**", "^")
 
@@ -65,16 +66,19 @@ def equations_text(cm) -> str:
     out = [f"# model {cm.graph.model}, variant {cm.graph.variant}: {cm.system.n_states} states, "
            f"{len(cm.system.assignments())} assignments", "", "## states"]
     for s in cm.system.states:
-        out.append(f"  d({names[s.var]})/dt = {_expr(s.derivative, names)}    ({names[s.var]}(0) = {s.initial:g})")
+        x = names[s.var]
+        out.append(f"  d({x})/dt = {expression_text(s.derivative, names)}    ({x}(0) = {s.initial:g})")
     out += ["", "## assignments (in evaluation order)"]
     for block in cm.system.blocks:
         if isinstance(block, Assignment):
-            out.append(f"  {names.get(block.target, block.target)} = {_expr(block.expr, names)}")
+            target, value = names.get(block.target, block.target), expression_text(block.expr, names)
+            if value != target:  # a bond variable that only names a port's (`gear.a.e = gear.a.e`)
+                out.append(f"  {target} = {value}")
         else:
             assert isinstance(block, Loop)
             kind = "linear, solved exactly" if block.linear else "nonlinear, Newton iteration"
             out.append(f"  algebraic loop ({kind}) through {', '.join(block.elements)}; "
                        f"tear {', '.join(names.get(t, t) for t in block.tears)}:")
             for a in block.body:
-                out.append(f"    {names.get(a.target, a.target)} = {_expr(a.expr, names)}")
+                out.append(f"    {names.get(a.target, a.target)} = {expression_text(a.expr, names)}")
     return "\n".join(out)
