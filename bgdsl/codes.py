@@ -6,7 +6,7 @@ lists them all (a test compares the two).
 
 Prefixes: ES syntax and reading, ER names and structure (resolver), EU units, dimensions and
 expressions, EV variants and fidelity selection, EC causality and equations, EX simulation.
-W-codes are warnings.
+W-codes are warnings, N-codes notes (what the compiler did for the model).
 """
 
 from __future__ import annotations
@@ -72,6 +72,8 @@ CODES: dict[str, str] = {
     "WR002": "element not connected",
     "WC001": "algebraic loop solved numerically",
     "WC002": "arbitrary causality choice",
+    # ---- N: notes (what the compiler did for the model; not problems)
+    "NC001": "dependent storage element merged into the state it is rigidly coupled to",
 }
 
 

@@ -22,6 +22,7 @@ from bgdsl.source import Span
 class Severity(str, Enum):
     ERROR = "error"
     WARNING = "warning"
+    NOTE = "note"  # information about what the compiler did for the model (N-codes); never a problem
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,11 @@ def error(code: str, message: str, span: Span | None = None, *, label: str | Non
 def warning(code: str, message: str, span: Span | None = None, *, label: str | None = None,
             notes: Iterable[Note] = (), help: str | None = None) -> Diagnostic:
     return Diagnostic(code, message, span, label, tuple(notes), help, Severity.WARNING)
+
+
+def note(code: str, message: str, span: Span | None = None, *, label: str | None = None,
+         notes: Iterable[Note] = (), help: str | None = None) -> Diagnostic:
+    return Diagnostic(code, message, span, label, tuple(notes), help, Severity.NOTE)
 
 
 @dataclass
@@ -184,10 +190,13 @@ def render_json(diag: Diagnostic) -> str:
 def summary_line(diags: Iterable[Diagnostic]) -> str:
     diags = list(diags)
     n_err = sum(d.is_error for d in diags)
-    n_warn = len(diags) - n_err
+    n_note = sum(d.severity is Severity.NOTE for d in diags)
+    n_warn = len(diags) - n_err - n_note
     parts = []
     if n_err:
         parts.append(f"{n_err} error{'s' if n_err != 1 else ''}")
     if n_warn:
         parts.append(f"{n_warn} warning{'s' if n_warn != 1 else ''}")
+    if n_note:
+        parts.append(f"{n_note} note{'s' if n_note != 1 else ''}")
     return ", ".join(parts) if parts else "no problems"

@@ -3,8 +3,9 @@
 The cases live in `tests/cases/causality/`. Expectations are comments on the line where the
 diagnostic's primary span must start (several may share a line):
 
-    Jl : I(J_l)      # E: EC002          an error with this code must point at this line
+    Cb : C(C_)       # E: EC002          an error with this code must point at this line
     i -> R1_         # W: WC002          a warning likewise
+    Jl : I(J_l)      # N: NC001          and a note (a dependent storage merged by the compiler)
 
 A case compiles (`compile_model`) to exactly the expected diagnostics — code and line, nothing
 more: a case without expectations must compile clean. The same cases are then run through the
@@ -35,10 +36,11 @@ from bgdsl.diagnostics import CompileError, Diagnostic, render_concise
 CASES_DIR = Path(__file__).parent / "cases" / "causality"
 BGDSL = Path(sys.executable).with_name("bgdsl")
 TRACEBACK = "Traceback (most recent call last)"
-_EXPECT = re.compile(r"#\s*(?P<sev>[EW]):\s*(?P<code>[A-Z]{2}\d{3})\b")
+_EXPECT = re.compile(r"#\s*(?P<sev>[EWN]):\s*(?P<code>[A-Z]{2}\d{3})\b")
+_SEVERITY = {"E": "error", "W": "warning", "N": "note"}
 
 #: Every causality and equation problem must have at least one case.
-REQUIRED_CODES = {"EC001", "EC002", "EC003", "EC004", "EC005", "EC006", "EC007", "WC001", "WC002"}
+REQUIRED_CODES = {"EC001", "EC002", "EC003", "EC004", "EC005", "EC006", "EC007", "WC001", "WC002", "NC001"}
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,7 @@ def _collect() -> list[Case]:
         expected = []
         for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
             for m in _EXPECT.finditer(line):
-                expected.append(("error" if m.group("sev") == "E" else "warning", m.group("code"), lineno))
+                expected.append((_SEVERITY[m.group("sev")], m.group("code"), lineno))
         cases.append(Case(path.stem, path, tuple(sorted(expected))))
     return cases
 
@@ -137,10 +139,18 @@ def test_conflict_flow_sources_names_both():
     assert "effort source" in d.help
 
 
-@pytest.mark.parametrize("name", ["derivative_rigid_inertias", "derivative_gear_inertias"])
-def test_rigid_inertias_help(name: str):
-    """Seed paper, figure 2: the load inertia is dependent; say how to fix it."""
-    d = _diag(name, "EC002")
+@pytest.mark.parametrize(("name", "j_eq"), [("merged_rigid_inertias", 2e-4 + 0.05),
+                                           ("merged_gear_inertias", 2e-4 + 10**2 * 0.05)])
+def test_rigid_inertias_are_merged_with_a_note(name: str, j_eq: float):
+    """Seed paper, figure 2: the load inertia is dependent; the compiler merges it and says so,
+    with the inertia the motor shaft sees (TF(i_g): ω_l = i_g·ω_m, so J_m + i_g²·J_l)."""
+    d = _diag(name, "NC001")
+    assert "`Jl`" in d.message and "inertia" in d.message and "`Jm`" in d.message
+    assert f"{j_eq:.6g}" in d.help
+
+
+def test_nonlinear_dependent_inertia_keeps_ec002_and_its_help():
+    d = _diag("derivative_nonlinear_inertia", "EC002")
     assert "`Jl`" in d.message and "inertia" in d.message
     assert "merge" in d.help and "compliance" in d.help
     assert any("`Jm`" in n.message for n in d.notes), d.notes
@@ -266,7 +276,7 @@ def _check_rendered(case: Case, rc: int, stdout: str, stderr: str) -> None:
         assert header in stderr, stderr
         after = stderr[stderr.index(header):]
         assert re.match(rf"[^\n]*\n  --> {re.escape(str(case.path))}:{line}:\d+\n", after), after[:300]
-    shown = re.findall(r"^(?:error|warning)\[\w+\]", stderr, flags=re.M)
+    shown = re.findall(r"^(?:error|warning|note)\[\w+\]", stderr, flags=re.M)
     assert len(shown) == len(case.expected), stderr
 
 
@@ -279,7 +289,7 @@ def test_cli_run_renders_every_diagnostic(case: Case, capsys, tmp_path: Path):
 def test_console_script_run(tmp_path: Path):
     """The installed `bgdsl` script itself, on a causality error."""
     env = {k: v for k, v in os.environ.items() if k not in ("NO_COLOR", "FORCE_COLOR")}
-    names = ("derivative_rigid_inertias",)
+    names = ("derivative_c_on_source",)
     procs = [subprocess.Popen([str(BGDSL), "run", str(CASE[n].path), "-o", str(tmp_path)], text=True, env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE) for n in names]
     for name, proc in zip(names, procs, strict=True):

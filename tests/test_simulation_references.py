@@ -25,7 +25,6 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from bgdsl.compiler.pipeline import compile_model
-from bgdsl.diagnostics import CompileError
 from bgdsl.runner.simulate import run_variant
 from solvers.ode import SolverSettings, integrate
 
@@ -258,10 +257,15 @@ def test_dc_motor_reaches_the_hand_derived_steady_state():
     assert last["emf.e2"] == pytest.approx(p["k"] * ss["i"], rel=1e-6)    # motor torque k·i
 
 
-def test_rigid_inertias_through_a_transformer_are_a_derivative_causality_error():
-    with pytest.raises(CompileError) as exc:
-        compile_model(MODELS / "rigid_inertias.bg")
-    assert any(d.code == "EC002" for d in exc.value.diagnostics)
+def test_rigid_inertias_through_a_transformer_are_merged():
+    # T on J1, J2 behind TF(2) (ω2 = 2·ω1): the compiler merges J2 into J1's state, so
+    # ω1(t) = T·t/(J1 + 4·J2) and each inertia keeps ½·J·ω² (the merge: tests/test_dependent_storage.py).
+    cm = compile_model(MODELS / "rigid_inertias.bg")
+    assert cm.causal.derivative == ("J2",) and [d.code for d in cm.warnings] == ["NC001"]
+    df = run_variant(cm, None).table
+    t = df["time"].to_numpy()
+    np.testing.assert_allclose(df["J1.f"], 1.0 * t / (0.1 + 4 * 0.2), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(df["J2.f"], 2 * df["J1.f"], rtol=1e-12)
 
 
 # ====================================================================== 4. modulated elements
@@ -514,7 +518,8 @@ CLI_RUNS = {  # name → bgdsl arguments; OUT is replaced by the run's own outpu
     "variant": ("run", MODELS / "rl_mse.bg", "--variant", "slow", "-o", "OUT"),
     "blowup": ("run", MODELS / "blowup.bg", "-o", "OUT"),
     "sqrt_nan": ("run", MODELS / "sqrt_nan.bg", "-o", "OUT"),
-    "model_error": ("run", MODELS / "rigid_inertias.bg", "-o", "OUT"),
+    "model_error": ("run", Path(__file__).resolve().parent / "cases" / "causality" / "derivative_c_on_source.bg",
+                    "-o", "OUT"),
 }
 
 

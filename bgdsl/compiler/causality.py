@@ -14,7 +14,9 @@ Order (Sequential Causality Assignment Procedure):
   1. user strokes, sources and fixed-causality component ports, each followed by propagation;
   2. storage elements, one at a time in declaration order, in integral causality where still free,
      each followed by propagation; a storage already forced the other way is in derivative
-     causality (EC002: dependent storage — merge the elements or add a compliance/inertia);
+     causality: a dependent storage, which equation generation merges into the state it is
+     rigidly coupled to (bgdsl.compiler.dependent) or refuses with EC002 (prepared here, with
+     the element that forced it);
   3. resistors with a nonlinear law, in the law's causality (forced the other way: EC005);
   4. what is left: each free resistor in resistance causality (e = r·f), then any free bond —
      arbitrary choices, which close algebraic loops that equation generation then solves.
@@ -26,6 +28,7 @@ EC001 otherwise).
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error, warning
@@ -40,9 +43,12 @@ FLOW_SOURCES = ("Sf", "MSf")
 class CausalGraph:
     graph: BondGraph
     recv: tuple[str, ...]  # per bond: the name of the element that receives effort
-    derivative: tuple[str, ...] = ()  # storage elements in derivative causality (never left in output)
+    derivative: tuple[str, ...] = ()  # storage elements in derivative causality
     arbitrary: tuple[int, ...] = ()  # bonds whose causality was an arbitrary choice
     warnings: tuple[Diagnostic, ...] = ()
+    #: the linear storage elements in derivative causality, each with the EC002 to raise if
+    #: equation generation cannot merge it
+    dependent: Mapping[str, Diagnostic] = field(default_factory=dict)
 
     def receives_effort(self, element: str, bond: FlatBond) -> bool:
         return self.recv[bond.index] == element
@@ -94,6 +100,7 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
                 _set(state, outer, pn if causality == "effort_in" else state.other(outer, pn), pn)
     # 2. storage, integral causality preferred
     derivative: list[str] = []
+    dependent: dict[str, Diagnostic] = {}
     for name, el in els.items():
         if el.kind not in STORAGE:
             continue
@@ -103,7 +110,11 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
             _set(state, b, want, name)
         elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
             derivative.append(name)
-            state.diags.append(_derivative(state, name, b))
+            diag = _derivative(state, name, b)
+            if diag.code == "EC002" and el.law is None:
+                dependent[name] = diag  # equation generation merges it, or raises this
+            else:
+                state.diags.append(diag)
     # 3. nonlinear resistor laws
     for name, el in els.items():
         if el.kind != "R" or el.law is None:
@@ -137,7 +148,7 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
                              f"(around {', '.join(f'`{n}`' for n in names[:6])})", first.span,
                              help="resistors between junctions without storage close algebraic loops; "
                                   "a small compliance or inertia makes the model explicit"))
-    return CausalGraph(graph, tuple(state.recv), tuple(derivative), tuple(arbitrary), tuple(warns))
+    return CausalGraph(graph, tuple(state.recv), tuple(derivative), tuple(arbitrary), tuple(warns), dependent)
 
 
 def _inside(graph: BondGraph, b: FlatBond, port_node: str, inst: str) -> bool:

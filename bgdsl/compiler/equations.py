@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from bgdsl.compiler.causality import CausalGraph
+from bgdsl.compiler.dependent import resolve_dependent
 from bgdsl.diagnostics import CompileError, Diagnostic, error, warning
 from bgdsl.ir import bondgraph as bg
 
@@ -194,7 +195,7 @@ class _Builder:
             integral = (not self.receives(name, b)) if k == "C" else self.receives(name, b)
             out_var, state_in = (e, f) if k == "C" else (f, e)
             if not integral:
-                return  # reported by causality (derivative causality)
+                return  # a dependent storage: bgdsl.compiler.dependent writes its equation
             if el.law is not None:
                 kw, lv, expr = el.law
                 if kw != ("e" if k == "C" else "f"):
@@ -364,13 +365,14 @@ def generate_equations(cg: CausalGraph) -> EquationSystem:
     b.build()
     if b.diags:
         raise CompileError(b.diags)
+    merged = resolve_dependent(cg, b.assigns, b.states, b.put)
     deps = {t: free_vars(a.expr) for t, a in b.assigns.items()}
     missing = sorted({v for ds in deps.values() for v in ds}
                      - set(deps) - {s.var for s in b.states})
     if missing:  # a signal read but never defined: an internal inconsistency, report precisely
         raise CompileError([error("EC004", f"`{missing[0]}` is used but never computed", None)])
     blocks: list[Assignment | Loop] = []
-    warns: list[Diagnostic] = list(cg.warnings)
+    warns: list[Diagnostic] = [*cg.warnings, *merged]
     for comp in _sccs(sorted(deps), deps):
         if len(comp) == 1 and comp[0] not in deps[comp[0]]:
             blocks.append(b.assigns[comp[0]])

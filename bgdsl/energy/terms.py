@@ -61,7 +61,9 @@ def power_terms(system) -> list[PowerTerm]:
         if not bonds:
             continue
         b = bonds[0]
-        linear_storage = el.kind in ("C", "I") and role == "store" and el.law is None
+        # a dependent storage has no state to read its energy from: its ∫P dt is integrated
+        linear_storage = (el.kind in ("C", "I") and role == "store" and el.law is None
+                          and name not in system.causal.derivative)
         out.append(PowerTerm(name, name, role, f"e{b.index}", f"f{b.index}", 1.0 if b.dst == name else -1.0,
                              el.owner, not linear_storage))
     return out
