@@ -21,6 +21,7 @@ bound is measured here, per input, with `time.perf_counter`).
 from __future__ import annotations
 
 import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,8 +81,12 @@ class Stats:
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A folder for the fuzzed file, with a library it may import (and a model it must not)."""
-    d = tmp_path_factory.mktemp("fuzz")
+    """A folder for the fuzzed file, with a library it may import (and a model it must not), and
+    beside it a copy of models/lib/, which the examples import as `../lib/…`."""
+    root = tmp_path_factory.mktemp("fuzz")
+    shutil.copytree(REPO / "models" / "lib", root / "lib")
+    d = root / "examples"
+    d.mkdir()
     (d / "lib.bg").write_text("library lib\nparam k_lib = 10 N/m\ncomponent Spring(k = 1 N/m)\n"
                               "  port a : translational\n  fidelity lin {\n    K : C(1/k)\n    a -> K\n"
                               "  }\nend\n", encoding="utf-8")
