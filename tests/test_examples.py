@@ -15,44 +15,77 @@ coupling residual stay small, and it agrees with the single-ODE `kinematic` vari
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from bgdsl.cli import EXIT_OK, main
 from bgdsl.compiler.check import check_file
+from bgdsl.library.bearing import skf_moment
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((REPO / "models" / "examples").glob("*.bg"))
 COSIM_EXAMPLE = REPO / "models" / "examples" / "crank_rocker.bg"
 
 
-def _declared_variants(model: Path) -> list[str]:
-    """The variants `run --all-variants` must produce: the declared ones, or `default`."""
+@dataclass(frozen=True)
+class ExampleRun:
+    """What `bgdsl check` and `bgdsl run --all-variants` of one example left behind."""
+
+    check_code: int
+    run_code: int
+    messages: str  # their stdout and stderr
+    folder: Path  # OUT/<model>/
+    variants: tuple[str, ...]  # what --all-variants must run: the declared variants, or `default`
+
+    def summary(self, variant: str) -> dict:
+        return json.loads((self.folder / variant / "summary.json").read_text(encoding="utf-8"))
+
+
+def _declared_variants(model: Path) -> tuple[str, ...]:
     program, diags = check_file(model)
     assert program is not None and not any(d.is_error for d in diags), diags
-    return list(program.variants) or ["default"]
-
-
-def _run_all(model: Path, out: Path, capsys) -> dict[str, dict]:
-    """`bgdsl check MODEL` and `bgdsl run MODEL --all-variants -o OUT`; each variant's summary."""
-    assert main(["check", str(model)]) == EXIT_OK, capsys.readouterr().err
-    code = main(["run", str(model), "--all-variants", "-o", str(out)])
-    captured = capsys.readouterr()
-    assert code == EXIT_OK, captured.out + captured.err
-    root = out / model.stem
-    return {v: json.loads((root / v / "summary.json").read_text(encoding="utf-8"))
-            for v in _declared_variants(model)}
+    return tuple(program.variants) or ("default",)
 
 
 @pytest.fixture(scope="module")
-def cosim_summaries(tmp_path_factory) -> dict[str, dict]:
-    """crank_rocker.bg run once for the tests of its co-simulation (capsys is function-scoped)."""
-    out = tmp_path_factory.mktemp("crank_rocker")
-    assert main(["run", str(COSIM_EXAMPLE), "--all-variants", "-o", str(out)]) == EXIT_OK
-    return {v: json.loads((out / "crank_rocker" / v / "summary.json").read_text(encoding="utf-8"))
-            for v in _declared_variants(COSIM_EXAMPLE)}
+def example_run(tmp_path_factory) -> Callable[[Path], ExampleRun]:
+    """Runs each example once per module (the co-simulated one serves several tests)."""
+    done: dict[Path, ExampleRun] = {}
+
+    def run(model: Path) -> ExampleRun:
+        if model not in done:
+            out = tmp_path_factory.mktemp(model.stem)
+            text = io.StringIO()
+            with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
+                check_code = main(["check", str(model)])
+                run_code = main(["run", str(model), "--all-variants", "-o", str(out)])
+            done[model] = ExampleRun(check_code, run_code, text.getvalue(), out / model.stem,
+                                     _declared_variants(model))
+        return done[model]
+
+    return run
+
+
+@pytest.fixture(scope="module")
+def cosim_out(example_run) -> Path:
+    """crank_rocker's output folder, after a successful run of all its variants."""
+    run = example_run(COSIM_EXAMPLE)
+    assert run.check_code == run.run_code == EXIT_OK, run.messages
+    return run.folder
+
+
+@pytest.fixture(scope="module")
+def cosim_summaries(example_run, cosim_out: Path) -> dict[str, dict]:
+    run = example_run(COSIM_EXAMPLE)
+    return {v: run.summary(v) for v in run.variants}
 
 
 def test_the_examples_include_a_cosimulated_model():
@@ -61,9 +94,12 @@ def test_the_examples_include_a_cosimulated_model():
 
 
 @pytest.mark.parametrize("model", EXAMPLES, ids=[p.stem for p in EXAMPLES])
-def test_example_checks_runs_and_closes_its_balance_in_every_variant(model: Path, tmp_path: Path, capsys):
-    summaries = _run_all(model, tmp_path, capsys)
-    for variant, s in summaries.items():
+def test_example_checks_runs_and_closes_its_balance_in_every_variant(model: Path, example_run):
+    run = example_run(model)
+    assert run.check_code == EXIT_OK, run.messages
+    assert run.run_code == EXIT_OK, run.messages
+    for variant in run.variants:
+        s = run.summary(variant)
         assert s["status"] == "ok", (variant, s["solver"]["message"])
         tol = s["ledger"]["balance_tol"]
         glob = s["balance"]["global"]
@@ -75,7 +111,7 @@ def test_example_checks_runs_and_closes_its_balance_in_every_variant(model: Path
 
 
 def test_cosim_example_runs_the_mechanism_in_exudyn(cosim_summaries):
-    assert set(cosim_summaries) == {"kinematic", "rigid"}
+    assert set(cosim_summaries) == {"kinematic", "rigid", "shielded"}
     kin, rigid = cosim_summaries["kinematic"], cosim_summaries["rigid"]
     assert kin["fidelity"]["mech"]["fidelity"] == "kinematic" and kin["cosim"] is None
     assert rigid["fidelity"]["mech"]["fidelity"] == "rigid"
@@ -93,12 +129,13 @@ def test_cosim_example_mechanism_and_coupling_balances(cosim_summaries):
     # the unit's own books: drive work = Δstored + friction and damping work + residual (exact identity)
     assert unit["supplied"] == pytest.approx(unit["stored"] + unit["dissipated"] + unit["residual"], rel=1e-9)
     # its residual (generalized-α's numerical dissipation) within the co-simulation's 0.5 % of the
-    # energy the mechanism handles; measured 1.6e-3 of the drive work at 1 ms
+    # energy the mechanism handles; measured 4.4e-4 of the drive work at 1 ms
     handled = abs(unit["supplied"]) + abs(unit["stored"]) + abs(unit["dissipated"])
     assert abs(unit["residual"]) <= tol * handled, unit
-    # the energy the exchange created, against everything supplied: measured ~1e-5
+    # the energy the exchange created, against everything supplied: measured 5e-6
     assert abs(cosim["coupling_residual_J"]) <= tol * abs(rigid["balance"]["global"]["supplied_J"]), cosim
     # the bearing on joint 1 dissipates in the 1D ledger what the unit's joint 1 lost to friction
+    # (they differ by the coupling error on that bond: measured 2e-5 relative)
     joint1 = cosim["bonds"]["mech.joint1"]
     assert joint1["E_model_J"] > 0
     assert joint1["E_unit_J"] == pytest.approx(joint1["E_model_J"], rel=tol)
@@ -109,7 +146,7 @@ def test_cosim_example_rigid_agrees_with_kinematic(cosim_summaries):
     # Same mechanism, two fidelities: the difference is the coupling error of linear extrapolation
     # at 1 ms plus generalized-α's on the shaft end's 0.1 kHz mode. Measured: supplied and every
     # category but `mechanisms` within 0.01 %; bound 1 %. The mechanism's own dissipation (the
-    # shaft-end damper, 9 mJ) is the part of the drive that resolves this mode, measured +5 %;
+    # shaft-end damper, 10 mJ) is the part of the drive that resolves this mode, measured +2.4 %;
     # bound 20 %.
     assert rigid["totals"]["supplied_J"] == pytest.approx(kin["totals"]["supplied_J"], rel=1e-2)
     for category in ("motor", "bearings", "gears"):
@@ -117,5 +154,21 @@ def test_cosim_example_rigid_agrees_with_kinematic(cosim_summaries):
             kin["by_category"][category]["dissipated_J"], rel=1e-2), category
     assert rigid["by_category"]["mechanisms"]["dissipated_J"] == pytest.approx(
         kin["by_category"]["mechanisms"]["dissipated_J"], rel=0.2)
-    # the bearing's loss is real: a few W (SKF model of a 6206-2RSH at 300 rpm, 1.9 kN peak)
-    assert 1.0 < kin["by_category"]["bearings"]["dissipated_J"] < 10.0
+
+
+def test_cosim_example_shields_save_the_seal_friction(cosim_out: Path, cosim_summaries):
+    """`shielded` swaps B1's contact seals (-2RSH) for shields (-2Z). In the SKF model the seal
+    moment does not depend on load or speed, and shields have none, so the bearing loss must fall
+    by M_seal(6206-2RSH) times the angle joint 1 turned, ∫|ω| dt."""
+    t = pd.read_csv(cosim_out / "kinematic" / "timeseries.csv", usecols=["time", "mech.joint1.f"])
+    time, speed = t["time"].to_numpy(), np.abs(t["mech.joint1.f"].to_numpy())
+    angle = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(time)))  # trapezoid rule
+    omega = angle / float(time[-1])
+    m_seal = (skf_moment("6206-2RSH", omega, 0.0).M_seal - skf_moment("6206-2Z", omega, 0.0).M_seal)
+    assert m_seal > 0
+    saved = (cosim_summaries["kinematic"]["by_category"]["bearings"]["dissipated_J"]
+             - cosim_summaries["shielded"]["by_category"]["bearings"]["dissipated_J"])
+    # What else changes is second order: the lower friction changes the speed, hence the loads and
+    # the rolling and sliding moments, a little (and the trapezoid rule on the 1 ms output grid is
+    # ~1e-6 of the angle). Measured agreement 1.3e-4; bound 1 %.
+    assert saved == pytest.approx(m_seal * angle, rel=1e-2)
