@@ -6,7 +6,8 @@ examples are written to be short. tests/test_cli.py checks them with the install
 and tests/test_reports.py holds the default variant of each to the exact ledger's 1e-6; here every
 variant is run and judged by what `run` itself wrote into its summary.json: status ok, and a global
 and per-component relative residual within the tolerance the ledger states for that run (1e-6 for
-the exact ledger, 0.5 % with a co-simulation: bgdsl/constants.py).
+the exact ledger, 0.5 % with a co-simulation: bgdsl/constants.py); a variant that ran as one ODE
+is held to 1e-6 even in a model whose `cosim` block widens the stated tolerance.
 
 The co-simulated example, crank_rocker.bg (docs/cosim.md), is also held to what it is there to
 show: its `rigid` variant really runs the mechanism in Exudyn, the mechanism's own balance and the
@@ -28,6 +29,7 @@ import pytest
 
 from bgdsl.cli import EXIT_OK, main
 from bgdsl.compiler.check import check_file
+from bgdsl.constants import BALANCE_TOL_EXACT
 from bgdsl.library.bearing import skf_moment
 
 REPO = Path(__file__).resolve().parents[1]
@@ -106,6 +108,11 @@ def test_example_checks_runs_and_closes_its_balance_in_every_variant(model: Path
         assert glob["ok"] is True and glob["relative"] <= tol, (variant, glob)
         for name, comp in s["balance"]["components"].items():
             assert comp["ok"] is True, (variant, name, comp)
+        if s["cosim"] is None and s["ledger"]["method"] == "exact":
+            # one ODE, no coupling error: held to the exact ledger's bound even where the model's
+            # `cosim` block makes summary.json state the co-simulation's 0.5 % (crank_rocker's
+            # single-ODE variants; measured 1.6e-8)
+            assert glob["relative"] <= BALANCE_TOL_EXACT, (variant, glob)
         # the balance is not empty: the model moved energy (a run that did nothing would pass above)
         assert abs(glob["supplied_J"]) + abs(glob["stored_J"]) > 0, (variant, glob)
 
