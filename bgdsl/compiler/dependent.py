@@ -31,6 +31,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from bgdsl.compiler.causality import CausalGraph
+from bgdsl.compiler.fold import fold_constant
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, note
 from bgdsl.ir import bondgraph as bg
 
@@ -47,8 +48,6 @@ def _is_constant(e: bg.FExpr) -> bool:
 
 
 def _value(e: bg.FExpr) -> float:
-    from bgdsl.compiler.linear import fold_constant
-
     return float(fold_constant(e))
 
 

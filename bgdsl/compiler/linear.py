@@ -15,11 +15,11 @@ small and the pass is linear in the model size.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from bgdsl.compiler.equations import Assignment, EquationSystem
 from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.compiler.fold import fold_constant
 from bgdsl.ir import bondgraph as bg
 
 Form = tuple[dict[tuple[str, int], float], float]
@@ -104,20 +104,6 @@ class _Extractor:
 
 def _scale(f: Form, s: float) -> Form:
     return ({k: v * s for k, v in f[0].items()}, f[1] * s)
-
-
-def fold_constant(e: bg.FExpr) -> float:
-    """The value of an expression of constants only (raises for anything else)."""
-    if isinstance(e, bg.FConst):
-        return float(e.value)
-    if isinstance(e, bg.FNeg):
-        return -fold_constant(e.operand)
-    if isinstance(e, bg.FBin):
-        a, b = fold_constant(e.left), fold_constant(e.right)
-        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else math.nan, "^": a ** b}[e.op]
-    if isinstance(e, bg.FCall):
-        return float(FUNCTIONS[e.func].impl(*(fold_constant(a) for a in e.args)))
-    raise _NotLinear
 
 
 def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = (),

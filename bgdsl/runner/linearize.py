@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bgdsl.compiler.linear import extract_lti, fold_constant
+from bgdsl.compiler.fold import fold_constant
+from bgdsl.compiler.linear import extract_lti
 from bgdsl.compiler.show import expression_text, readable_names
 from bgdsl.ir import bondgraph as bg
 

@@ -1,0 +1,30 @@
+"""Constant folding of flat expressions (`bgdsl.ir.bondgraph.FExpr`) that reference no variable.
+
+Its own module so that the passes that need it (the LTI extraction, the merge of dependent
+storage elements, the state-space view) do not import each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.ir import bondgraph as bg
+
+
+class NotConstant(ValueError):
+    """The expression references a variable, time or an input."""
+
+
+def fold_constant(e: bg.FExpr) -> float:
+    """The value of an expression of constants only (raises for anything else)."""
+    if isinstance(e, bg.FConst):
+        return float(e.value)
+    if isinstance(e, bg.FNeg):
+        return -fold_constant(e.operand)
+    if isinstance(e, bg.FBin):
+        a, b = fold_constant(e.left), fold_constant(e.right)
+        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else math.nan, "^": a ** b}[e.op]
+    if isinstance(e, bg.FCall):
+        return float(FUNCTIONS[e.func].impl(*(fold_constant(a) for a in e.args)))
+    raise NotConstant
