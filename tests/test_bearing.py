@@ -159,10 +159,11 @@ def test_designations_and_their_errors():
     assert (nu.series, nu.d, nu.D, nu.B) == ("2", 30, 62, 16)
     assert bearing_data("6205/C3").d == 25
     assert bearing_data("6205-2rsh").seal == "2RSH"
-    with pytest.raises(BearingError, match="unknown bearing designation"):
-        bearing_data("6005")
+    with pytest.raises(BearingError, match="unknown bearing designation") as err:
+        bearing_data("6905")  # no series 69 in the catalogue
+    assert err.value.help is not None and "`61905`" in err.value.help
     with pytest.raises(BearingError, match="no catalogue data"):
-        bearing_data("6220")
+        bearing_data("7299 BE")  # its dimensions would come from a 6299 row
     with pytest.raises(BearingError, match="give the seal in one place"):
         seal_moment(bearing_data("6208-2RSH"), seal="none")
     with pytest.raises(BearingError, match="d1"):  # the 6307 d1 of the source is doubtful: left out

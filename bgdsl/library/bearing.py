@@ -24,8 +24,10 @@ the frictional moment"), in SKF units inside (n r/min, ν mm²/s, d, D, d_m, H m
     M_drag = 0.4·V_M·K_ball·d_m^5·n² + 1.093e-7·n²·d_m³·(n·d_m²·f_t/ν)^−1.379·R_s   (ball)
              4·V_M·K_roll·C_w·B·d_m^4·n² + (the same second term)                 (roller)
 
-G_rr, G_sl per type (loss-models.md §1.4): deep groove ball (62, 63), angular contact ball
-(72xx/73xx B = BECBP rows, AC = ACCBM rows), cylindrical roller (NU/NJ/NUP/N 2xx, 3xx).
+G_rr, G_sl per type (loss-models.md §1.4): deep groove ball (the catalogue's series: 60, 618,
+619, 160, 62, 63, 64 …), angular contact ball (72xx/73xx B = BECBP rows, AC = ACCBM rows),
+cylindrical roller (NU/NJ/NUP/N 2xx, 3xx, 10xx, 22xx). The bearing rows and the R/S and seal
+constants are the CSV tables of bgdsl/library/data, read by bgdsl/library/bearing_catalogue.py.
 
 Readings taken where the reference leaves a choice (and why):
  1. φ_ish and φ_rs multiply only M_rr (§1.1); the constants are the literal 1.84e-9, 2.6e-8,
@@ -41,7 +43,9 @@ Readings taken where the reference leaves a choice (and why):
     α_F = 24.6·(Fa/C0)^0.24 degrees, C0 from the bearing table, loads in N (not kN, §1.10).
  4. Integral seals (§1.6): the designation suffix selects the seal (`-2RSH` both sides,
     `-RSH` one side → 0.5·M_seal, the reference's [R] rule); Z/2Z shields and RZ non-contact seals
-    have no friction. d_s: d2 (RSH/RSL columns) for RSH/RSL, d1 for RS1. The RSH rows above
+    have no friction. d_s: d2 for RSH/RSL, d1 (else d2) for RS1, from the row of that seal
+    variant; a variant the catalogue does not list borrows it from a listed variant with the
+    same seal, and an RS1 seal the open ring's d1. The RSH rows above
     D = 52 mm copy the RS1 constants and are marked unverified in the reference; they are used
     (the acceptance case 6208-2RSH, D = 80, needs the 52–80 row: 0.018·49.1^2.25 + 20 = 134.870).
     The one d_s of the formula is used (not d1 + d2 added, a bug listed in §1.10).
@@ -52,8 +56,9 @@ Readings taken where the reference leaves a choice (and why):
     skf_drag_vm.csv) through a PCHIP, and below its first point it falls linearly to 0 at H = 0
     (the PCHIP extrapolation there goes negative: §1.10). V_M depends on H/d_m only, so it is
     computed once per bearing.
- 6. Boundary dimensions of 72xx/73xx and NU 2xx/3xx are those of the 62xx/63xx row with the
-    same bore code (ISO 15 dimension series 02/03); their load ratings are not needed.
+ 6. Boundary dimensions of 72xx/73xx and NU 2xx/3xx/10xx/22xx are those of the 62xx/63xx/60xx/
+    622xx row with the same bore code (ISO 15 dimension series 02, 03, 10, 22); their load
+    ratings are not in the public source and not needed (C0 enters only the deep groove formula).
  7. K_Z = 3.1 (deep groove), 4.4 (single-row angular contact), 5.1 with K_L = 0.65
     (cylindrical roller with cage); μ_EHL = 0.05 (mineral oil), 0.02 for cylindrical rollers.
 
@@ -82,6 +87,18 @@ from pathlib import Path
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import choice, number, text
+from bgdsl.library.bearing_catalogue import (
+    TYPES,
+    CatalogueError,
+    Entry,
+    catalogue,
+    counterface,
+    dimension_row,
+    lookup,
+    normalise,
+    rs_constants,
+    seal_rows,
+)
 from bgdsl.library.registry import Implementation, PortSpec
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
@@ -106,36 +123,21 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 DGBB, ACBB, CRB = 0, 1, 2
 KIND_NAMES = {DGBB: "deep groove ball", ACBB: "angular contact ball", CRB: "cylindrical roller"}
 
-# R1, R2, R3, S1, S2, S3 (loss-models.md §1.5; JRaposo friction_RS_constants.csv, SKF 10000 EN).
-_RS: dict[tuple[int, str], tuple[float, float, float, float, float, float]] = {
-    (DGBB, "62"): (3.9e-7, 1.7, 0.0, 3.23e-3, 36.5, 0.0),
-    (DGBB, "63"): (3.7e-7, 1.7, 0.0, 2.84e-3, 92.8, 0.0),
-    (ACBB, "72B"): (4.33e-7, 2.02, 2.44e-12, 1.82e-2, 0.71, 2.44e-12),
-    (ACBB, "73B"): (4.54e-7, 2.02, 1.84e-12, 1.64e-2, 0.71, 1.84e-12),
-    (ACBB, "72AC"): (3.58e-7, 3.64, 3.55e-12, 1.14e-2, 1.55, 3.55e-12),
-    (ACBB, "73AC"): (3.48e-7, 3.64, 1.66e-12, 9.85e-3, 1.55, 1.66e-12),
-    (CRB, "2"): (1.09e-6, 0.0, 0.0, 0.16, 0.0015, 0.0),
-    (CRB, "3"): (1.09e-6, 0.0, 0.0, 0.16, 0.0015, 0.0),
-}
-# K_Z, K_L (loss-models.md §1.2)
+# K_Z, K_L (SKF: "Drag losses", table of geometric constants; public code JRaposo-m/SKF-Bearing-
+# Selection-Tool, drag_loss_constants.csv)
 _KZ = {DGBB: (3.1, 0.0), ACBB: (4.4, 0.0), CRB: (5.1, 0.65)}
 
-# Seal friction (loss-models.md §1.6): seal type → rows (D over, D incl [mm], β, K_S1, K_S2, d_s column).
-_SEALS: dict[tuple[int, str], tuple[tuple[float, float, float, float, float, str], ...]] = {
-    (DGBB, "RSL"): ((0, 25, 0.0, 0.0, 0.0, "d2_rsl"), (25, 52, 2.25, 0.0018, 0.0, "d2_rsl")),
-    (DGBB, "RSH"): ((0, 52, 2.25, 0.028, 2.0, "d2_rsh"), (52, 80, 2.25, 0.018, 20.0, "d2_rsh"),
-                    (80, 100, 2.25, 0.018, 15.0, "d2_rsh"), (100, math.inf, 2.25, 0.018, 0.0, "d2_rsh")),
-    (DGBB, "RS1"): ((0, 62, 2.25, 0.023, 2.0, "d1"), (62, 80, 2.25, 0.018, 20.0, "d1"),
-                    (80, 100, 2.25, 0.018, 15.0, "d1"), (100, 210, 2.25, 0.018, 0.0, "d1")),
-    (ACBB, "RS1"): ((30, 120, 2.0, 0.014, 10.0, "d1"),),
-    (CRB, "LS"): ((42, 360, 2.0, 0.032, 50.0, "E"),),
-}
 _NON_CONTACT = ("Z", "RZ")
 SEAL_CHOICES = ("auto", "none", "RSH", "2RSH", "RSL", "2RSL", "RS1", "2RS1", "LS", "2LS", "Z", "2Z", "RZ", "2RZ")
 
 
 class BearingError(ValueError):
-    """A bearing parameter the model cannot use (unknown designation, missing data …)."""
+    """A bearing parameter the model cannot use (unknown designation, missing data …); `help` may
+    hold a did-you-mean."""
+
+    def __init__(self, message: str, help: str | None = None):
+        super().__init__(message)
+        self.help = help
 
 
 # ---------------------------------------------------------------------------------- bearing data
@@ -143,18 +145,17 @@ class BearingError(ValueError):
 
 @dataclass(frozen=True)
 class BearingData:
-    """One bearing: catalogue geometry in mm, C0 in N, SKF constants, and the seal of its suffix."""
+    """One bearing: catalogue geometry in mm, C and C0 in N, SKF constants, and the seal of its suffix."""
 
     designation: str
     kind: int  # DGBB | ACBB | CRB
-    series: str  # key of the R/S constants: "62", "72B", "2" …
+    series: str  # key of the R/S constants: "62", "618", "72B", "2" …
     d: float
     D: float
     B: float
-    C0: float  # N (0 when not tabulated: only deep groove ball bearings need it)
-    d1: float | None
-    d2_rsh: float | None
-    d2_rsl: float | None
+    C: float  # N (0 when the public catalogue has no rating: angular contact, cylindrical roller)
+    C0: float  # N (0 likewise: only deep groove ball bearings need it)
+    entry: Entry | None  # the catalogue row (deep groove ball), for the seal counterface
     seal: str  # from the suffix: "none", "RSH", "2RSH", "Z" …
 
     @property
@@ -166,69 +167,65 @@ class BearingData:
         return KIND_NAMES[self.kind]
 
 
-@functools.cache
-def _table() -> dict[str, dict[str, float | None]]:
-    rows: dict[str, dict[str, float | None]] = {}
-    with open(DATA / "bearings.csv", encoding="utf-8") as fh:
-        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
-    for row in csv.DictReader(lines):
-        rows[row["designation"]] = {k: (float(v) if v.strip() else None) for k, v in row.items()
-                                    if k != "designation"}
-    return rows
+def _rs(data: BearingData) -> tuple[float, float, float, float, float, float]:
+    """R1, R2, R3, S1, S2, S3 of the bearing's series (R4, S4, S5 do not occur for these types)."""
+    r1, r2, r3, _r4, s1, s2, s3, _s4, _s5 = rs_constants(TYPES[data.kind], data.series)
+    return r1, r2, r3, s1, s2, s3
 
 
-_DGBB_RE = re.compile(r"^(6[23])(\d\d)(?:-?(2?)(RSH|RSL|RS1|RZ|Z))?$")
 _ACBB_RE = re.compile(r"^(7[23])(\d\d)(BE|B|AC)[A-Z]*$")
-_CRB_RE = re.compile(r"^(NUP|NU|NJ|N)([23])(\d\d)(EC[A-Z]*)?$")
+# NU 2xx/3xx/10xx/22xx: a two-digit bore code after the dimension series (NU 2206 is series 22)
+_CRB_RE = re.compile(r"^(NUP|NU|NJ|N)(10|22|2|3)(\d\d)([A-Z][A-Z0-9]*)?$")
+# the deep groove series whose rows give the boundary dimensions (ISO 15 dimension series)
+_SAME_DIMENSIONS = {"72": "62", "73": "63", "2": "62", "3": "63", "10": "60", "22": "622"}
 
 
 def designations() -> list[str]:
-    """The catalogue rows (deep groove ball); 72xx B / NU 2xx … follow from them."""
-    return sorted(_table())
+    """The deep groove ball designations of the catalogue; 72xx B / NU 2xx … follow from them."""
+    return sorted(catalogue().designations())
 
 
 def bearing_data(designation: str) -> BearingData:
-    """Parse a designation: `6205`, `6208-2RSH`, `6206-Z`, `7206 BECBP`, `7306 ACCBM`, `NU 206 ECP`.
-    A clearance or other suffix after `/` (`6205/C3`) is ignored."""
-    text = designation.upper().replace(" ", "").split("/")[0]
-    m = _DGBB_RE.match(text)
-    if m:
-        series, bore, both, seal = m.groups()
-        row = _row(series + bore, designation)
-        seal_name = (both + seal) if seal else "none"
-        return BearingData(designation, DGBB, series, row["d"], row["D"], row["B"], row["C0"] * 1e3,
-                           row["d1"], row["d2_rsh"], row["d2_rsl"], seal_name)
+    """Parse a designation: `6205`, `61811-2RS1`, `6208-RSH`, `6310 M`, `7206 BECBP`, `7306 ACCBM`,
+    `NU 206 ECP`, `NU 2208`. A suffix after `/` that starts with a letter (`6205/C3`) is ignored.
+    Raises BearingError (with a did-you-mean in `help`) for a designation the catalogue lacks."""
+    text = normalise(designation)
     m = _ACBB_RE.match(text)
     if m:
         series, bore, angle = m.groups()
-        row = _row(("62" if series == "72" else "63") + bore, designation)
+        row = _dimension_row(_SAME_DIMENSIONS[series] + bore, designation)
         key = series + ("AC" if angle == "AC" else "B")
-        return BearingData(designation, ACBB, key, row["d"], row["D"], row["B"], 0.0, None, None, None, "none")
+        return BearingData(designation, ACBB, key, row.d, row.D, row.B, 0.0, 0.0, None, "none")
     m = _CRB_RE.match(text)
     if m:
         _prefix, series, bore, _ec = m.groups()
-        row = _row(("62" if series == "2" else "63") + bore, designation)
-        return BearingData(designation, CRB, series, row["d"], row["D"], row["B"], 0.0, None, None, None, "none")
-    raise BearingError(f"unknown bearing designation `{designation}`: known are deep groove ball "
-                       "62xx/63xx (with -2RSH, -2RSL, -2RS1, -2Z … suffixes), angular contact ball "
-                       "72xx/73xx B or AC, cylindrical roller NU 2xx/3xx, bore codes 00–12")
+        row = _dimension_row(_SAME_DIMENSIONS[series] + bore, designation)
+        return BearingData(designation, CRB, series, row.d, row.D, row.B, 0.0, 0.0, None, "none")
+    try:
+        entry = lookup(designation)
+    except CatalogueError as exc:
+        raise BearingError(f"unknown bearing designation `{designation}`: not in the catalogue of deep groove "
+                           "ball bearings (60, 618, 619, 160, 62, 63, 64 … with -2Z, -2RS1, -2RSH, -2RSL "
+                           "suffixes), nor angular contact ball 72xx/73xx B or AC, nor cylindrical roller "
+                           "NU 2xx/3xx/10xx/22xx", exc.help) from None
+    return BearingData(designation, DGBB, entry.series, entry.d, entry.D, entry.B, entry.C * 1e3,
+                       entry.C0 * 1e3, entry, entry.seal)
 
 
-def _row(key: str, designation: str) -> dict[str, float | None]:
-    row = _table().get(key)
-    if row is None:
-        raise BearingError(f"no catalogue data for `{designation}` (dimension row {key}); the table "
-                           f"has {', '.join(designations())}")
-    return row
+def _dimension_row(base: str, designation: str) -> Entry:
+    try:
+        return dimension_row(base, designation)
+    except CatalogueError as exc:
+        raise BearingError(exc.message) from None
 
 
 # ---------------------------------------------------------------------------------- seals, drag
 
 
 def seal_moment(data: BearingData, seal: str = "auto", d_s: float | None = None) -> float:
-    """Frictional moment of the bearing's integral seals [N·mm] (loss-models.md §1.6). `seal`:
-    "auto" (the designation's suffix), "none", or a seal type with `2` for both sides (`2RSH`).
-    `d_s` [mm] overrides the counterface diameter of the table."""
+    """Frictional moment of the bearing's integral seals [N·mm] (SKF: M_seal = K_S1·d_s^β + K_S2
+    for two seals). `seal`: "auto" (the designation's suffix), "none", or a seal type with `2` for
+    both sides (`2RSH`). `d_s` [mm] overrides the counterface diameter of the catalogue."""
     name = data.seal if seal == "auto" else seal
     if seal not in ("auto", data.seal) and data.seal != "none":
         raise BearingError(f"`{data.designation}` has {data.seal} seals by its designation but "
@@ -241,19 +238,18 @@ def seal_moment(data: BearingData, seal: str = "auto", d_s: float | None = None)
     kind = name[1:] if both else name
     if kind in _NON_CONTACT:
         return 0.0
-    rows = _SEALS.get((data.kind, kind))
+    rows = seal_rows(TYPES[data.kind], kind)
     if rows is None:
         raise BearingError(f"no {kind} seal constants for {data.kind_name} bearings")
-    row = next((r for r in rows if r[0] < data.D <= r[1]), None)
+    row = next((r for r in rows if r.D_over < data.D <= r.D_incl), None)
     if row is None:
         raise BearingError(f"no {kind} seal constants for D = {data.D:g} mm ({data.designation}); "
-                           f"the table covers D over {rows[0][0]:g} to {rows[-1][1]:g} mm")
-    _lo, _hi, beta, ks1, ks2, column = row
-    ds = d_s if d_s else getattr(data, column, None)
+                           f"the table covers D over {rows[0].D_over:g} to {rows[-1].D_incl:g} mm")
+    ds = d_s if d_s else (counterface(data.entry, kind, row.counterface) if data.entry is not None else None)
     if not ds:
-        raise BearingError(f"no seal counterface diameter ({column}) for `{data.designation}`; "
-                           "give d_s")
-    moment = ks1 * ds**beta + ks2
+        raise BearingError(f"no seal counterface diameter ({' or '.join(row.counterface)}) for "
+                           f"`{data.designation}` in the catalogue; give d_s")
+    moment = row.KS1 * ds**row.beta + row.KS2
     return moment if both else 0.5 * moment
 
 
@@ -354,7 +350,7 @@ class SkfSetup:
 
     def factory_params(self, eps: float = EPS_SPEED) -> dict[str, float]:
         """The keyword floats of `skf_torque` (what the generated code binds)."""
-        R1, R2, R3, S1, S2, S3 = _RS[(self.data.kind, self.data.series)]
+        R1, R2, R3, S1, S2, S3 = _rs(self.data)
         return {"kind": float(self.data.kind), "d": self.data.d, "D": self.data.D, "C0": self.data.C0,
                 "R1": R1, "R2": R2, "R3": R3, "S1": S1, "S2": S2, "S3": S3, "K_Z": self.K_Z,
                 "K_rs": self.K_rs, "nu": self.nu, "mu_bl": self.mu_bl, "mu_EHL": self.mu_EHL,
@@ -420,7 +416,7 @@ def skf_moment(bearing: str | BearingData | SkfSetup, omega: float, Fr: float, F
     n = abs(omega) * RPM_PER_RAD_S
     Fr, Fa = abs(Fr), abs(Fa)
     d, D, dm, nu_c = data.d, data.D, data.dm, s.nu
-    R1, R2, R3, S1, S2, S3 = _RS[(data.kind, data.series)]
+    R1, R2, R3, S1, S2, S3 = _rs(data)
     if data.kind == DGBB:
         if Fa == 0:
             G_rr = R1 * dm**1.96 * Fr**0.54
@@ -799,7 +795,7 @@ def _skf(ctx) -> None:
                           oil_level=_opt(ctx, "oil_level", "m") or 0.0, mu_bl=number(ctx, "mu_bl", MU_BL, lo=0.0),
                           mu_EHL=_opt(ctx, "mu_EHL"), K_Z=_opt(ctx, "K_Z"))
     except BearingError as exc:
-        raise ctx.fail(str(exc)) from None
+        raise ctx.fail(str(exc), help=exc.help) from None
     law = ctx.ext(f"{_MODULE}:skf_torque", setup.factory_params(_eps(ctx)), ctx.law_var("f"),
                   _load(ctx, "Fr"), _load(ctx, "Fa"))
     loss_resistor(ctx, law)
@@ -836,8 +832,9 @@ IMPLEMENTATIONS = (
                    params=("series", "nu", "lubrication", "K_rs", "seal", "d_s", "oil_level", "mu_bl",
                            "mu_EHL", "K_Z", "eps"),
                    required=("series", "nu"),
-                   doc="SKF four-component frictional moment (rolling, sliding, seals, drag) of a 62/63 "
-                       "deep groove ball, 72/73 angular contact ball or NU 2/3 cylindrical roller bearing; "
+                   doc="SKF four-component frictional moment (rolling, sliding, seals, drag) of a catalogue "
+                       "deep groove ball (60, 618, 619, 160, 62, 63, 64 …), 72/73 angular contact ball or "
+                       "NU 2/3/10/22 cylindrical roller bearing; "
                        "T = M(|ω|, |Fr|, |Fa|)·tanh(ω/eps)",
                    expand=_skf, power_terms=("dissipate",)),
     Implementation("bearing.map", _PORTS, **_SIGNALS, params=("table", "eps"), required=("table",),

@@ -3,15 +3,16 @@ constants, and the parsing of designations.
 
 Contract:
 - `catalogue()` is the packaged table, read and validated once; `load_catalogue(path)` reads any
-  file of that format. A bad row raises `CatalogueError` naming `file:line` and the problem:
-  a missing or non-positive number, D ≤ d, a shoulder diameter outside (d, D), a designation
-  whose bore code or series disagrees with its row, a duplicate designation (also after
-  normalisation), variants of one bearing with different d, D or B, an unknown series, an outside diameter that falls as the bore grows within a
-  series.
+  file of that format. A bad row raises `CatalogueError` naming `file:line` and the problem: a
+  missing or non-positive number, D ≤ d, a shoulder diameter outside (d, D), a designation whose
+  bore code or series disagrees with its row, a duplicate designation (also after
+  normalisation), variants of one bearing with different d, D or B, an unknown series, an
+  outside diameter that falls as the bore grows within a series.
 - `lookup(designation)` returns the `Entry` of a deep groove ball bearing: an exact catalogue row
   (`6205-2RSH`, `61811-2RS1`, `6310 M`, the one-side form `6208-RSH`), or, for a seal or shield
   variant the table does not list, the open bearing's row with that seal (`derived` is True; its
-  seal counterface is then looked up by `counterface`). Normalisation: case and spaces are ignored, and a suffix after `/` that starts with a letter (`/C3`, `/HC5`) is dropped (a `/`
+  seal counterface is then looked up by `counterface`). Normalisation: case and spaces are
+  ignored, and a suffix after `/` that starts with a letter (`/C3`, `/HC5`) is dropped (a `/`
   followed by a digit is part of the bore: `618/8`). An unknown designation raises
   `CatalogueError` with a did-you-mean from the catalogue in `help`.
 - `dimension_row(base)` is the row whose d, D, B an angular contact or cylindrical roller bearing
@@ -261,7 +262,7 @@ def load_catalogue(path: str | Path) -> Catalogue:
         d, D, B, C, C0 = (_number(where, row, k) for k in ("d", "D", "B", "C", "C0"))
         d1, d2 = (_number(where, row, k, required=False) for k in ("d1", "d2"))
         assert d is not None and D is not None and B is not None and C is not None and C0 is not None
-        if not D > d:
+        if not d < D:
             raise CatalogueError(f"{where}: D = {D:g} mm is not larger than d = {d:g} mm")
         for key, value in (("d1", d1), ("d2", d2)):
             if value is not None and not d < value < D:
@@ -278,7 +279,7 @@ def load_catalogue(path: str | Path) -> Catalogue:
             raise CatalogueError(f"{where}: `{name}` has d × D × B = {d:g} × {D:g} × {B:g} mm, its variant "
                                  f"`{same[0].designation}` {same[0].d:g} × {same[0].D:g} × {same[0].B:g} mm")
         prev = last_D.get(row["series"])
-        if prev is not None and d > prev[0] and D < prev[1]:
+        if prev is not None and d > prev[0] and prev[1] > D:
             raise CatalogueError(f"{where}: D = {D:g} mm is smaller than the {prev[1]:g} mm of the smaller "
                                  f"bore d = {prev[0]:g} mm (line {prev[2]}) in series {row['series']}")
         if prev is None or d >= prev[0]:
