@@ -130,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("type", nargs="?", metavar="TYPE", help="a component type (Bearing) or built-in (gear.mesh)")
     p.add_argument("--lib", default="models/lib/machine.bg", metavar="FILE",
                    help="the library file (default: models/lib/machine.bg)")
+    p.add_argument("--at", default=None, metavar="'KEY=VALUE, …'",
+                   help="evaluate TYPE's loss law at one operating point, e.g. --at \"series=6206, n=1500 rpm, "
+                        "Fr=3 kN, Fa=0.5 kN, nu=20 mm^2/s\" (Bearing, Seal)")
     _add_format(p)
     p.set_defaults(func=cmd_components)
     return parser
@@ -138,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_components(args: argparse.Namespace) -> int:
     from bgdsl.library.catalog import catalog
 
+    if args.at is not None:
+        return _components_at(args)
     try:
         text, diags, found = catalog(args.lib, args.type)
     except FileNotFoundError:
@@ -152,6 +157,20 @@ def cmd_components(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     print(text, end="" if text.endswith("\n") else "\n")
     return EXIT_MODEL if any(d.is_error for d in diags) else EXIT_OK
+
+
+def _components_at(args: argparse.Namespace) -> int:
+    """`bgdsl components TYPE --at "…"`: the loss law of TYPE at one operating point (no library needed)."""
+    from bgdsl.library.operating_point import evaluate_at
+
+    if not args.type:
+        raise UsageError("--at needs a component type: bgdsl components Bearing --at \"series=6206, …\"")
+    text, diags = evaluate_at(args.type, args.at)
+    emit(diags, args.format)
+    if diags:
+        return EXIT_MODEL
+    print(text, end="")
+    return EXIT_OK
 
 
 def cmd_batch(args: argparse.Namespace) -> int:

@@ -44,12 +44,18 @@ CODES: dict[str, str] = {
     "ER016": "invalid simulate setting",
     "ER017": "interface port not connected exactly once inside a fidelity",
     "ER018": "invalid `via` loop-breaker",
+    "ER030": "unknown key in an operating point (`--at`)",
+    "ER031": "missing or repeated key in an operating point (`--at`)",
+    "ER032": "no evaluable loss law for this component type (`--at`)",
+    "ER033": "malformed operating point (`--at`): an item is not `key = value`",
+    "ER034": "the loss law refuses the operating point (unknown designation, missing catalogue data)",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
     "EU003": "invalid expression (unknown function, bad arguments, division by zero, non-finite value)",
     "EU004": "parameter defined in terms of itself",
     "EU005": "expression not allowed here (time or signals in a parameter, a string where a number is needed …)",
+    "EU030": "invalid value in an operating point (`--at`): no number, missing or wrong unit, bad choice",
     # ---- EV: variants and fidelity selection
     "EV001": "variant extends an unknown variant",
     "EV002": "variant inheritance cycle",
