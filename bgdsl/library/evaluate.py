@@ -19,6 +19,7 @@ by registering one more `Evaluator` whose function calls its module's law.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Mapping
@@ -208,23 +209,28 @@ def _power_parts(moment: float, omega: float) -> tuple[Part, ...]:
             Part("power loss", "P", moment * omega, "W", "W"))
 
 
+def _num(v: Mapping[str, float | str | None], key: str) -> float:
+    return float(v[key])  # type: ignore[arg-type]  # a number key always resolves to a float
+
+
+def _opt(v: Mapping[str, float | str | None], key: str) -> float | None:
+    return None if v[key] is None else _num(v, key)
+
+
 def _bearing(v: dict[str, float | str | None]) -> Evaluation:
     from bgdsl.library.bearing import BearingError, bearing_data, skf_moment
 
-    omega = float(v["n"])  # type: ignore[arg-type]
+    omega = _num(v, "n")
     try:
         data = bearing_data(str(v["series"]))
-        m = skf_moment(data, omega, float(v["Fr"]), float(v["Fa"]), float(v["nu"]),  # type: ignore[arg-type]
-                       lubrication=str(v["lubrication"]), seal=str(v["seal"]), d_s=v["d_s"] or None,
-                       oil_level=float(v["oil_level"]), mu_bl=float(v["mu_bl"]),  # type: ignore[arg-type]
-                       mu_EHL=v["mu_EHL"], K_Z=v["K_Z"], K_rs=v["K_rs"])  # type: ignore[arg-type]
+        m = skf_moment(data, omega, _num(v, "Fr"), _num(v, "Fa"), _num(v, "nu"), lubrication=str(v["lubrication"]),
+                       seal=str(v["seal"]), d_s=_opt(v, "d_s"), oil_level=_num(v, "oil_level"),
+                       mu_bl=_num(v, "mu_bl"), mu_EHL=_opt(v, "mu_EHL"), K_Z=_opt(v, "K_Z"), K_rs=_opt(v, "K_rs"))
     except BearingError as exc:
         raise EvaluationError(str(exc), "series", exc.help, code="ER034") from None
-    rpm = omega * 60 / (2 * math.pi)
     title = (f"Bearing {data.designation}: {data.kind_name}, series {data.series}, d × D × B = "
-             f"{data.d:g} × {data.D:g} × {data.B:g} mm\nSKF model at n = {rpm:.6g} rpm, "
-             f"Fr = {float(v['Fr']):.6g} N, Fa = {float(v['Fa']):.6g} N, "  # type: ignore[arg-type]
-             f"nu = {float(v['nu']) * 1e6:.6g} mm^2/s")  # type: ignore[arg-type]
+             f"{data.d:g} × {data.D:g} × {data.B:g} mm\nSKF model at n = {omega * 60 / (2 * math.pi):.6g} rpm, "
+             f"Fr = {_num(v, 'Fr'):.6g} N, Fa = {_num(v, 'Fa'):.6g} N, nu = {_num(v, 'nu') * 1e6:.6g} mm^2/s")
     parts = (Part("rolling", "M_rr", m.M_rr, "N*m", "N*mm"), Part("sliding", "M_sl", m.M_sl, "N*m", "N*mm"),
              Part("seals", "M_seal", m.M_seal, "N*m", "N*mm"), Part("drag", "M_drag", m.M_drag, "N*m", "N*mm"))
     return Evaluation(title, parts + _power_parts(m.total, omega))
@@ -233,7 +239,7 @@ def _bearing(v: dict[str, float | str | None]) -> Evaluation:
 def _lip(v: dict[str, float | str | None]) -> Evaluation:
     from bgdsl.library.seal import lip_seal_moment
 
-    d, omega, count = float(v["d"]), float(v["n"]), float(v["count"])  # type: ignore[arg-type]
+    d, omega, count = _num(v, "d"), _num(v, "n"), _num(v, "count")
     if not 0 < d <= 2.0:
         raise EvaluationError(f"shaft diameter d = {d:g} m is not plausible for a lip seal", "d",
                               "give the diameter with its unit, e.g. d=30 mm")
@@ -247,14 +253,9 @@ def _speed() -> Key:
     return Key("n", "rad/s", None, "shaft speed relative to the housing", "rpm", required=True)
 
 
-_BUILTINS_DONE: list[bool] = []
-
-
+@functools.cache
 def _builtins() -> None:
     """Register the built-in evaluators once (lazily: the law modules import the compiler)."""
-    if _BUILTINS_DONE:
-        return
-    _BUILTINS_DONE.append(True)
     from bgdsl.library.bearing import K_RS, MU_BL, SEAL_CHOICES
 
     register(Evaluator("Bearing", "bearing.skf", (
