@@ -171,3 +171,24 @@ def test_packaged_tables_name_their_public_source():
         comments = [ln for ln in (data / name).read_text(encoding="utf-8").splitlines() if ln.startswith("#")]
         header = " ".join(comments)
         assert "SKF" in header and "JRaposo-m/SKF-Bearing-" in header, name
+
+
+@pytest.mark.parametrize("series, R1, R2, S1, S2", [
+    # SKF, "Geometry constants for rolling and sliding frictional moments", deep groove ball bearings
+    ("60", 4.1e-7, 1.7, 3.73e-3, 14.6), ("618", 4.7e-7, 1.7, 6.50e-3, 0.78), ("619", 4.3e-7, 1.7, 4.75e-3, 3.6),
+    ("160", 4.3e-7, 1.7, 4.63e-3, 4.25), ("62", 3.9e-7, 1.7, 3.23e-3, 36.5), ("63", 3.7e-7, 1.7, 2.84e-3, 92.8),
+    ("64", 3.6e-7, 1.7, 2.43e-3, 198),
+])
+def test_friction_constants_are_skfs(series, R1, R2, S1, S2):
+    from bgdsl.library.bearing_catalogue import rs_constants
+
+    assert rs_constants("deep_groove_ball", series) == (R1, R2, 0, 0, S1, S2, 0, 0, 0)
+
+
+def test_new_series_use_their_own_constants():
+    # 61811 under a pure radial load: G_rr = R1·d_m^1.96·Fr^0.54 and G_sl = S1·d_m^-0.26·Fr^(5/3) with
+    # the 618 constants (R1 = 4.7e-7, S1 = 6.50e-3), d_m = (55 + 72)/2 mm; to rounding
+    m = skf_moment("61811", 600 * RPM, 1000.0, 0.0, 68e-6)
+    dm = 0.5 * (55 + 72)
+    assert m.G_rr == pytest.approx(4.7e-7 * dm**1.96 * 1000.0**0.54, rel=1e-12)
+    assert m.G_sl == pytest.approx(6.50e-3 * dm**-0.26 * 1000.0 ** (5 / 3), rel=1e-12)

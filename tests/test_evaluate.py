@@ -47,6 +47,13 @@ def test_bearing_against_the_reference_values():
     assert r["M"].value == pytest.approx(total, rel=1e-12)
 
 
+def test_power_loss_matches_skfs_rule():
+    # SKF, "Power loss and bearing temperature": N_R [W] = 1.05e-4·M [N·mm]·n [r/min]; SKF's
+    # 1.05e-4 is 2π/60·1e-3 = 1.0472e-4 rounded to three digits, hence the 0.3 % tolerance
+    r = evaluate("Bearing", series="6310-2RS1", n="3000 rpm", Fr="4 kN", Fa="1 kN", nu="12 mm^2/s")
+    assert r["P"].value == pytest.approx(1.05e-4 * r["M"].value * NMM * 3000, rel=3e-3)
+
+
 def test_sealed_bearing_in_an_oil_bath():
     r = evaluate("bearing.skf", series="6208-2RSH", n="1500 rpm", Fr="1.5 kN", Fa="0.5 kN", nu="32 mm^2/s",
                  lubrication="oil-air", oil_level="20 mm")
