@@ -52,6 +52,7 @@ def test_power_loss_matches_skfs_rule():
     # 1.05e-4 is 2π/60·1e-3 = 1.0472e-4 rounded to three digits, hence the 0.3 % tolerance
     r = evaluate("Bearing", series="6310-2RS1", n="3000 rpm", Fr="4 kN", Fa="1 kN", nu="12 mm^2/s")
     assert r["P"].value == pytest.approx(1.05e-4 * r["M"].value * NMM * 3000, rel=3e-3)
+    assert "not listed: the open 6310's row with 2RS1 seals" in r.title  # the catalogue has 6310-2RSH only
 
 
 def test_sealed_bearing_in_an_oil_bath():

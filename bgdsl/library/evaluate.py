@@ -228,8 +228,11 @@ def _bearing(v: dict[str, float | str | None]) -> Evaluation:
                        mu_bl=_num(v, "mu_bl"), mu_EHL=_opt(v, "mu_EHL"), K_Z=_opt(v, "K_Z"), K_rs=_opt(v, "K_rs"))
     except BearingError as exc:
         raise EvaluationError(str(exc), "series", exc.help, code="ER034") from None
+    derived = (f" (not listed: the open {data.entry.base}'s row with {data.seal} seals)"
+               if data.entry is not None and data.entry.derived else "")
     title = (f"Bearing {data.designation}: {data.kind_name}, series {data.series}, d × D × B = "
-             f"{data.d:g} × {data.D:g} × {data.B:g} mm\nSKF model at n = {omega * 60 / (2 * math.pi):.6g} rpm, "
+             f"{data.d:g} × {data.D:g} × {data.B:g} mm{derived}\n"
+             f"SKF model at n = {omega * 60 / (2 * math.pi):.6g} rpm, "
              f"Fr = {_num(v, 'Fr'):.6g} N, Fa = {_num(v, 'Fa'):.6g} N, nu = {_num(v, 'nu') * 1e6:.6g} mm^2/s")
     parts = (Part("rolling", "M_rr", m.M_rr, "N*m", "N*mm"), Part("sliding", "M_sl", m.M_sl, "N*m", "N*mm"),
              Part("seals", "M_seal", m.M_seal, "N*m", "N*mm"), Part("drag", "M_drag", m.M_drag, "N*m", "N*mm"))
