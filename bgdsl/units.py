@@ -212,6 +212,10 @@ class Dim:
     def __repr__(self) -> str:
         return f"Dim({self})"
 
+    def in_words(self) -> str:
+        """For messages: "dimensionless", or "in <unit>" (`str(dim)` stays valid unit text, "1")."""
+        return "dimensionless" if self.is_dimensionless else f"in {self}"
+
     def base_form(self) -> str:
         """Render in SI base units, numerator first: ``kg*m^2/s^2``, ``1/(kg*m^2)``."""
         num: list[str] = []

@@ -347,3 +347,14 @@ def test_element_param_dims() -> None:
     assert element_param_dims("Sf", *DOMAINS["hydraulic"]) == {"param": VOLUME_FLOW}
     assert element_param_dims("TF", *DOMAINS["rotational"]) == {}
     assert element_param_dims("GY", *DOMAINS["rotational"]) == {}
+
+
+def test_messages_say_dimensionless_in_words(tmp_path) -> None:
+    assert DIMENSIONLESS.in_words() == "dimensionless" and TIME.in_words() == "in s"
+    from bgdsl.compiler.check import check_file
+
+    path = tmp_path / "t.bg"
+    path.write_text("model t\nM : I(1 kg)\nv : 1\nv -> M\nsimulate { t_end = 5 }\n")
+    _program, diags = check_file(path)
+    (d,) = [d for d in diags if d.code == "EU002"]
+    assert d.message == "`t_end` should be a time, this is dimensionless" and d.span.line == 5

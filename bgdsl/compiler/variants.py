@@ -293,7 +293,7 @@ def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[D
     if not isinstance(q, Quantity) or q.dim != want:
         return [error("EU002" if isinstance(q, Quantity) else "ER016",
                       f"`{s.key}` should be {'a time' if kind == 'time' else 'a plain number'}"
-                      + (f", this is in {q.dim}" if isinstance(q, Quantity) else ""), value.span,
+                      + (f", this is {q.dim.in_words()}" if isinstance(q, Quantity) else ""), value.span,
                       help="write it with a time unit, e.g. `1 ms`" if kind == "time" else None)]
     if q.value < 0 or (q.value == 0 and s.key in ("output_step", "max_step", "first_step", "rtol")):
         return [error("ER016", f"`{s.key}` must be positive", value.span)]
