@@ -25,7 +25,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import pytest
@@ -84,7 +84,7 @@ def _written_names() -> frozenset[str]:
     return frozenset(names)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _sections(rel: str) -> frozenset[str]:
     """Numbers of the numbered headings (`## 5.`, `### 5.1`) of a tracked Markdown file."""
     return frozenset(_HEADING.findall(_text(rel) or ""))
@@ -130,9 +130,9 @@ def find_citations(rel: str, text: str, tracked: tuple[str, ...]) -> list[str]:
         for m in _MD_REF.finditer(bare):
             ref = m.group(1)
             target = _resolve_md(ref, rel, tracked)
-            if target is None and ref.rsplit("/", 1)[-1] not in _written_names():
-                if not _BACKGROUND.search(ref):  # reported above already
-                    found.append(f"{where}: `{ref}` is not a file of the repository: {excerpt}")
+            written = ref.rsplit("/", 1)[-1] in _written_names()
+            if target is None and not written and not _BACKGROUND.search(ref):  # else: reported above
+                found.append(f"{where}: `{ref}` is not a file of the repository: {excerpt}")
             if target is not None:
                 docs_on_line.append((m.start(), target))
         for m in _SECTION.finditer(bare):

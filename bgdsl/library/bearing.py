@@ -10,9 +10,9 @@ the ledger counts ∫T·ω dt as the bearing's dissipation like any R.
 
 Sign and standstill: T = M(|ω|, |Fr|, |Fa|)·tanh(ω/ε), ε = `eps` (default `EPS_SPEED`). M is the
 loss moment of the steady SKF model at speed |ω|; the tanh makes the law smooth and odd with no
-division (loss-models.md §4.6: a torque model needs no P/ω). T·ω ≥ 0 for every ω.
+division (the loss is written as a torque, so no P/ω is needed). T·ω ≥ 0 for every ω.
 
-SKF model (loss-models.md §1; SKF catalogue 10000 EN / 17000 EN, "The SKF model for calculating
+SKF model (SKF Rolling bearings catalogue PUB BU/P1 10000 EN, 2013 / 17000 EN, 2018, "The SKF model for calculating
 the frictional moment"), in SKF units inside (n r/min, ν mm²/s, d, D, d_m, H mm, F N, M N·mm):
 
     M      = φ_ish·φ_rs·M_rr + M_sl + M_seal + M_drag
@@ -24,12 +24,13 @@ the frictional moment"), in SKF units inside (n r/min, ν mm²/s, d, D, d_m, H m
     M_drag = 0.4·V_M·K_ball·d_m^5·n² + 1.093e-7·n²·d_m³·(n·d_m²·f_t/ν)^−1.379·R_s   (ball)
              4·V_M·K_roll·C_w·B·d_m^4·n² + (the same second term)                 (roller)
 
-G_rr, G_sl per type (loss-models.md §1.4): deep groove ball (62, 63), angular contact ball
-(72xx/73xx B = BECBP rows, AC = ACCBM rows), cylindrical roller (NU/NJ/NUP/N 2xx, 3xx).
+G_rr, G_sl per type (SKF 10000 EN, the geometric and load variables of radial bearings): deep groove
+ball (62, 63), angular contact ball (72xx/73xx B = BECBP rows, AC = ACCBM rows), cylindrical roller
+(NU/NJ/NUP/N 2xx, 3xx).
 
-Readings taken where the reference leaves a choice (and why):
- 1. φ_ish and φ_rs multiply only M_rr (§1.1); the constants are the literal 1.84e-9, 2.6e-8,
-    K_rs = 6e-8 / 3e-8 — not the `6 * 10e-8` of the code listed in §1.10.
+Readings taken where SKF's text leaves a choice (and why):
+ 1. φ_ish and φ_rs multiply only M_rr (as SKF states); the constants are the literal 1.84e-9, 2.6e-8,
+    K_rs = 6e-8 / 3e-8 — not the `6 * 10e-8` (ten times too large) seen in one public implementation.
  2. μ_bl is one constant (default 0.12, the later SKF document); SKF's 0.15 "at n = 0" is not
     switched in, since a jump of μ_bl at standstill would make T discontinuous. Give
     `mu_bl = 0.15` for a breakaway study.
@@ -38,19 +39,22 @@ Readings taken where the reference leaves a choice (and why):
     to the first as Fa → 0 (d_m^−0.145 vs d_m^−0.26: a factor 1.55 for a 6206). Both rows are kept
     exactly as SKF gives them (the acceptance values need both); the Fa = 0 row is used when
     |Fa| is exactly 0, so a model whose axial load passes through zero sees M_sl step there.
-    α_F = 24.6·(Fa/C0)^0.24 degrees, C0 from the bearing table, loads in N (not kN, §1.10).
- 4. Integral seals (§1.6): the designation suffix selects the seal (`-2RSH` both sides,
-    `-RSH` one side → 0.5·M_seal, the reference's [R] rule); Z/2Z shields and RZ non-contact seals
+    α_F = 24.6·(Fa/C0)^0.24 degrees, C0 from the bearing table, loads in N (not kN as in one public code).
+ 4. Integral seals (SKF 10000 EN, seal frictional moment; constants as tabulated in
+    JRaposo-m/SKF-Bearing-Selection-Tool, seal_frictional_moment.csv): the designation suffix selects the seal
+    (`-2RSH` both sides, `-RSH` one side → 0.5·M_seal, an older SKF rule not re-checked in the current
+    catalogue); Z/2Z shields and RZ non-contact seals
     have no friction. d_s: d2 (RSH/RSL columns) for RSH/RSL, d1 for RS1. The RSH rows above
-    D = 52 mm copy the RS1 constants and are marked unverified in the reference; they are used
+    D = 52 mm copy the RS1 constants in that public table and are not verified against the catalogue; they are used
     (the acceptance case 6208-2RSH, D = 80, needs the 52–80 row: 0.018·49.1^2.25 + 20 = 134.870).
-    The one d_s of the formula is used (not d1 + d2 added, a bug listed in §1.10).
- 5. Drag (§1.7) is computed whenever `oil_level` H > 0, independent of `lubrication`, which only
-    sets K_rs (as the public code does: the acceptance case is "oil-air, oil level 20 mm"). The
-    reference's advice "grease / oil-air: no bath, M_drag = 0" is the default: `oil_level = 0`.
+    The one d_s of the formula is used (not d1 + d2 added, as the JRaposo tool does for RS1).
+ 5. Drag (SKF 10000 EN, drag losses; formulas as in JRaposo skf_model/common/frictional_moment.py) is
+    computed whenever `oil_level` H > 0, independent of `lubrication`, which only
+    sets K_rs (as the public code does: the acceptance case is "oil-air, oil level 20 mm"). Grease
+    and oil-air lubrication have no bath, so the default is `oil_level = 0` (M_drag = 0).
     H is capped at 1.2·d_m (SKF). V_M is the digitised SKF diagram (bgdsl/library/data/
     skf_drag_vm.csv) through a PCHIP, and below its first point it falls linearly to 0 at H = 0
-    (the PCHIP extrapolation there goes negative: §1.10). V_M depends on H/d_m only, so it is
+    (a PCHIP extrapolated there goes negative, as in the JRaposo tool at H = 0). V_M depends on H/d_m only, so it is
     computed once per bearing.
  6. Boundary dimensions of 72xx/73xx and NU 2xx/3xx are those of the 62xx/63xx row with the
     same bore code (ISO 15 dimension series 02/03); their load ratings are not needed.
@@ -94,11 +98,13 @@ DATA = Path(__file__).resolve().parent / "data"
 #: Smaller ε is closer to Coulomb friction but stiffer: dT/dω at 0 is M/ε, which with a small
 #: inertia J gives a time constant J·ε/M that the integrator must resolve.
 EPS_SPEED = 0.1
-#: Defaults of the SKF model (loss-models.md §1.3): boundary and full-film friction coefficients.
+#: Defaults of the SKF model (SKF 10000 EN, sliding frictional moment; μ_bl 0.12 as in SKF's later
+#: stand-alone document "The SKF model for calculating the frictional moment"): boundary and
+#: full-film friction coefficients.
 MU_BL = 0.12
 MU_EHL_MINERAL = 0.05
 MU_EHL_CRB = 0.02
-#: K_rs by lubrication method (loss-models.md §1.2).
+#: K_rs by lubrication method (SKF 10000 EN, replenishment/starvation reduction factor).
 K_RS = {"oil-air": 6e-8, "grease": 6e-8, "oil-bath": 3e-8, "oil-jet": 3e-8}
 #: rad/s → r/min
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
@@ -106,7 +112,8 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 DGBB, ACBB, CRB = 0, 1, 2
 KIND_NAMES = {DGBB: "deep groove ball", ACBB: "angular contact ball", CRB: "cylindrical roller"}
 
-# R1, R2, R3, S1, S2, S3 (loss-models.md §1.5; JRaposo friction_RS_constants.csv, SKF 10000 EN).
+# R1, R2, R3, S1, S2, S3 (SKF 10000 EN, as tabulated in JRaposo-m/SKF-Bearing-Selection-Tool,
+# skf_model/friction_model/friction_constants/friction_RS_constants.csv).
 _RS: dict[tuple[int, str], tuple[float, float, float, float, float, float]] = {
     (DGBB, "62"): (3.9e-7, 1.7, 0.0, 3.23e-3, 36.5, 0.0),
     (DGBB, "63"): (3.7e-7, 1.7, 0.0, 2.84e-3, 92.8, 0.0),
@@ -117,10 +124,11 @@ _RS: dict[tuple[int, str], tuple[float, float, float, float, float, float]] = {
     (CRB, "2"): (1.09e-6, 0.0, 0.0, 0.16, 0.0015, 0.0),
     (CRB, "3"): (1.09e-6, 0.0, 0.0, 0.16, 0.0015, 0.0),
 }
-# K_Z, K_L (loss-models.md §1.2)
+# K_Z, K_L (SKF 10000 EN; JRaposo drag_friction/drag_loss_constants.csv)
 _KZ = {DGBB: (3.1, 0.0), ACBB: (4.4, 0.0), CRB: (5.1, 0.65)}
 
-# Seal friction (loss-models.md §1.6): seal type → rows (D over, D incl [mm], β, K_S1, K_S2, d_s column).
+# Seal friction (SKF 10000 EN; JRaposo seal_friction/seal_frictional_moment.csv): seal type → rows
+# (D over, D incl [mm], β, K_S1, K_S2, d_s column).
 _SEALS: dict[tuple[int, str], tuple[tuple[float, float, float, float, float, str], ...]] = {
     (DGBB, "RSL"): ((0, 25, 0.0, 0.0, 0.0, "d2_rsl"), (25, 52, 2.25, 0.0018, 0.0, "d2_rsl")),
     (DGBB, "RSH"): ((0, 52, 2.25, 0.028, 2.0, "d2_rsh"), (52, 80, 2.25, 0.018, 20.0, "d2_rsh"),
@@ -226,7 +234,7 @@ def _row(key: str, designation: str) -> dict[str, float | None]:
 
 
 def seal_moment(data: BearingData, seal: str = "auto", d_s: float | None = None) -> float:
-    """Frictional moment of the bearing's integral seals [N·mm] (loss-models.md §1.6). `seal`:
+    """Frictional moment of the bearing's integral seals [N·mm] (SKF 10000 EN, seal frictional moment). `seal`:
     "auto" (the designation's suffix), "none", or a seal type with `2` for both sides (`2RSH`).
     `d_s` [mm] overrides the counterface diameter of the table."""
     name = data.seal if seal == "auto" else seal
@@ -309,7 +317,7 @@ def _drag_coefficients(data: BearingData, K_Z: float, K_L: float, nu: float, H: 
 
 def drag_moment(data: BearingData, n: float, nu: float, H: float, K_Z: float | None = None,
                 K_L: float | None = None) -> float:
-    """M_drag [N·mm] at n [r/min], ν [mm²/s], oil level H [mm]: the formula of loss-models.md §1.7
+    """M_drag [N·mm] at n [r/min], ν [mm²/s], oil level H [mm]: the SKF drag formula (SKF 10000 EN)
     term by term (the reference for the split a·n² + b·n^0.621 that the run-time law uses)."""
     if H <= 0 or n <= 0:
         return 0.0

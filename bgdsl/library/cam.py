@@ -1,4 +1,5 @@
-"""Cam & roller follower units: `cam.ideal` (a modulated transformer) and `cam.loss` (§4).
+"""Cam & roller follower units: `cam.ideal` (a modulated transformer) and `cam.loss` (rolling, sliding,
+roller-bearing and guide losses).
 
 Interface: port `shaft` (rotational: the cam shaft), port `follower` (translational: the follower
 stroke s; the follower load is whatever is bonded to it — a spring, a contact stiffness, the sley
@@ -30,8 +31,8 @@ contact normal load N = max(|F|/cos φ, 2·F_pre) (a linear-elastic preloaded co
 2·F_pre until one roller unloads), the pitch-curve radius of curvature ρ_p = (r² + s'²)^{3/2} /
 (r² + 2s'² − r·s''), the cam-surface radius ρ_c = ρ_p − R_roller and the rolling speed
 u = |ω|·R_u, R_u = √(r² + s'²)·ρ_c/ρ_p, every loss path is a force times a speed ∝ |ω|, so it is
-written as a torque on the cam shaft directly (§4.6: no P/ω, hence no division near standstill):
-    rolling (coefficient)   f_roll·N·R_u                           (f_roll ≈ 0.001–0.005 [V])
+written as a torque on the cam shaft directly (no P/ω, hence no division near standstill):
+    rolling (coefficient)   f_roll·N·R_u                           (f_roll ≈ 0.001–0.005 for a roller on a cam)
     rolling (EHL)           F_R(u)·R_u, Goksem–Hargreaves F_R = (4.318/α)·(G·U)^0.658·W'^0.0126·R_x·L
     sliding                 mu_s·slip·N·R_u                        (slip = sliding fraction of u; 0 = pure rolling)
     roller bearing          (0.5·mu_b·N·d_b + M0)·R_u/R_roller     (SKF simple M = ½·μ·P·d, roller speed u/R_roller)
@@ -126,8 +127,9 @@ def cam_ratio(law: float, stroke: float, rise: float, dwell: float, ret: float, 
 
 def ehl_rolling_force(w: float, u: float, r_x: float, length: float, eta0: float, alpha: float,
                       e_red: float) -> float:
-    """Goksem & Hargreaves (1978) rolling resistance of a lubricated line contact [N] (§4.3, [R]:
-    coefficients not re-read): F_R = (4.318/α)·(G·U)^0.658·W'^0.0126·R_x·L, U = η0·u/(E'·R_x),
+    """Goksem & Hargreaves (1978) rolling resistance of a lubricated line contact [N] (Goksem, P. G.;
+    Hargreaves, R. A., ASME J. Lubr. Technol., 1978; its coefficients are quoted from secondary
+    literature and were not checked against the paper): F_R = (4.318/α)·(G·U)^0.658·W'^0.0126·R_x·L, U = η0·u/(E'·R_x),
     G = α·E', W' = w/(E'·R_x·L)."""
     g = alpha * e_red
     uu = eta0 * u / (e_red * r_x)

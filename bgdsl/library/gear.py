@@ -1,4 +1,5 @@
-"""Gear stages: `gear.ideal`, `gear.efficiency` and `gear.mesh` (loss-models.md §6).
+"""Gear stages: `gear.ideal`, `gear.efficiency` and `gear.mesh` (the load-dependent mesh
+loss of ISO/TR 14179-2: Ohlendorf's gear loss factor times Schlenk's mean friction coefficient).
 
 Interface of every gear implementation: ports `a` (input shaft) and `b` (output shaft), both
 rotational with free causality; parameter `ratio` = ω_a / ω_b (so T_b = ratio·T_a for an ideal
@@ -240,6 +241,6 @@ IMPLEMENTATIONS = (
                            "v_eps", "p_eps", "T0", "c0", "w_eps", "a_side"),
                    doc="load-dependent spur/helical mesh loss (ISO/TR 14179-2 style: Ohlendorf H_V × "
                        "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
-                       "defaults = the loss-models.md §6.2 example",
+                       "defaults: spur pair z 20/40, m 3 mm, b 30 mm, VG 68 at 70 degC",
                    expand=_mesh, power_terms=("lossless", "dissipate")),
 )

@@ -1,4 +1,4 @@
-"""Drive motors: `motor.ideal` (a torque source) and `motor.map` (loss map + converter, §5).
+"""Drive motors: `motor.ideal` (a torque source) and `motor.map` (loss map + converter).
 
 Interface of every motor implementation: port `shaft` (rotational, free causality), signal input
 `command` — the torque demand T1 [N·m] (the electromagnetic torque the drive is asked for, e.g. a
@@ -23,23 +23,27 @@ reaches the global equations: `loss` needs only its own flow ω and the signal T
   parametric map,  loss_split = "mechanical" (default): L = T_fw(|ω|)·tanh(ω/ε), friction and
                    windage only — the rest of the map (copper, iron, stray load) is electrical;
                    loss_split = "torque" (the paper's lumping): L = P_loss(|ω|, T2)·ω/(ω² + ε²·
-                   exp(−(ω/ε)²)) (loss-models.md §4.6: passive, smooth, no division by zero; the
+                   exp(−(ω/ε)²)) (passive, smooth, no division by zero; the
                    literal P/(ω + gauss) is singular at ω ≈ −0.65ε). Since P_loss ≠ 0 at ω = 0
                    (copper losses under torque), this torque peaks at ≈ 0.73·P_loss/ε near
                    standstill — a motor cannot start against it: a mode for runs at speed.
 Whatever L takes, the rest is electrical: the branch dc → elec draws P_res = P_loss(ω, T2) − L·ω +
-P_CDM ≥ 0 from the DC link (§4.6: "put them on the electrical port"). So at every speed, standstill
+P_CDM ≥ 0 from the DC link (losses that do not vanish at standstill belong on the electrical port,
+not on the shaft). So at every speed, standstill
 included: supplied = T1·ω + P_res (the electrical input), dissipated = P_loss + P_CDM, shaft power
 = T2·ω, exactly — the split only decides how the torque demand maps to the shaft torque.
 
-Parametric IE-class model (§5.1–5.3), τ = T2/T_N, x = |ω|/ω_N, flux factor φ = min(1, 1/x):
+Parametric IE-class model (the five loss groups of IEC 60034-2-1: stator and rotor copper, iron,
+friction and windage, stray load; the shares and shape parameters are this library's estimates),
+τ = T2/T_N, x = |ω|/ω_N, flux factor φ = min(1, 1/x):
   P_L,N = P_N·(1/η_N − 1);  η_N from the EU 2019/1781 4-pole polynomial of the IE class unless given
   P_cu,s = s_cus·P_L,N·(i0²·φ² + (1 − i0²)·τ²/φ²)   P_cu,r = s_cur·P_L,N·τ²/φ²   P_LL = s_ll·P_L,N·τ²/φ²
   P_fe   = s_fe·P_L,N·(k_h·x + (1 − k_h)·x²)·φ²     P_fw  = s_fw·P_L,N·(a·x + (1 − a)·x³)
 Above base speed (x > 1) the flux falls as 1/x: magnetising current ∝ φ, torque current ∝ τ/φ,
 iron loss ∝ B² (hysteresis ∝ f·B², eddy ∝ f²·B²). The shares sum to 1, so the rated point
 (x = 1, τ = 1) loses exactly P_L,N: the map reproduces η_N by construction.
-Converter (§5.4): P_CDM = P0 + k1·i + k2·i², i = I/I_N = √(i0²·φ² + (1 − i0²)·τ²/φ²).
+Converter (an estimate; IEC 61800-9-2 / EN 50598-2 define the CDM losses at standard points):
+  P_CDM = P0 + k1·i + k2·i², i = I/I_N = √(i0²·φ² + (1 − i0²)·τ²/φ²).
 """
 
 from __future__ import annotations
@@ -60,12 +64,15 @@ ANGULAR_VELOCITY = Dim(time=-1)
 OUTPUTS = ("T_shaft", "T_loss", "P_loss", "P_el")
 
 #: IEC 60034-30 / EU 2019/1781 4-pole efficiency polynomials, η[%] = A·x³ + B·x² + C·x + D with
-#: x = log10(P_N / 1 kW), valid 0.75–200 kW (loss-models.md §5.1, [V] UKSI 2021/745 Sch. 16 Table 28).
+#: x = log10(P_N / 1 kW), valid 0.75–200 kW (legislation.gov.uk, UKSI 2021/745 Schedule 16, Table 28,
+#: which transposes EU 2019/1781).
 IE_POLYNOMIALS = {2: (0.0278, -1.9247, 10.4395, 80.9761), 3: (0.0773, -1.8951, 9.2984, 83.7025),
                   4: (0.2412, -2.3608, 8.446, 86.8321)}
-#: IEC 60034-30 minimum efficiencies, 50 Hz, 4-pole, [%] ([V], §5.1) — for tests and reports.
+#: IEC 60034-30 minimum efficiencies, 50 Hz, 4-pole, [%] (as reproduced in a Siemens information sheet on
+#: IEC 60034-30:2008) — for tests and reports.
 IE3_4POLE_TABLE = {3000.0: 87.7, 4000.0: 88.6, 5500.0: 89.6, 7500.0: 90.4}
-#: Loss shares at the rated point (§5.3 example: stator copper, rotor copper, iron, friction and
+#: Loss shares at the rated point (estimates for a 3–7.5 kW motor, inside the ranges a summary of
+#: IEC 61972 gives for a 4-pole 75 kW motor: stator copper, rotor copper, iron, friction and
 #: windage, stray load) and the shape parameters of the map.
 DEFAULT_SHARES = {"s_cus": 0.35, "s_cur": 0.20, "s_fe": 0.20, "s_fw": 0.10, "s_ll": 0.15}
 
@@ -205,7 +212,7 @@ class ParametricLosses:
 
 
 def _safe_torque(p_loss: float, w: float, eps2: float, inv_eps2: float) -> float:
-    """§4.6: P·ω/(ω² + ε²·exp(−ω²/ε²)) — P/|ω|·sgn(ω) for |ω| ≫ ε, P·ω/ε² near 0."""
+    """P·ω/(ω² + ε²·exp(−ω²/ε²)), a passive, smooth P/ω — P/|ω|·sgn(ω) for |ω| ≫ ε, P·ω/ε² near 0."""
     return p_loss * w / (w * w + eps2 * math.exp(-w * w * inv_eps2))
 
 
@@ -220,7 +227,7 @@ def _parametric_mech(w_eps: float, split: float, **kw: float):
                             (bounded at standstill) times tanh(ω/ε) — the physical split: copper, iron and
                             stray-load losses are electrical and go to the DC link;
       split 1 "torque":     the whole P_loss(|ω|, T2) as a torque (the paper's form), through the safe
-                            §4.6 conversion P·ω/(ω² + ε²·exp(−ω²/ε²)). Near standstill that torque reaches
+                            conversion P·ω/(ω² + ε²·exp(−ω²/ε²)). Near standstill that torque reaches
                             ≈ 0.73·P_loss/ε, which a real motor does not have: use it for runs at speed."""
     model = parametric_model(**kw)
     eps2, inv_eps2, inv_eps = w_eps * w_eps, 1.0 / (w_eps * w_eps), 1.0 / w_eps

@@ -6,7 +6,7 @@ T·ω ≥ 0), optional output `T_loss` [N·m] when the component declares it. Ea
 resistor `r` with a law `e = T(f)` (flow in, effort out), so swapping fidelities keeps the states
 and the causality, and the ledger counts ∫T·ω dt as the seal's dissipation.
 
-`seal.lip` (loss-models.md §7.2, ISO/TR 14179-2 as implemented in the public MATLAB gearbox model
+`seal.lip` (ISO/TR 14179-2, seal losses, as implemented in the public MATLAB gearbox model
 "Dichtungsverluste nach ISO 14179-2"):
 
     P_VD [W] = 7.69e-6 · d_sh² [mm²] · n [r/min]
@@ -14,8 +14,8 @@ and the causality, and the ledger counts ∫T·ω dt as the seal's dissipation.
 
 Reading taken: the formula gives a power proportional to n, i.e. a speed-independent (Coulomb-like)
 moment, so the seal is modelled as T = M·tanh(ω/ε) (as the bearings, bgdsl.library.bearing; ε =
-`eps`, default `EPS_SPEED` = 0.1 rad/s) instead of P/ω, which would divide by zero at standstill
-(loss-models.md §4.6). Above a few ε the power is the ISO value. The formula is per seal lip
+`eps`, default `EPS_SPEED` = 0.1 rad/s) instead of P/ω, which would divide by zero at standstill.
+Above a few ε the power is the ISO value. The formula is per seal lip
 contact; `count` seals on one shaft multiply it. It has no pressure, temperature or lubricant
 dependence (the ISO/TR method has none); for a seal whose loss dominates, use a measured map.
 """
