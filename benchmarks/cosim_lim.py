@@ -2,7 +2,8 @@
 CI runs `--smoke`).
 
 1. Accuracy: scheme × extrapolation degree k × macro step H → error of x1(1 s) and x2(1 s) against
-   the exact values (cosim-and-batch.md §2.1: x1 = −4.5384488641, x2 = −3.5774113388), the local
+   the exact values (expm(A·t)·z0 of fgonzalezLIM/cosim-benchmarks' linear oscillator, case 0:
+   x1 = −4.5384488641, x2 = −3.5774113388), the local
    order log2(e(2H)/e(H)), the order fitted over all H, and the energy residual δE(1 s) of the
    coupling bond. Force-displacement coupling: S1 (mass 1 + coupling spring, output fc, feedthrough
    x2 → fc) and S2 (mass 2, outputs x2, v2), both `OdeUnit`s (DOP853, rtol 1e-10), so the errors are

@@ -5,7 +5,7 @@ For the rigid and the flexible (HCB-reduced coupler) mechanism, three loops over
 
 1. ``exudyn alone``: the model the unit built, stepped directly — per step one `SetLoadParameter`
    (the drive torque from a motor line T = T0(1 − ω/ω0)), `SolveSteps`, and the crank speed read
-   back (the minimal exchange of exudyn-notes.md §3);
+   back (the minimal exchange of a chunked co-simulation);
 2. ``unit, drive only``: `do_step` + `get_outputs` of the unit with the same motor line (all 24
    outputs read, friction inputs zero): the overhead of the wrapper;
 3. ``unit, full exchange``: as 2 with Coulomb–viscous friction of all six joints fed back from the

@@ -1,4 +1,5 @@
-"""Tests of solvers.cosim: the master on the LIM two-mass oscillator (cosim-and-batch.md §2.1) and
+"""Tests of solvers.cosim: the master on the LIM two-mass oscillator (the linear oscillator of
+fgonzalezLIM/cosim-benchmarks, doc/linearOscillator.tex, case 0) and
 deliberately broken units.
 
 The benchmark (case 0): m1 = m2 = 1 kg, k1 = 10, kc = 100, k2 = 1000 N/m, x(0) = 0, v(0) = (100, −100)
@@ -41,7 +42,7 @@ from solvers.cosim import (
 M1 = M2 = 1.0
 K1, KC, K2 = 10.0, 100.0, 1000.0
 X0 = (0.0, 0.0, 100.0, -100.0)  # x1, x2, v1, v2
-EXACT_X1, EXACT_X2 = -4.5384488641, -3.5774113388  # at t = 1 s (cosim-and-batch.md §2.1)
+EXACT_X1, EXACT_X2 = -4.5384488641, -3.5774113388  # at t = 1 s: expm(A·1 s)·z0, the analytic solution
 E0 = 0.5 * (M1 * X0[2] ** 2 + M2 * X0[3] ** 2)  # 10 000 J, all kinetic at t = 0
 CONNECTIONS = ["S1.fc -> S2.fc", "S2.x2 -> S1.x2", "S2.v2 -> S1.v2"]
 BOND = PowerBond(effort=("S1", "fc"), flow=("S2", "v2"), name="coupling")
@@ -174,7 +175,7 @@ def test_error_falls_with_order_k_plus_1(order_table, label: str, k: int) -> Non
 
 
 def test_gauss_seidel_beats_jacobi_with_zoh(order_table) -> None:
-    """Reference §1.2: GS with ZOH is about 4-6× more accurate than Jacobi at the same H."""
+    """GS with ZOH is several times (measured 4-6×) more accurate than Jacobi at the same H."""
     j, g = order_table[("jacobi", 0)], order_table[("GS S2 first", 0)]
     ratio = j["emax"][-1] / g["emax"][-1]
     print(f"max |x2 error| at H = {j['h'][-1]}: Jacobi / GS = {ratio:.1f}")
@@ -195,11 +196,11 @@ def test_energy_residual_shrinks_with_h(order_table) -> None:
 
 
 def test_naive_start_caps_quadratic_extrapolation_at_order_2() -> None:
-    """Reference §1.3: lowering the degree on the first two steps without smaller steps puts an O(H²)
+    """Lowering the degree on the first two steps without smaller steps puts an O(H²)
     local error into the state, so k = 2 converges at order 2 only; the ramp restores 3.
 
-    Over 1 s the H³ error that grows with time still hides the start-up error at these H (the
-    reference needs H down to 1e-4 to see 2.00); over 0.25 s it is plain (measured 1.90 vs 2.97)."""
+    Over 1 s the H³ error that grows with time still hides the start-up error at these H (H
+    down to 1e-4 is needed to see 2.00); over 0.25 s it is plain (measured 1.90 vs 2.97)."""
     steps = (1e-2, 5e-3, 2.5e-3, 1.25e-3)
     orders = {}
     for startup in ("naive", "ramp"):

@@ -1,7 +1,7 @@
 """Defaults and limits of the co-simulation master, in one place (no magic numbers in the algorithms).
 
-Sources of the values are the master implementations compared in
-``/work/shared/reference/cosim-and-batch.md`` §1.4 (PyFMI, MasterSim, OMSimulator, libcosim).
+The values follow the defaults of public co-simulation masters: PyFMI (``src/pyfmi/master.pyx``),
+MasterSim (``MSIM_MasterSim.cpp``), OMSimulator (``SystemWC.cpp``) and libcosim.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Contract: pure functions of the sampled history; they never look at the units. D
 Extrapolation of degree d uses the last d + 1 communication points (T_n, y_n), (T_{n−1}, y_{n−1}), ...
 and interpolation of degree d the fresh end value (T_{n+1}, y_{n+1}) and the last d points, both in the
 Lagrange (here Newton) form on the actual, possibly non-uniform times. On a uniform grid s = 0, −H, −2H
-this is exactly (cosim-and-batch.md §1.3)
+this is exactly
 
     d = 0:  ũ(τ) = y_n
     d = 1:  ũ(τ) = y_n + τ·(y_n − y_{n−1})/H

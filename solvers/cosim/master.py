@@ -14,7 +14,7 @@ communication point and ``failure`` says which unit, where, and why. The master 
 Notation: communication points T_0 < T_1 < ..., H_n = T_{n+1} − T_n, τ = t − T_n ∈ [0, H_n]; unit i
 has inputs u_i and outputs y_i; the connections are u = L·y; k is the extrapolation degree.
 
-Schemes (cosim-and-batch.md §1.2)
+Schemes (as in PyFMI's ``Master``, FMPy's SSP loop, MasterSim and libcosim)
     Jacobi:        every unit steps over [T_n, T_{n+1}] with inputs extrapolated from the history
                    of received outputs, ũ(τ) = Σ_j c_j τ^j; then the outputs are exchanged.
     Gauss-Seidel:  units step in the order ``sequence``. An input whose source unit has already
@@ -24,7 +24,7 @@ Schemes (cosim-and-batch.md §1.2)
                    sequence that puts the 1-D unit first. The recommended default is the side
                    without direct feedthrough first.
 
-Extrapolation and the consistent start (§1.3)
+Extrapolation and the consistent start
     Degree-k extrapolation through the last k + 1 points (`solvers.cosim.extrapolation`, Lagrange
     form on the actual times, so variable steps are exact too). While the history is short the
     degree is lowered (0 on the first step, 1 on the second, ...). A zero-order-hold step of size h
@@ -40,7 +40,7 @@ Extrapolation and the consistent start (§1.3)
     communication steps (11 for k = 2, H = 1 ms, L = 1 s); for k = 0 it is empty. ``startup="naive"``
     skips it (then expect order 2 at most for k = 2).
 
-Error estimate (E2, §1.4) and macro-step control
+Error estimate (E2: predicted against received input, as OMSimulator's ``wc_mav``) and macro-step control
     After a step, for every *extrapolated* input: e_i = |ũ_i(H) − y_i(T_{n+1})|, the prediction at the
     end of the step against the value actually received (interpolated GS inputs end exactly on it).
     It scales as O(H^(k+1)). Scaled norm:  err = sqrt( (1/N) Σ_i ( e_i / (atol_i + rtol·|y_i|) )² ).
@@ -83,7 +83,7 @@ It must not
     - import from ``bgdsl`` (``solvers`` is a stand-alone numerical back end);
     - iterate a macro step (waveform relaxation is not implemented; algebraic loops are detected and
       refused unless ``allow_algebraic_loops=True``, then run non-iteratively: stable only if the
-      loop gain ρ(D·L) < 1, §1.5);
+      loop gain ρ(D·L) < 1: Kübler & Schiehlen 2000, "Two methods of simulator coupling");
     - let an exception from a unit escape ``run`` (KeyboardInterrupt included: partial result).
 """
 

@@ -3,7 +3,7 @@
 Contract
 --------
 Exudyn's `exudyn.FEM.FEMinterface` has no mesher (its sources are NGsolve, Abaqus/Ansys exports or a
-saved file, exudyn-notes.md §5). This module fills one from numpy/scipy alone:
+saved file: `exudyn/FEM.py`, Exudyn 1.13.6). This module fills one from numpy/scipy alone:
 
 * `hex8_box_matrices(dx, dy, dz, E, nu, rho)` — consistent mass and stiffness matrix (24 × 24,
   dof order x₀, y₀, z₀, x₁, …) of one rectangular box element, 2×2×2 Gauss quadrature (exact for

@@ -8,8 +8,8 @@ description shared by the numpy kinematics (`solvers.exudyn.kinematics`) and the
 numbers. `check()` validates it and proves that the linkage assembles over a full crank revolution.
 This module needs numpy only (no Exudyn) and must not import from ``bgdsl``.
 
-The mechanism (loom-data.md §3.1)
----------------------------------
+The mechanism (the crank–fork–cross–gear-segment drive of EP 4 008 818 A1 / EP 4 372 135 A1, as RSSR)
+------------------------------------------------------------------------------------------------------
 main shaft θ → crank (radius a) → coupler (length b, ball joints at both ends) → rocker (radius c,
 the gear segment / cross element) → gear segment : pinion ratio k → rapier wheel φ = k·ψ → band
 x = r_w·φ. The crank axis (unit vector u_a through point O_A) and the rocker axis (u_b through O_B)
@@ -58,9 +58,10 @@ kinematically free DOF of an S–S coupler) is not excited by the motion. The ra
 are lumped on the rocker as the reflected inertia J_out = k²(J_w + m_band·r_w²) about the rocker
 axis; set ``wheel_inertia = band_mass = 0`` if the 1-D model carries them behind joint 6.
 
-All defaults are **engineering estimates** [E] (loom-data.md §3.1, §4, §6 rows 17–25): they give a
-gear-segment swing of 83.7° (row 17: 80°, 60–90°), a wheel swing k·83.7° ≈ 385° (row 20: ≈ 370°)
-and a peak reduced inertia of ≈ 0.26 kg·m² at the main shaft for one drive (row 31: 0.5 for both).
+All defaults are **engineering estimates** (docs/loom.md §2: reasoning and range of each): they give
+a gear-segment swing of 83.7° (estimated 80°, 60–90°), a wheel swing k·83.7° ≈ 385° (a flexible-rapier
+wheel swings more than a full turn) and a peak reduced inertia of ≈ 0.26 kg·m² at the main shaft for
+one drive (≈ 0.5 kg·m² estimated for both).
 """
 
 from __future__ import annotations
@@ -124,39 +125,39 @@ class LinkageSummary:
 class MechanismGeometry:
     """One rapier-drive mechanism (see the module docstring for frames, joints and conventions)."""
 
-    # --- linkage [E] (chosen for an ~80° gear-segment swing with a transmission angle ≥ 43°)
-    crank_radius: float = 0.06  #: a, crank pin eccentricity [m] [E]
-    coupler_length: float = 0.18  #: b, ball-joint centre distance [m] [E]
-    rocker_length: float = 0.09  #: c, rocker (gear segment) arm to the ball joint [m] [E]
+    # --- linkage, estimates (chosen for an ~80° gear-segment swing with a transmission angle ≥ 43°)
+    crank_radius: float = 0.06  #: a, crank pin eccentricity [m] (estimate)
+    coupler_length: float = 0.18  #: b, ball-joint centre distance [m] (estimate)
+    rocker_length: float = 0.09  #: c, rocker (gear segment) arm to the ball joint [m] (estimate)
     crank_axis_point: Vec3 = (0.0, 0.0, 0.0)  #: O_A, crank axis ∩ crank-pin plane [m]
     crank_axis: Vec3 = (0.0, 0.0, 1.0)  #: u_a, main-shaft axis (θ positive about it)
     crank_zero: Vec3 = (1.0, 0.0, 0.0)  #: e₁, crank arm direction at θ = 0
-    rocker_axis_point: Vec3 = (0.0, 0.18, 0.08)  #: O_B, rocker axis ∩ rocker-tip plane [m] [E]
+    rocker_axis_point: Vec3 = (0.0, 0.18, 0.08)  #: O_B, rocker axis ∩ rocker-tip plane [m] (estimate)
     rocker_axis: Vec3 = (1.0, 0.0, 0.0)  #: u_b, gear-segment axis (ψ positive about it)
     rocker_zero: Vec3 = (0.0, 1.0, 0.0)  #: f₁, rocker arm direction at ψ = 0
     assembly_branch: int = 1  #: ±1, which of the two closures ψ = atan2(Q, P) ± acos(R/ρ)
 
-    # --- bearings: positions along the shaft axes, measured from O_A (crank) / O_B (rocker) [E]
+    # --- bearings: positions along the shaft axes, measured from O_A (crank) / O_B (rocker) (estimate)
     crank_bearing_offsets: tuple[float, float] = (-0.05, -0.20)  #: joints 1, 2 along u_a [m]
     rocker_bearing_offsets: tuple[float, float] = (0.05, -0.05)  #: joints 5, 6 along u_b [m]
     axial_split_crank: float = 1.0  #: fraction of crank-shaft axial load on joint 1 (rest: 2)
     axial_split_rocker: float = 1.0  #: fraction of rocker-shaft axial load on joint 6 (rest: 5)
 
-    # --- crank: the eccentric disc on the main shaft [E] (steel disc r = 80 mm, 20 mm thick)
+    # --- crank: the eccentric disc on the main shaft, estimate (steel disc r = 80 mm, 20 mm thick)
     crank_mass: float = 3.2  #: [kg]
     crank_com: Vec3 = (0.01, 0.0, 0.0)  #: centre of mass in the crank frame [m]
     crank_inertia: Vec3 = (0.0052, 0.0052, 0.0102)  #: principal moments at the COM [kg·m²]
 
-    # --- coupler ("fork element"): square steel bar [E]
+    # --- coupler ("fork element"): square steel bar (estimate)
     coupler_section: float = 0.02  #: side of the square section [m]
     coupler_density: float = 7850.0  #: [kg/m³] (steel)
 
-    # --- rocker (cross element + gear segment) [E]
+    # --- rocker (cross element + gear segment) (estimate)
     rocker_mass: float = 2.0  #: [kg]
     rocker_com: Vec3 = (0.03, 0.0, 0.0)  #: centre of mass in the rocker frame [m]
     rocker_inertia: Vec3 = (0.003, 0.006, 0.007)  #: principal moments at the COM [kg·m²]
 
-    # --- rapier wheel and band, reflected onto the rocker axis (loom-data §6 rows 18, 19, 23–25) [E]
+    # --- rapier wheel and band, reflected onto the rocker axis (estimates, docs/loom.md §2)
     gear_ratio: float = 4.6  #: k, wheel angle φ = k·ψ [-]
     wheel_inertia: float = 0.017  #: J_w about the wheel axis [kg·m²]
     wheel_radius: float = 0.17  #: r_w, pitch radius of the band on the wheel [m]

@@ -3,7 +3,8 @@
 Contract
 --------
 A `solvers.cosim.unit.CosimUnit`. The mechanism of `solvers.exudyn.geometry` (ground, crank, coupler,
-rocker; six joints) is built in Exudyn and advanced with the route of exudyn-notes.md §8: one
+rocker; six joints) is built in Exudyn and advanced in chunks as Exudyn's own coupling example does
+(`TestModels/simulatorCouplingTwoMbs.py`): one
 `exu.MainSolverImplicitSecondOrder` (generalized-α, ρ∞ = 0.9 by default) initialised once per
 `initialize`, then `SolveSteps` to each new end time. It never prints (``exu.config.printToConsole``
 is switched off on import, no solution files, no sensors) and must not import from ``bgdsl``.
@@ -57,8 +58,8 @@ outputs
                   in the joint's local frame with z = the joint axis: Fr = √(Fx² + Fy²), Fa = |Fz|.
                   Bearings 1, 2, 5, 6: the ground-fixed frames (e₁, e₂, u_a), (f₁, f₂, u_b), z = the
                   shaft axis (force on the ground = the marker-0 body, as Exudyn's ``ForceLocal``;
-                  exudyn-notes.md §2, tested). Ball joints 3, 4: z = the chord e = (B − A)/|B − A|
-                  through both ball centres, so Fa is the rod force and Fr the transverse load (for
+                  checked with a hanging body: its weight is the force on the ground marker). Ball
+                  joints 3, 4: z = the chord e = (B − A)/|B − A| through both ball centres, so Fa is the rod force and Fr the transverse load (for
                   the rigid coupler e is its axis; for a flexible one the deformed chord).
                   A shaft's axial load is split between its two bearings by
                   ``geometry.axial_split_crank`` / ``axial_split_rocker`` (default: all on the
@@ -116,8 +117,9 @@ like ρ∞ⁿ over the steps n (0.4 % after 50 steps at 1 ms); speeds and energi
 Rollback: with ``integrator="trapezoidal"`` (Exudyn's index-2 Newmark/trapezoidal rule) a restored
 state repeats a step bit-identically and ``can_rollback`` is True. With generalized-α the solver
 keeps algorithmic accelerations that cannot be restored, so ``can_rollback`` is False
-(exudyn-notes.md §3, "Repeating a macro step"). The trapezoidal rule drifts in position over long
-runs (notes §7), so it is not the default.
+(no setter for them in Exudyn 1.13.6: a repeated step differs by ~1e-2 rad/s). The trapezoidal
+rule drifts in position over long runs (0.7 mm on a crank at 150 rad/s over 0.5 s in Exudyn
+1.13.6), so it is not the default.
 """
 
 from __future__ import annotations
