@@ -59,8 +59,9 @@ outputs
                   Bearings 1, 2, 5, 6: the ground-fixed frames (e₁, e₂, u_a), (f₁, f₂, u_b), z = the
                   shaft axis (force on the ground = the marker-0 body, as Exudyn's ``ForceLocal``;
                   checked with a hanging body: its weight is the force on the ground marker). Ball
-                  joints 3, 4: z = the chord e = (B − A)/|B − A| through both ball centres, so Fa is the rod force and Fr the transverse load (for
-                  the rigid coupler e is its axis; for a flexible one the deformed chord).
+                  joints 3, 4: z = the chord e = (B − A)/|B − A| through both ball centres, so Fa is
+                  the rod force and Fr the transverse load (for the rigid coupler e is its axis; for
+                  a flexible one the deformed chord).
                   A shaft's axial load is split between its two bearings by
                   ``geometry.axial_split_crank`` / ``axial_split_rocker`` (default: all on the
                   locating bearings 1 and 6; see `solvers.exudyn.geometry` for why a rigid model
