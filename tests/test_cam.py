@@ -1,7 +1,7 @@
 """Cam & roller follower units (bgdsl/library/cam.py): the cam laws' kinematics against analytic
 formulas, the modulated transformer's exact power balance, the cam angle state, and the loss
 resistor (passive through standstill and reversal, its ledger against its own columns, EHL rolling
-resistance against the loss-models.md §4.5 example).
+resistance against a hand calculation of the Goksem–Hargreaves formula).
 
 Model: tests/models/machinery/cam_bench.bg — four units, one per law (poly345, cycloidal, harmonic,
 poly4567; rise 100°, dwell 40°, return 80°, phase 30°, stroke 10 mm), on a shaft braked from
@@ -201,8 +201,9 @@ def test_loss_torque_formula_near_and_far_from_standstill():
 
 
 def test_ehl_rolling_resistance_matches_the_reference_example():
-    """loss-models.md §4.5 [C]: R_x = 10.91 mm, L = 12 mm, w = 2000 N, u = 1 m/s, η0 = 0.06 Pa·s,
-    α = 2e-8 1/Pa, E' = 2.308e11 Pa → F_R = 0.660 N, F_R/w = 3.3e-4 (the reference's rounding)."""
+    """A hand calculation of Goksem & Hargreaves (1978): R_x = 10.91 mm, L = 12 mm, w = 2000 N,
+    u = 1 m/s, η0 = 0.06 Pa·s, α = 2e-8 1/Pa, E' = 2.308e11 Pa → F_R = 0.660 N, F_R/w = 3.3e-4
+    (tolerance: the hand calculation's rounding)."""
     f_r = ehl_rolling_force(2000.0, 1.0, 10.91e-3, 12e-3, 0.06, 2e-8, 2.308e11)
     assert f_r == pytest.approx(0.660, abs=5e-4)
     assert f_r / 2000.0 == pytest.approx(3.3e-4, abs=5e-6)

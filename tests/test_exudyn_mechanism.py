@@ -63,7 +63,7 @@ def run(unit, inputs: dict[str, float], t_end: float, h: float, each=None) -> di
 # ---------------------------------------------------------------------------------------- kinematics
 def test_default_geometry_assembles_with_the_estimated_swing() -> None:
     s = MechanismGeometry().check()
-    assert math.degrees(s.swing) == pytest.approx(83.7, abs=0.1)  # loom-data §6 row 17: 80° (60–90)
+    assert math.degrees(s.swing) == pytest.approx(83.7, abs=0.1)  # estimated 80° (60–90°): docs/loom.md §2
     assert math.degrees(s.transmission_min) > 40.0
     assert s.ratio_max == pytest.approx(-s.ratio_min, rel=1e-3)
 

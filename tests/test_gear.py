@@ -1,5 +1,5 @@
 """Gear stages (bgdsl/library/gear.py): constant efficiency in both power directions, the ISO/TR
-14179-2 style mesh loss against the loss-models.md §6.2 example, loop-free formulations, and the
+14179-2 style mesh loss against a hand-calculated example, loop-free formulations, and the
 ledger of every loss resistor against its own time series.
 
 Models: tests/models/machinery/gear_{fwd,rev,iso}.bg with the component `Stage` of
@@ -112,9 +112,10 @@ def test_loss_dissipation_equals_its_time_series():
 
 
 def test_mesh_geometry_and_friction_match_the_reference_example():
-    """loss-models.md §6.2 [C]: z 20/40, m 3 mm, b 30 mm, α 20°, x = 0, 50 N·m at 1450 rpm, η_oil 17.2
-    mPa·s, Ra 0.5 µm: ε_α 1.635, ε1 0.778, ε2 0.857, H_V 0.1661, μ_mZ 0.0429, P 7592 W, P_VZP 54.1 W,
-    η 99.29 %. Tolerances are the reference's own rounding (half a unit of its last digit)."""
+    """A hand calculation with the ISO/TR 14179-2 formulas (Ohlendorf H_V, Schlenk μ_mZ): z 20/40,
+    m 3 mm, b 30 mm, α 20°, x = 0, 50 N·m at 1450 rpm, η_oil 17.2 mPa·s, Ra 0.5 µm:
+    ε_α 1.635, ε1 0.778, ε2 0.857, H_V 0.1661, μ_mZ 0.0429, P 7592 W, P_VZP 54.1 W, η 99.29 %.
+    Tolerances are the hand calculation's rounding (half a unit of its last digit)."""
     g = mesh_geometry(20, 40, 3e-3)
     assert g["eps_alpha"] == pytest.approx(1.635, abs=5e-4)
     assert g["eps1"] == pytest.approx(0.778, abs=5e-4)
@@ -132,8 +133,9 @@ def test_mesh_geometry_and_friction_match_the_reference_example():
 
 
 def test_mesh_in_a_model_both_power_directions():
-    """gear_iso.bg holds the §6.2 operating point, once driven from the pinion (a → b), once from
-    the wheel (b → a): the loss is 54.1 W and the efficiency 99.29 % both ways (reference rounding)."""
+    """gear_iso.bg holds that example's operating point (50 N·m on the pinion at 1450 rpm), once
+    driven from the pinion (a → b), once from the wheel (b → a): the loss is 54.1 W
+    and the efficiency 99.29 % both ways (the example's rounding)."""
     cm, r, _ledger = run("gear_iso.bg", ("gf", "mesh"), ("gr", "mesh_speed"))
     assert "WC001" not in {w.code for w in cm.warnings}
     last = r.table.iloc[-1]

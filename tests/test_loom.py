@@ -55,7 +55,7 @@ def test_quick_balance_and_loss_ranking(tmp_path: Path) -> None:
     assert "bearings" in ranking[:2], ranking
     for source in PAPER_SOURCES:
         assert losses.get(source, 0.0) > 0.0, source
-    # a few kW at the main shaft (loom-data.md §6 #8: 1.5-3 kW electrical for the modelled chain)
+    # a few kW at the main shaft (estimated 1.5-3 kW electrical for the modelled chain: docs/loom.md §2)
     assert 0.5e3 < ledger.mean_input_power_W < 5e3
     assert (tmp_path / "loom" / "quick" / "timeseries.csv").exists()
 

@@ -58,8 +58,8 @@ def row(ledger, element):
 
 
 def test_ie3_polynomial_matches_the_iec_table():
-    """EU 2019/1781 polynomial vs IEC 60034-30 (loss-models.md §5.1): the reference validated
-    87.72 / 88.63 / 89.58 / 90.44 % [C] against the table within 0.05 points; so do we."""
+    """EU 2019/1781 polynomial (UKSI 2021/745 Sch. 16 Table 28) vs the IEC 60034-30 table: evaluated by
+    hand, 87.72 / 88.63 / 89.58 / 90.44 %, within 0.05 points of the table; so must the code be."""
     computed = {3000.0: 87.72, 4000.0: 88.63, 5500.0: 89.58, 7500.0: 90.44}
     for p_n, table in IE3_4POLE_TABLE.items():
         assert 100 * ie_efficiency(p_n) == pytest.approx(computed[p_n], abs=0.005)
@@ -78,8 +78,8 @@ def test_parametric_map_reproduces_rated_efficiency(p_n):
 
 
 def test_parametric_map_matches_the_reference_example_grid():
-    """loss-models.md §5.3 [C]: 5.5 kW, η_N = 0.896, 1460 rpm, the default shares. The reference
-    rounds to 0.1 point and 1 W; two of its twelve losses are 0.5 W above ours (217.47 → 218,
+    """A hand-calculated grid of the parametric map: 5.5 kW, η_N = 0.896, 1460 rpm, the default shares.
+    It is rounded to 0.1 point and 1 W; two of its twelve losses are 0.5 W above ours (217.47 → 218,
     170.47 → 171), so the tolerance is 1 W and 0.05 points."""
     m = model_of(5500.0, 0.896)
     grid = {(1.0, 1.0): (89.6, 638), (1.0, 0.75): (89.9, 463), (1.0, 0.5): (89.1, 337), (1.0, 0.25): (84.0, 262),

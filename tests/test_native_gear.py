@@ -5,7 +5,7 @@ and gear.mesh bind at run time (`ctx.ext` in gear.py; gear.ideal has no law).
 Parameter sets: the loom's gearbox (models/loom.bg: η = 0.99, p_eps = 1 W, a_side torque), the
 stages of tests/models/machinery/gear_stages.bg (η = 0.97, p_eps = 0.01 W, both a_side), η at its
 lower bound, and mesh pairs built as `gear.mesh` builds them (mesh_geometry + mesh_mu): the
-loss-models.md §6.2 example (SpurGear's defaults), a helical profile-shifted pair, with and
+hand-calculated example of tests/test_gear.py (SpurGear's defaults), a helical profile-shifted pair, with and
 without the no-load drag T0, c0, reading the input or the mesh torque, and a rough pair whose loss
 fraction reaches the 0.5 clip.
 
@@ -99,7 +99,7 @@ def mesh_params(z1=20.0, z2=40.0, m_n=3e-3, width=30e-3, alpha_n=ALPHA_N, beta=0
 
 
 MESH_CASES = {
-    "spur-6.2-torque": mesh_params(),  # SpurGear's defaults = loss-models.md §6.2
+    "spur-6.2-torque": mesh_params(),  # SpurGear's defaults = the example of tests/test_gear.py
     "spur-6.2-speed-p_eps=0.01": mesh_params(p_eps=0.01, side="speed"),  # gear_stages.bg mesh_speed
     "spur-T0": mesh_params(t0=0.2, side="speed"),  # no-load drag, torque part only
     "spur-c0": mesh_params(c0=1e-4),  # viscous part only

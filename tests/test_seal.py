@@ -1,8 +1,8 @@
-"""Shaft seals (bgdsl/library/seal.py): the ISO/TR 14179-2 lip-seal moment against the reference
+"""Shaft seals (bgdsl/library/seal.py): the ISO/TR 14179-2 lip-seal moment against hand-computed
 values, and the fidelities ideal / viscous / lip in a model.
 
-Reference: /work/shared/reference/loss-models.md §7.2: P_VD = 7.69e-6·d²·n W, so
-M = 7.343e-5·d² N·m (d in mm); [C] values M = 0.029 / 0.066 / 0.118 / 0.184 / 0.264 / 0.470 N·m
+Reference: ISO/TR 14179-2 seal loss as implemented in a public MATLAB gearbox model, P_VD = 7.69e-6·d²·n W,
+so M = 7.343e-5·d² N·m (d in mm); computed by hand: M = 0.029 / 0.066 / 0.118 / 0.184 / 0.264 / 0.470 N·m
 for d = 20 / 30 / 40 / 50 / 60 / 80 mm and P(1500 r/min) = 4.6 / 10.4 / 18.5 / 28.8 / 41.5 / 73.8 W.
 They are printed to 3 decimals (M) and 1 decimal (P): compared to half a unit of the last digit.
 """

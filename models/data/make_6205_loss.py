@@ -1,6 +1,6 @@
 """Regenerate models/data/6205_loss.csv: the SKF model of an open 6205 as a `bearing.map` table.
 
-    /tmp/venv/bin/python models/data/make_6205_loss.py
+    python models/data/make_6205_loss.py            # in the project venv, from the repository root
 
 Settings (those of the `Bearing` defaults in models/lib/machine.bg): 6205 deep groove ball bearing,
 open, grease (K_rs = 6e-8), ν = 20 mm²/s (ISO VG 68 at ≈ 70 °C), μ_bl = 0.12, μ_EHL = 0.05, no oil

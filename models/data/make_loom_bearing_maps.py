@@ -1,6 +1,6 @@
 """Regenerate the bearing loss maps of the loom model (models/loom.bg, variant `map_bearings`).
 
-    /tmp/venv/bin/python models/data/make_loom_bearing_maps.py
+    python models/data/make_loom_bearing_maps.py    # in the project venv, from the repository root
 
 One `bearing.map` table per bearing design of models/loom.bg (series, integral seals, lubrication),
 each the SKF model of `bgdsl.library.bearing.skf_moment` with the settings the `skf` fidelity of those
