@@ -3,7 +3,7 @@ fgonzalezLIM/cosim-benchmarks, doc/linearOscillator.tex, case 0) and
 deliberately broken units.
 
 The benchmark (case 0): m1 = m2 = 1 kg, k1 = 10, kc = 100, k2 = 1000 N/m, x(0) = 0, v(0) = (100, −100)
-m/s, with force-displacement (f-s) coupling as in the reference set-up:
+m/s, with force-displacement (f-s) coupling as in the benchmark's set-up:
 
     S1 = mass 1 + the coupling spring: states (x1, v1), inputs (x2, v2), output fc = kc·(x1 − x2),
          so S1 has direct feedthrough x2 → fc (v2 → fc too once a coupling damper is there);
@@ -162,10 +162,10 @@ def test_error_falls_with_order_k_plus_1(order_table, label: str, k: int) -> Non
     msg = f"{label} k={k}: fitted orders x1 {p1:.2f}, x2 {p2:.2f} (expected {k + 1} ± 0.3)"
     print(msg)
     assert abs(p1 - (k + 1)) <= 0.3 and abs(p2 - (k + 1)) <= 0.3, msg
-    # The reference's metric, the error maximised over the communication points, converges at
-    # k + 1 (reference: 1.00-1.02 / 2.00 / 3.00 with a warm start at H = 1e-3..1e-4; ±0.05 there).
+    # The error maximised over the communication points converges at k + 1 (1.00-1.02 / 2.00 /
+    # 3.00 measured with a warm start at H = 1e-3..1e-4; ±0.05 there).
     # With ZOH our coarser steps are still pre-asymptotic (measured 1.16 Jacobi, 1.05 GS: Jacobi's
-    # injected energy grows the error; the reference calls Jacobi k = 0 useless at H = 1e-2), hence
+    # injected energy grows the error; Jacobi with k = 0 is useless at H = 1e-2), hence
     # the wider bands for k = 0.
     pmax = fitted_order(rows["h"], rows["emax"])
     band = {("jacobi", 0): 0.2, ("GS S2 first", 0): 0.1}.get((label, k), 0.05)

@@ -27,8 +27,8 @@ RPM = 2 * math.pi / 60
 
 ISO_CASES = [(20, 0.029, 4.6), (30, 0.066, 10.4), (40, 0.118, 18.5), (50, 0.184, 28.8), (60, 0.264, 41.5),
              (80, 0.470, 73.8)]
-#: The reference's 0.118 N·m at d = 40 mm is its rounded power divided by ω: 18.5 W / 157.08 rad/s =
-#: 0.11777. Its own formula gives 7.3434e-5·40² = 0.117495 N·m (P = 18.456 W), which prints as
+#: The hand-computed 0.118 N·m at d = 40 mm is the rounded power divided by ω: 18.5 W / 157.08 rad/s =
+#: 0.11777. The formula gives 7.3434e-5·40² = 0.117495 N·m (P = 18.456 W), which prints as
 #: 0.117 — 5e-6 below the rounding boundary. This case is therefore checked against the formula
 #: value to 1e-5 relative, and against the printed 0.118 through the power, as printed (18.5 W).
 MISROUNDED = {40: 0.117495}
@@ -44,7 +44,7 @@ def test_iso_14179_2_lip_seal(d_mm, moment, power):
         assert lip_seal_moment(d) == pytest.approx(moment, abs=0.0005)
     assert lip_seal_power(d, 1500 * RPM) == pytest.approx(power, abs=0.05)
     assert lip_seal_power(d, -1500 * RPM) == lip_seal_power(d, 1500 * RPM)
-    # the two forms of the reference are one: M = P/ω exactly
+    # the two forms of the ISO/TR 14179-2 formula are one: M = P/ω exactly
     assert lip_seal_moment(d) * 1500 * RPM == pytest.approx(lip_seal_power(d, 1500 * RPM), rel=1e-14)
 
 

@@ -202,7 +202,7 @@ def mesh_loss(H_V: float, c_mu: float, k_f: float, k_v: float, v_eps: float, p_e
               c0: float, w_eps: float, reads_input: float):
     """T_loss(ω_a, T_r): the load-dependent mesh loss P_VZP = P_in·μ_mZ·H_V as the loss fraction
     k = μ_mZ(|T_r|, ω_a)·H_V of the efficiency law above (η = 1 − k, both power directions), plus a
-    no-load drag T0·ω/√(ω² + w_eps²) + c0·ω (the reference gives no P_VZ0 formula: a measured or
+    no-load drag T0·ω/√(ω² + w_eps²) + c0·ω (no formula for the no-load loss P_VZ0 is implemented: a measured or
     estimated no-load torque goes here). v_sumC is regularised as √(v² + v_eps²) so μ stays finite at
     standstill (μ ∝ v^−0.2); the loss itself → 0 there, as T·ω."""
     inv_p, v_eps2, w_eps2 = 1.0 / p_eps, v_eps * v_eps, w_eps * w_eps
