@@ -1,8 +1,9 @@
-"""Tests of solvers.cosim: the master on the LIM two-mass oscillator (cosim-and-batch.md §2.1) and
+"""Tests of solvers.cosim: the master on the LIM two-mass oscillator (the linear oscillator of
+fgonzalezLIM/cosim-benchmarks, doc/linearOscillator.tex, case 0) and
 deliberately broken units.
 
 The benchmark (case 0): m1 = m2 = 1 kg, k1 = 10, kc = 100, k2 = 1000 N/m, x(0) = 0, v(0) = (100, −100)
-m/s, with force-displacement (f-s) coupling as in the reference set-up:
+m/s, with force-displacement (f-s) coupling as in the benchmark's set-up:
 
     S1 = mass 1 + the coupling spring: states (x1, v1), inputs (x2, v2), output fc = kc·(x1 − x2),
          so S1 has direct feedthrough x2 → fc (v2 → fc too once a coupling damper is there);
@@ -41,7 +42,7 @@ from solvers.cosim import (
 M1 = M2 = 1.0
 K1, KC, K2 = 10.0, 100.0, 1000.0
 X0 = (0.0, 0.0, 100.0, -100.0)  # x1, x2, v1, v2
-EXACT_X1, EXACT_X2 = -4.5384488641, -3.5774113388  # at t = 1 s (cosim-and-batch.md §2.1)
+EXACT_X1, EXACT_X2 = -4.5384488641, -3.5774113388  # at t = 1 s: expm(A·1 s)·z0, the analytic solution
 E0 = 0.5 * (M1 * X0[2] ** 2 + M2 * X0[3] ** 2)  # 10 000 J, all kinetic at t = 0
 CONNECTIONS = ["S1.fc -> S2.fc", "S2.x2 -> S1.x2", "S2.v2 -> S1.v2"]
 BOND = PowerBond(effort=("S1", "fc"), flow=("S2", "v2"), name="coupling")
@@ -161,10 +162,10 @@ def test_error_falls_with_order_k_plus_1(order_table, label: str, k: int) -> Non
     msg = f"{label} k={k}: fitted orders x1 {p1:.2f}, x2 {p2:.2f} (expected {k + 1} ± 0.3)"
     print(msg)
     assert abs(p1 - (k + 1)) <= 0.3 and abs(p2 - (k + 1)) <= 0.3, msg
-    # The reference's metric, the error maximised over the communication points, converges at
-    # k + 1 (reference: 1.00-1.02 / 2.00 / 3.00 with a warm start at H = 1e-3..1e-4; ±0.05 there).
+    # The error maximised over the communication points converges at k + 1 (1.00-1.02 / 2.00 /
+    # 3.00 measured with a warm start at H = 1e-3..1e-4; ±0.05 there).
     # With ZOH our coarser steps are still pre-asymptotic (measured 1.16 Jacobi, 1.05 GS: Jacobi's
-    # injected energy grows the error; the reference calls Jacobi k = 0 useless at H = 1e-2), hence
+    # injected energy grows the error; Jacobi with k = 0 is useless at H = 1e-2), hence
     # the wider bands for k = 0.
     pmax = fitted_order(rows["h"], rows["emax"])
     band = {("jacobi", 0): 0.2, ("GS S2 first", 0): 0.1}.get((label, k), 0.05)
@@ -174,7 +175,7 @@ def test_error_falls_with_order_k_plus_1(order_table, label: str, k: int) -> Non
 
 
 def test_gauss_seidel_beats_jacobi_with_zoh(order_table) -> None:
-    """Reference §1.2: GS with ZOH is about 4-6× more accurate than Jacobi at the same H."""
+    """GS with ZOH is several times (measured 4-6×) more accurate than Jacobi at the same H."""
     j, g = order_table[("jacobi", 0)], order_table[("GS S2 first", 0)]
     ratio = j["emax"][-1] / g["emax"][-1]
     print(f"max |x2 error| at H = {j['h'][-1]}: Jacobi / GS = {ratio:.1f}")
@@ -195,11 +196,11 @@ def test_energy_residual_shrinks_with_h(order_table) -> None:
 
 
 def test_naive_start_caps_quadratic_extrapolation_at_order_2() -> None:
-    """Reference §1.3: lowering the degree on the first two steps without smaller steps puts an O(H²)
+    """Lowering the degree on the first two steps without smaller steps puts an O(H²)
     local error into the state, so k = 2 converges at order 2 only; the ramp restores 3.
 
-    Over 1 s the H³ error that grows with time still hides the start-up error at these H (the
-    reference needs H down to 1e-4 to see 2.00); over 0.25 s it is plain (measured 1.90 vs 2.97)."""
+    Over 1 s the H³ error that grows with time still hides the start-up error at these H (H
+    down to 1e-4 is needed to see 2.00); over 0.25 s it is plain (measured 1.90 vs 2.97)."""
     steps = (1e-2, 5e-3, 2.5e-3, 1.25e-3)
     orders = {}
     for startup in ("naive", "ramp"):

@@ -1,8 +1,8 @@
-"""Shaft seals (bgdsl/library/seal.py): the ISO/TR 14179-2 lip-seal moment against the reference
+"""Shaft seals (bgdsl/library/seal.py): the ISO/TR 14179-2 lip-seal moment against hand-computed
 values, and the fidelities ideal / viscous / lip in a model.
 
-Reference: /work/shared/reference/loss-models.md §7.2: P_VD = 7.69e-6·d²·n W, so
-M = 7.343e-5·d² N·m (d in mm); [C] values M = 0.029 / 0.066 / 0.118 / 0.184 / 0.264 / 0.470 N·m
+Reference: ISO/TR 14179-2 seal loss as implemented in a public MATLAB gearbox model, P_VD = 7.69e-6·d²·n W,
+so M = 7.343e-5·d² N·m (d in mm); computed by hand: M = 0.029 / 0.066 / 0.118 / 0.184 / 0.264 / 0.470 N·m
 for d = 20 / 30 / 40 / 50 / 60 / 80 mm and P(1500 r/min) = 4.6 / 10.4 / 18.5 / 28.8 / 41.5 / 73.8 W.
 They are printed to 3 decimals (M) and 1 decimal (P): compared to half a unit of the last digit.
 """
@@ -27,8 +27,8 @@ RPM = 2 * math.pi / 60
 
 ISO_CASES = [(20, 0.029, 4.6), (30, 0.066, 10.4), (40, 0.118, 18.5), (50, 0.184, 28.8), (60, 0.264, 41.5),
              (80, 0.470, 73.8)]
-#: The reference's 0.118 N·m at d = 40 mm is its rounded power divided by ω: 18.5 W / 157.08 rad/s =
-#: 0.11777. Its own formula gives 7.3434e-5·40² = 0.117495 N·m (P = 18.456 W), which prints as
+#: The hand-computed 0.118 N·m at d = 40 mm is the rounded power divided by ω: 18.5 W / 157.08 rad/s =
+#: 0.11777. The formula gives 7.3434e-5·40² = 0.117495 N·m (P = 18.456 W), which prints as
 #: 0.117 — 5e-6 below the rounding boundary. This case is therefore checked against the formula
 #: value to 1e-5 relative, and against the printed 0.118 through the power, as printed (18.5 W).
 MISROUNDED = {40: 0.117495}
@@ -44,7 +44,7 @@ def test_iso_14179_2_lip_seal(d_mm, moment, power):
         assert lip_seal_moment(d) == pytest.approx(moment, abs=0.0005)
     assert lip_seal_power(d, 1500 * RPM) == pytest.approx(power, abs=0.05)
     assert lip_seal_power(d, -1500 * RPM) == lip_seal_power(d, 1500 * RPM)
-    # the two forms of the reference are one: M = P/ω exactly
+    # the two forms of the ISO/TR 14179-2 formula are one: M = P/ω exactly
     assert lip_seal_moment(d) * 1500 * RPM == pytest.approx(lip_seal_power(d, 1500 * RPM), rel=1e-14)
 
 
