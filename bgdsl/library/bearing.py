@@ -24,10 +24,11 @@ the frictional moment"), in SKF units inside (n r/min, ν mm²/s, d, D, d_m, H m
     M_drag = 0.4·V_M·K_ball·d_m^5·n² + 1.093e-7·n²·d_m³·(n·d_m²·f_t/ν)^−1.379·R_s   (ball)
              4·V_M·K_roll·C_w·B·d_m^4·n² + (the same second term)                 (roller)
 
-G_rr, G_sl per type (SKF 10000 EN, the geometric and load variables of radial bearings): deep groove ball (the catalogue's series: 60, 618,
-619, 160, 62, 63, 64 …), angular contact ball (72xx/73xx B = BECBP rows, AC = ACCBM rows),
-cylindrical roller (NU/NJ/NUP/N 2xx, 3xx, 10xx, 22xx). The bearing rows and the R/S and seal
-constants are the CSV tables of bgdsl/library/data, read by bgdsl/library/bearing_catalogue.py.
+G_rr, G_sl per type (SKF 10000 EN, the geometric and load variables of radial bearings): deep
+groove ball (the catalogue's series: 60, 618, 619, 160, 62, 63, 64 …), angular contact ball
+(72xx/73xx B = BECBP rows, AC = ACCBM rows), cylindrical roller (NU/NJ/NUP/N 2xx, 3xx, 10xx,
+22xx). The bearing rows and the R/S and seal constants are the CSV tables of bgdsl/library/data,
+read by bgdsl/library/bearing_catalogue.py.
 
 Readings taken where SKF's text leaves a choice (and why):
  1. φ_ish and φ_rs multiply only M_rr (as SKF states); the constants are the literal 1.84e-9, 2.6e-8,

@@ -257,7 +257,8 @@ class MechanismUnitBase(CosimUnit):
     Parameters
     ----------
     name : unit name (no ``"."``).
-    geometry : `MechanismGeometry` (default: the loom's estimates, docs/loom.md §2); ``kinematics.check_linkage(geometry)`` is run.
+    geometry : `MechanismGeometry` (default: the loom's estimates, docs/loom.md §2);
+        ``kinematics.check_linkage(geometry)`` is run.
     theta0, omega0 : initial crank angle [rad] and speed [rad/s]; all bodies start with the
         consistent velocities of `kinematics.body_states` (flexible coordinates at rest).
     gravity : gravity vector in the mechanism frame [m/s²] (default −9.81 along y, see
