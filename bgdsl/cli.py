@@ -48,6 +48,24 @@ def _add_format(p: argparse.ArgumentParser) -> None:
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
 
 
+def _add_lib_path(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--lib-path", action="append", default=[], metavar="DIR",
+                   help="a directory searched by `import NAME` after the model's own directory and before "
+                        "BGDSL_PATH and the standard library (repeatable; see docs/language.md)")
+
+
+def _apply_lib_path(args: argparse.Namespace) -> None:
+    """Put the `--lib-path` directories in front of BGDSL_PATH: the loader and batch jobs (other
+    processes) then see the same search path."""
+    from bgdsl.compiler.search_path import prepend_user_dirs
+
+    dirs = getattr(args, "lib_path", None) or []
+    missing = [d for d in dirs if not Path(d).is_dir()]
+    if missing:
+        raise UsageError(f"--lib-path: no such directory: {', '.join(missing)}")
+    prepend_user_dirs(dirs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="bgdsl", description="Causal bond-graph models in text: check, compile, "
                      "simulate and analyse where the energy goes.")
@@ -59,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("models", nargs="+", metavar="MODEL.bg")
     p.add_argument("--variant", help="also check this variant")
     _add_format(p)
+    _add_lib_path(p)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("equations", help="show the causality table and the equations (or the generated code)",
@@ -70,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="choose a fidelity for instances or a component type (repeatable)")
     p.add_argument("--emit", choices=("math", "py"), default="math", help="what to print")
     _add_format(p)
+    _add_lib_path(p)
     p.set_defaults(func=cmd_equations)
 
     p = sub.add_parser("run", help="simulate model variants and write their results and energy reports",
@@ -98,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="batch: rerun jobs whose inputs are unchanged too")
     p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
                    help="batch: kill a job that runs longer and record it as failed (default: no limit)")
+    _add_lib_path(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
@@ -112,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="graph.svg", metavar="FILE", help="output file (default: graph.svg)")
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
+    _add_lib_path(p)
     p.set_defaults(func=cmd_draw)
     p = sub.add_parser("batch", help="run a study file: variants × parameter sweeps, resumable",
                        description="Run the study described in a YAML file (see bgdsl/runner/study.py "
@@ -123,32 +145,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
     p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
                    help="kill a job that runs longer and record it as failed (overrides the study)")
+    _add_lib_path(p)
     p.set_defaults(func=cmd_batch)
-    p = sub.add_parser("components", help="list component types of a library and the built-in implementations",
-                       description="List the component types of a library file (fidelities, ports, signals, "
-                       "parameters) and every registered built-in implementation; TYPE shows one of either.")
+    p = sub.add_parser("components", help="browse the component library: types, fidelities, parameters, built-ins",
+                       description="List the component types of the standard library (or of the libraries "
+                       "given with --lib) with their ports, signals, parameters (unit, default, meaning) and "
+                       "fidelities, then every registered built-in implementation; TYPE shows one of either "
+                       "(a type such as Bearing or a built-in such as bearing.skf).")
     p.add_argument("type", nargs="?", metavar="TYPE", help="a component type (Bearing) or built-in (gear.mesh)")
-    p.add_argument("--lib", default="models/lib/machine.bg", metavar="FILE",
-                   help="the library file (default: models/lib/machine.bg)")
-    _add_format(p)
+    p.add_argument("--lib", action="append", default=None, metavar="NAME|FILE",
+                   help="a library by name (found like `import NAME`, from the current directory) or a .bg "
+                        "file (repeatable; default: every library of the standard library)")
+    p.add_argument("--format", choices=("auto", "plain", "rich", "markdown"), default="auto",
+                   help="tables: rich on a terminal and plain otherwise (auto), or as chosen")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
+    _add_lib_path(p)
     p.set_defaults(func=cmd_components)
     return parser
+
+
+def _component_libs(names: Sequence[str] | None) -> list[Path]:
+    """The library files `components` lists: those named by --lib (a file, or a name on the search
+    path from the current directory), else the whole standard library."""
+    from bgdsl.compiler.names import did_you_mean
+    from bgdsl.compiler.search_path import STDLIB_DIR, SUFFIX, find_library, names_on, stdlib_names
+
+    if not names:
+        return [STDLIB_DIR / f"{n}{SUFFIX}" for n in stdlib_names()]
+    out = []
+    for name in names:
+        if name.endswith(SUFFIX) or os.sep in name or "/" in name:
+            out.append(Path(name))
+            continue
+        found, places = find_library(name, Path.cwd())
+        if found is None:
+            hint = did_you_mean(name, names_on(places))
+            raise UsageError(f"--lib: no library `{name}` on the search path ("
+                             + ", ".join(str(p.directory) for p in places) + ")" + (f"; {hint}" if hint else ""))
+        out.append(found)
+    return out
+
+
+def _table_style(fmt: str) -> str:
+    if fmt != "auto":
+        return fmt
+    return "rich" if _use_color(sys.stdout) else "plain"
 
 
 def cmd_components(args: argparse.Namespace) -> int:
     from bgdsl.library.catalog import catalog
 
+    libs = _component_libs(args.lib)
     try:
-        text, diags, found = catalog(args.lib, args.type)
-    except FileNotFoundError:
-        print(f"bgdsl: library file `{args.lib}` not found (give one with --lib FILE)", file=sys.stderr)
+        text, diags, found = catalog(libs, args.type, _table_style(args.format))
+    except FileNotFoundError as exc:
+        print(f"bgdsl: library file `{exc}` not found (give one with --lib NAME|FILE)", file=sys.stderr)
         return EXIT_USAGE
-    emit(diags, args.format)
+    emit(diags, args.messages)
     if any(d.is_error for d in diags) and not text:
         return EXIT_MODEL
     if not found:
-        print(f"bgdsl: no component type or built-in implementation `{args.type}` (in {args.lib} or the "
-              "registry); run `bgdsl components` for the list", file=sys.stderr)
+        print(f"bgdsl: no component type or built-in implementation `{args.type}` (in "
+              f"{', '.join(p.stem for p in libs)} or the registry); run `bgdsl components` for the list",
+              file=sys.stderr)
         return EXIT_USAGE
     print(text, end="" if text.endswith("\n") else "\n")
     return EXIT_MODEL if any(d.is_error for d in diags) else EXIT_OK
@@ -391,6 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     try:
+        _apply_lib_path(args)
         return args.func(args)
     except UsageError as exc:
         print(f"bgdsl: error: {exc}", file=sys.stderr)

@@ -44,6 +44,7 @@ CODES: dict[str, str] = {
     "ER016": "invalid simulate setting",
     "ER017": "interface port not connected exactly once inside a fidelity",
     "ER018": "invalid `via` loop-breaker",
+    "ER020": "library not found on the search path (`import NAME`)",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",

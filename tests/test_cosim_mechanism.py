@@ -95,9 +95,7 @@ def test_coupling_residual_is_in_the_ledger_and_closes_the_global_balance(rigid)
 def bearing_on_joint6(path: Path, connections: str) -> Path:
     """The test model with a library `Bearing` on joint 6 instead of its damper, its load
     connections given as .bg lines; written to `path`."""
-    lib = Path(__file__).parents[1] / "models" / "lib"
-    path.write_text(MODEL.read_text().replace('import "../../../models/lib/mechanism.bg"',
-                                              f'import "{lib}/mechanism.bg"\nimport "{lib}/machine.bg"')
+    path.write_text(MODEL.read_text().replace("import mechanism", "import mechanism\nimport machine")
                     .replace("D6 : R(0.01 N*m*s/rad)", 'D6 : Bearing(series = "6206")')
                     .replace("mech.joint6 -> D6", f"mech.joint6 -> D6.shaft\n{connections}"))
     return path

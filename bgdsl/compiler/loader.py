@@ -1,7 +1,8 @@
 """Loading a model and its imports.
 
 Contract: `load(path)` reads and parses the root file and, depth first, every file it imports
-(paths relative to the importing file), each file once. It reports unreadable files, syntax
+(`import "file.bg"`: a path relative to the importing file; `import NAME`: the library NAME.bg on
+the search path of bgdsl.compiler.search_path), each file once. It reports unreadable files, syntax
 errors, imports that are not found, import cycles and imports of a `model` (only libraries can
 be imported). It returns the modules that parsed, in dependency order (imports before importers),
 and never raises for bad input.
@@ -15,6 +16,15 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bgdsl.compiler.search_path import (
+    ENV_VAR,
+    STDLIB_VERSION,
+    SUFFIX,
+    Place,
+    find_library,
+    names_on,
+    stdlib_names,
+)
 from bgdsl.constants import MAX_IMPORT_DEPTH
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.source import SourceFile, SourceReadError, Span, read_source
@@ -95,7 +105,13 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
         return module
 
     def _follow(stmt: ast.Import, importer: str, importer_path: Path) -> None:
-        target = (importer_path.parent / stmt.path)
+        if stmt.by_name:
+            found = _find_by_name(stmt, importer_path)
+            if found is None:
+                return
+            target = found
+        else:
+            target = importer_path.parent / stmt.path
         tkey = _key(target)
         if tkey in stack:
             cycle = [*stack[stack.index(tkey):], tkey]
@@ -135,10 +151,28 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
                 notes=[Note("its header is here", module.name_span)],
                 help="change its header to `library NAME`, or move its components into a library"))
 
+    def _find_by_name(stmt: ast.Import, importer_path: Path) -> Path | None:
+        found, places = find_library(stmt.path, importer_path.parent)
+        if found is None:
+            result.diagnostics.append(_not_on_path(stmt, places))
+        return found
+
     result.root = visit(_key(path), path, root_source)
     # dependency order: a module after everything it imports
     result.modules = {k: result.modules[k] for k in order if k in result.modules}
     return result
+
+
+def _not_on_path(stmt: ast.Import, places: list[Place]) -> Diagnostic:
+    """ER020: `import NAME` found no NAME.bg; the notes list every place searched."""
+    from bgdsl.compiler.names import did_you_mean
+
+    notes = [Note(f"looked for {place.directory / (stmt.path + SUFFIX)} ({place.why}"
+                  + ("" if place.directory.is_dir() else ", no such directory") + ")") for place in places]
+    notes.append(Note(f"the standard library {STDLIB_VERSION} has {', '.join(stdlib_names()) or 'nothing'}"))
+    hint = did_you_mean(stmt.path, names_on(places))
+    return error("ER020", f"library `{stmt.path}` not found on the search path", stmt.path_span, notes=notes,
+                 help=(f"{hint} — or " if hint else "") + f"add its directory with `--lib-path DIR` or {ENV_VAR}")
 
 
 def _shown(path: Path) -> str:

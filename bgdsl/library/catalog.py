@@ -1,83 +1,45 @@
 """The component catalogue: what `bgdsl components [TYPE] --lib FILE` prints.
 
-Contract: `catalog(lib_path, name)` checks the library (through a one-line model that imports it,
-since a library is not checked on its own) and returns (text, diagnostics, found). The text lists
-every component type of the file with its category, ports (domain, causality), signals (units,
-defaults), parameters (units, defaults; "required" without one) and fidelities (built-in
-reference or inline fragment, the default marked), then every registered built-in implementation
-with its interface. With `name`, only the component type or built-in of that name (`Bearing`,
-`gear.efficiency`); `found` is False when there is none. A missing library file raises
-FileNotFoundError (unless `name` is a built-in). Nothing here writes files.
+Contract: `catalog(lib_paths, name, style)` checks each library file (through a one-line model that
+imports it, since a library is not checked on its own) and returns (text, diagnostics, found). The
+text lists, library by library, every component type with its category, ports (domain, causality),
+signals and parameters (units, defaults, "required" without one, meanings from the doc strings) and
+fidelities (the implementation and what it computes, the default marked), then every registered
+built-in implementation with its interface and parameter specs (bgdsl.library.tables renders them
+as plain text, rich tables or markdown). With `name`, only the component type or built-in of that
+name (`Bearing`, `gear.efficiency`); `found` is False when there is none. A missing library file
+raises FileNotFoundError (unless `name` is a built-in). Nothing here writes files.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from bgdsl.compiler.check import check_file
+from bgdsl.compiler.search_path import STDLIB_DIR, STDLIB_VERSION
 from bgdsl.diagnostics import Diagnostic
 from bgdsl.ir.program import ComponentType
 from bgdsl.library.registry import Implementation, registry
+from bgdsl.library.tables import impl_sheet, render, type_sheet
 from bgdsl.source import SourceFile
-from bgdsl.syntax import ast
 
 
-def _text(node) -> str:
-    span = getattr(node, "span", None)
-    return " ".join(span.text.split()) if span is not None else "?"
+def _library_label(path: Path) -> str:
+    """`machine (standard library 0.1.0)` or the file's path."""
+    if path.resolve().parent == STDLIB_DIR:
+        return f"{path.stem} (standard library {STDLIB_VERSION})"
+    return str(path)
 
 
-def _param(p: ast.Param) -> str:
-    unit = f" : {p.unit.text}" if p.unit is not None else ""
-    return f"{p.name}{unit} = {_text(p.value)}" if p.value is not None else f"{p.name}{unit} (required)"
+def describe_type(ct: ComponentType, style: str = "plain") -> str:
+    """A component type's ports, signals, parameters and fidelities as tables."""
+    return render([type_sheet(ct, registry())], style)
 
 
-def _signal(s: ast.SignalDecl) -> str:
-    unit = f" : {s.unit.text}" if s.unit is not None else ""
-    default = f" = {_text(s.default)}" if s.default is not None else ""
-    return f"{s.name}{unit}{default}"
-
-
-def describe_type(ct: ComponentType) -> str:
-    d = ct.decl
-    head = f"{ct.name}" + (f" — {d.doc}" if d.doc else "") + f"   [category: {ct.category}]"
-    lines = [head]
-    ports = [f"{p.name} : {p.domain}" + (f" {p.causality}" if p.causality else " (free causality)")
-             for p in d.ports]
-    lines.append("  ports:      " + (", ".join(ports) or "none"))
-    if d.inputs:
-        lines.append("  inputs:     " + ", ".join(_signal(s) for s in d.inputs))
-    outputs = [s for s in d.signals if s.direction == "output"]
-    if outputs:
-        lines.append("  outputs:    " + ", ".join(_signal(s) for s in outputs))
-    if d.params:
-        lines.append("  params:     " + ", ".join(_param(p) for p in d.params))
-    lines.append("  fidelities:")
-    for fid in ct.fidelities.values():
-        mark = " (default)" if fid.name == ct.default else ""
-        if isinstance(fid.impl, ast.BuiltinRef):
-            what = _text(fid.impl)
-        else:
-            n = sum(1 for s in fid.impl.body if isinstance(s, ast.Element))
-            what = f"inline fragment ({n} element{'s' if n != 1 else ''})"
-        lines.append(f"    {fid.name}{mark}: {what}")
-    return "\n".join(lines)
-
-
-def describe_impl(impl: Implementation) -> str:
-    lines = [f"{impl.name}" + (f" — {impl.doc}" if impl.doc else "")]
-    ports = [f"{n} : {p.domain}" + (f" {p.causality}" if p.causality else "") for n, p in impl.ports.items()]
-    lines.append("  ports:   " + (", ".join(ports) or "none"))
-    if impl.inputs:
-        lines.append("  inputs:  " + ", ".join(impl.inputs))
-    if impl.outputs:
-        lines.append("  outputs: " + ", ".join(impl.outputs))
-    if impl.params:
-        lines.append("  params:  " + ", ".join(p + (" (required)" if p in impl.required else "")
-                                              for p in impl.params))
-    if impl.power_terms:
-        lines.append("  power:   " + ", ".join(impl.power_terms))
-    return "\n".join(lines)
+def describe_impl(impl: Implementation, style: str = "plain") -> str:
+    """A built-in implementation's ports, signals and parameters as tables."""
+    return render([impl_sheet(impl)], style)
 
 
 def load_library(lib_path: str | Path) -> tuple[dict[str, ComponentType], list[Diagnostic]]:
@@ -95,25 +57,38 @@ def load_library(lib_path: str | Path) -> tuple[dict[str, ComponentType], list[D
     return own, diags
 
 
-def catalog(lib_path: str | Path, name: str | None = None) -> tuple[str, list[Diagnostic], bool]:
+def catalog(lib_paths: str | Path | Sequence[str | Path], name: str | None = None, style: str = "plain",
+            width: int | None = None) -> tuple[str, list[Diagnostic], bool]:
+    """The catalogue of the libraries `lib_paths` (and the registry) as text in `style`."""
     impls = registry()
-    if not Path(lib_path).is_file():
+    paths = [Path(lib_paths)] if isinstance(lib_paths, str | Path) else [Path(p) for p in lib_paths]
+    missing = [p for p in paths if not p.is_file()]
+    if missing:
         if name is not None and name in impls:  # a built-in needs no library file
-            return describe_impl(impls[name]), [], True
-        raise FileNotFoundError(str(lib_path))
-    types, diags = load_library(lib_path)
+            return render([impl_sheet(impls[name])], style, width), [], True
+        raise FileNotFoundError(str(missing[0]))
+    diags: list[Diagnostic] = []
+    by_lib: list[tuple[Path, dict[str, ComponentType]]] = []
+    for path in paths:
+        types, found_diags = load_library(path)
+        diags += found_diags
+        by_lib.append((path, types))
     if name is not None:
-        if name in types:
-            return describe_type(types[name]), diags, True
+        for path, types in by_lib:
+            if name in types:
+                return render([type_sheet(types[name], impls, _library_label(path))], style, width), diags, True
         if name in impls:
-            return describe_impl(impls[name]), diags, True
+            return render([impl_sheet(impls[name])], style, width), diags, True
         return "", diags, False
-    out = [f"# component types in {lib_path}", ""]
-    for ct in types.values():
-        out += [describe_type(ct), ""]
-    if not types:
-        out += ["(none)", ""]
-    out += ["# built-in implementations (registry)", ""]
-    for impl_name in sorted(impls):
-        out += [describe_impl(impls[impl_name]), ""]
+    out: list[str] = []
+    for path, types in by_lib:
+        out.append(_heading(f"component types of {_library_label(path)}", style))
+        sheets = [type_sheet(ct, impls) for ct in types.values()]
+        out.append(render(sheets, style, width) if sheets else "(none)\n")
+    out.append(_heading("built-in implementations (registry)", style))
+    out.append(render([impl_sheet(impls[n]) for n in sorted(impls)], style, width))
     return "\n".join(out).rstrip() + "\n", diags, True
+
+
+def _heading(text: str, style: str) -> str:
+    return f"## {text}\n" if style == "markdown" else f"# {text}\n"

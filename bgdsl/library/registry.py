@@ -28,15 +28,29 @@ class PortSpec:
 
 
 @dataclass(frozen=True)
+class ParamSpec:
+    """What a user reads about one parameter of an implementation (`bgdsl components gear.mesh`,
+    docs/library.md): its unit as written in a model ("" for a number without unit or a string),
+    its default as written in a model ("" when there is none: required, or computed from other
+    parameters as `meaning` says) and its meaning, with the valid range where there is one."""
+
+    name: str
+    unit: str = ""
+    default: str = ""
+    meaning: str = ""
+
+
+@dataclass(frozen=True)
 class Implementation:
     """The interface of a built-in implementation; the simulation code lives with it (issue-specific
-    modules subclass this and add the equations)."""
+    modules subclass this and add the equations). `params` may be given as names or as `ParamSpec`s;
+    it is kept as the names, in order, and `specs` holds a `ParamSpec` for each."""
 
     name: str
     ports: Mapping[str, PortSpec]
     inputs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
-    params: tuple[str, ...] = ()
+    params: tuple[str, ...] | tuple[str | ParamSpec, ...] = ()
     required: tuple[str, ...] = ()
     doc: str = ""
     extra: Mapping[str, object] = field(default_factory=dict)
@@ -45,6 +59,14 @@ class Implementation:
     expand: Callable[..., None] | None = None
     #: the power terms the implementation contributes, by element role, for `bgdsl components`
     power_terms: tuple[str, ...] = ()
+    specs: Mapping[str, ParamSpec] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        given = [p if isinstance(p, ParamSpec) else ParamSpec(p) for p in self.params]
+        specs = {p.name: p for p in given}
+        # frozen: the normalised fields are set once, here
+        object.__setattr__(self, "params", tuple(specs))
+        object.__setattr__(self, "specs", {**specs, **self.specs})
 
     def check_interface(self, ctype, fid) -> list[Diagnostic]:
         """Compare with the component's declared interface: same ports, domains, causality, signals."""

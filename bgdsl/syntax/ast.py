@@ -91,20 +91,25 @@ class UnitAnnotation:
 
 @dataclass(frozen=True, slots=True)
 class Import:
+    """`import "lib/parts.bg"` (`by_name` False: a file path) or `import machine` (`by_name` True: a
+    library name, resolved on the search path)."""
+
     path: str
     span: Span
     path_span: Span
+    by_name: bool = False
 
 
 @dataclass(frozen=True, slots=True)
 class Param:
-    """`param NAME [: unit] [= expr]`; `value` None means required (components only)."""
+    """`param NAME [: unit] [= expr] ["doc"]`; `value` None means required (components only)."""
 
     name: str
     unit: UnitAnnotation | None
     value: Expr | None
     span: Span
     name_span: Span
+    doc: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,11 +191,12 @@ class PortDecl:
     name_span: Span
     domain_span: Span
     causality_span: Span | None
+    doc: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class SignalDecl:
-    """A component's signal `input NAME [: unit] [= default]` or `output NAME [: unit]`."""
+    """A component's signal `input NAME [: unit] [= default] ["doc"]` or `output NAME [: unit] ["doc"]`."""
 
     direction: Literal["input", "output"]
     name: str
@@ -198,6 +204,7 @@ class SignalDecl:
     default: Expr | None
     span: Span
     name_span: Span
+    doc: str | None = None
 
 
 @dataclass(frozen=True, slots=True)

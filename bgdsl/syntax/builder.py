@@ -147,13 +147,20 @@ class AstBuilder:
         _, name, doc = children
         return ("library", name, self._string(doc) if doc is not None else None)
 
-    def import_stmt(self, meta, children):
+    def import_file(self, meta, children):
         (path,) = children
         return ast.Import(self._string(path), self._span(meta), self._tok(path))
 
+    def import_name(self, meta, children):
+        (name,) = children
+        return ast.Import(self._name(name), self._span(meta), self._tok(name), by_name=True)
+
+    def _doc(self, tok: Token | None) -> str | None:
+        return self._string(tok) if tok is not None else None
+
     def param_decl(self, meta, children):
-        name, unit, value = children
-        return ast.Param(self._name(name), unit, value, self._span(meta), self._tok(name))
+        name, unit, value, doc = children
+        return ast.Param(self._name(name), unit, value, self._span(meta), self._tok(name), self._doc(doc))
 
     param_item = param_decl
 
@@ -233,18 +240,18 @@ class AstBuilder:
         return tuple(c for c in children if c is not None)
 
     def port_decl(self, meta, children):
-        name, domain, causality = children
+        name, domain, causality, doc = children
         return ast.PortDecl(name.value, domain.value, causality.value if causality is not None else None,
                             self._span(meta), self._tok(name), self._tok(domain),
-                            self._tok(causality) if causality is not None else None)
+                            self._tok(causality) if causality is not None else None, self._doc(doc))
 
     def input_decl(self, meta, children):
-        name, unit, default = children
-        return ast.SignalDecl("input", name.dotted, unit, default, self._span(meta), name.span)
+        name, unit, default, doc = children
+        return ast.SignalDecl("input", name.dotted, unit, default, self._span(meta), name.span, self._doc(doc))
 
     def output_decl(self, meta, children):
-        name, unit = children
-        return ast.SignalDecl("output", name.dotted, unit, None, self._span(meta), name.span)
+        name, unit, doc = children
+        return ast.SignalDecl("output", name.dotted, unit, None, self._span(meta), name.span, self._doc(doc))
 
     signal_name = path
 
