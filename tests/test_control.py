@@ -1,5 +1,5 @@
 """Control and signal blocks, sensors and shaft helpers (bgdsl/library/control.py, shaft.py), the
-machine library's component types (models/lib/machine.bg) and `bgdsl components`.
+machine library's component types (bgdsl/stdlib/machine.bg) and `bgdsl components`.
 
 Models: tests/models/machinery/control_bench.bg (three loops: an unloaded PI speed loop, a loaded
 and torque-limited one behind a power meter, two inertias on a compliant shaft; plus low-pass,
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -150,7 +151,7 @@ def test_every_loss_element_books_its_own_time_series():
 
 
 def test_machine_library_checks_through_a_model_that_imports_it():
-    """models/lib/machine.bg is checked by tests/models/machine_drive.bg (every type of the drive
+    """The standard library machine.bg is checked by tests/models/machine_drive.bg (every type of the drive
     train: controller, motor, power meter, gear, angle sensor, two cam units): no errors in the
     front end nor in causality/equations."""
     program, diags = check_file(MODELS / "machine_drive.bg")
@@ -189,19 +190,21 @@ def _cli(capsys, *args: str) -> tuple[int, str, str]:
 
 
 def test_components_cli_lists_types_and_builtins(capsys):
-    """`bgdsl components` lists the library's types (with fidelities, ports, signals, parameters)
-    and the registry; `bgdsl components Motor` and `… gear.mesh` show one; an unknown name is a
-    usage error (exit 2); `--lib` reads another file."""
-    code, out, err = _cli(capsys, "components", "--lib", str(REPO / "models" / "lib" / "machine.bg"))
+    """`bgdsl components` lists the standard library's types (with fidelities, ports, signals,
+    parameters) and the registry; `bgdsl components Motor` and `… gear.mesh` show one; an unknown
+    name is a usage error (exit 2); `--lib` reads another file."""
+    code, out, err = _cli(capsys, "components")
     assert code == 0, err
-    for text in ("CamFollower", "[category: cam_follower]", "follower : translational", "map (default):",
-                 "gear.efficiency", "motor.map", "cam.loss", "control.pi", "shaft.compliant"):
-        assert text in out
-    code, out, _ = _cli(capsys, "components", "Motor", "--lib", str(REPO / "models" / "lib" / "machine.bg"))
+    for text in ("CamFollower", "[category: cam_follower]", "follower  translational", "map (default)",
+                 "gear.efficiency", "motor.map", "cam.loss", "control.pi", "shaft.compliant", "RapierDrive"):
+        assert text in out, text
+    code, out, _ = _cli(capsys, "components", "Motor", "--lib", "machine")
     assert code == 0 and out.startswith("Motor — ")
-    assert "command : N*m = 0 N*m" in out and "P_rated = 4 kW" in out
+    # one row per declaration: name, direction/unit, default, then the meaning from its doc string
+    assert re.search(r"\n    command +input +N\*m +0 N\*m +torque demand T1", out)
+    assert re.search(r"\n    P_rated +W +4 kW +rated shaft power", out)
     code, out, _ = _cli(capsys, "components", "gear.mesh")
-    assert code == 0 and "params:  z1, z2, m_n, width" in out
+    assert code == 0 and "\n    z1 " in out and "\n    m_n " in out
     code, _, err = _cli(capsys, "components", "Nope")
     assert code == 2 and "Nope" in err
     code, out, _ = _cli(capsys, "components", "--lib", str(MODELS / "machinery" / "gear_stages.bg"), "Stage")
@@ -209,7 +212,7 @@ def test_components_cli_lists_types_and_builtins(capsys):
 
 
 def test_components_cli_entry_point():
-    """The installed `bgdsl` script runs the command (default --lib, from the repository root)."""
+    """The installed `bgdsl` script runs the command (the standard library, from the repository root)."""
     r = subprocess.run([str(BGDSL), "components", "Gear"], capture_output=True, text=True, cwd=REPO, timeout=60)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.startswith("Gear — ") and "efficiency (default): gear.efficiency(" in r.stdout
+    assert r.stdout.startswith("Gear — ") and "efficiency (default)  gear.efficiency" in r.stdout

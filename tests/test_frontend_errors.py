@@ -194,8 +194,9 @@ def test_syntax_errors_are_capped(tmp_path: Path):
 @pytest.mark.parametrize(("text", "hinted"), [
     ("model m\nparam y = (1\n", [True]),
     ("model m\nM : I(1 kg\nparam z = 3\n", [True]),
-    ("model m\nparam x = 1 \"kg\"\n", [False]),  # `)` is a lookahead of that parser state, yet no `(` is open
-    ("model m\nparam x = max(1, 2) \"kg\"\n", [False]),
+    ("model m\nparam x = 1 2\n", [False]),  # `)` is a lookahead of that parser state, yet no `(` is open
+    ("model m\nparam x = max(1, 2) 3\n", [False]),
+    ("model m\nparam x = 1 \"a doc\" \"a second doc\"\n", [False]),
     # the second error comes after recovery blanked the first statement, whose `(` is not open any more
     ("model m\nM : I(1 kg\nparam z = 3\nparam y = 1 2\n", [True, False]),
 ])

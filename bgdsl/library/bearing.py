@@ -82,7 +82,7 @@ from pathlib import Path
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import choice, number, text
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
 ROT = PortSpec("rotational")
@@ -828,19 +828,39 @@ def _map(ctx) -> None:
 
 _PORTS = {"shaft": ROT}
 _SIGNALS = {"inputs": ("Fr", "Fa"), "outputs": ("T_loss",)}
+_EPS = ParamSpec("eps", "rad/s", "0.1 rad/s", "speed scale of the smooth sign, T = M·tanh(ω/eps); > 0")
+_SKF_PARAMS = (
+    ParamSpec("series", "", "", "SKF designation with its seal suffix (6205, 6206-2RS1, 7306 AC, NU 206 …)"),
+    ParamSpec("nu", "m^2/s", "", "kinematic viscosity of the oil (of the base oil for grease) at operating "
+              "temperature; > 0"),
+    ParamSpec("lubrication", "", '"grease"', "grease | oil-air | oil-bath | oil-jet: sets K_rs"),
+    ParamSpec("K_rs", "", "", "replenishment/starvation constant; default from `lubrication` (6e-8 grease and "
+              "oil-air, 3e-8 oil bath and oil jet); ≥ 0"),
+    ParamSpec("seal", "", '"auto"', "integral seal: auto (the designation's suffix), none, RSH, 2RSH, RSL, 2RSL, "
+              "RS1, 2RS1, LS, 2LS, Z, 2Z, RZ, 2RZ; one side counts half"),
+    ParamSpec("d_s", "m", "", "seal counterface diameter; default from the bearing table (d1 or d2); ≥ 0"),
+    ParamSpec("oil_level", "m", "0 m", "oil bath level for the drag term; 0: no bath; capped at 1.2·d_m"),
+    ParamSpec("mu_bl", "", "0.12", "boundary-lubrication friction coefficient of the sliding term; ≥ 0"),
+    ParamSpec("mu_EHL", "", "", "full-film friction coefficient; default 0.05 (0.02 cylindrical roller); ≥ 0"),
+    ParamSpec("K_Z", "", "", "bearing-type constant; default 3.1 deep groove, 4.4 angular contact, 5.1 "
+              "cylindrical roller; ≥ 0"),
+    _EPS,
+)
+_MAP_PARAMS = (ParamSpec("table", "", "", "loss table (CSV file): a relative path starts at the model file, then "
+                         "at the library file"), _EPS)
 
 IMPLEMENTATIONS = (
     Implementation("bearing.ideal", _PORTS, **_SIGNALS, params=(),
                    doc="lossless bearing: a resistor with T = 0", expand=ideal_loss, power_terms=("dissipate",)),
     Implementation("bearing.skf", _PORTS, **_SIGNALS,
-                   params=("series", "nu", "lubrication", "K_rs", "seal", "d_s", "oil_level", "mu_bl",
-                           "mu_EHL", "K_Z", "eps"),
+                   params=_SKF_PARAMS,
                    required=("series", "nu"),
                    doc="SKF four-component frictional moment (rolling, sliding, seals, drag) of a 62/63 "
                        "deep groove ball, 72/73 angular contact ball or NU 2/3 cylindrical roller bearing; "
                        "T = M(|ω|, |Fr|, |Fa|)·tanh(ω/eps)",
                    expand=_skf, power_terms=("dissipate",)),
-    Implementation("bearing.map", _PORTS, **_SIGNALS, params=("table", "eps"), required=("table",),
+    Implementation("bearing.map", _PORTS, **_SIGNALS, params=_MAP_PARAMS,
+                   required=("table",),
                    doc="loss table T(|ω|, |Fr|, |Fa|) from a CSV file, trilinear, clamped at the grid's "
                        "edges; T·tanh(ω/eps)",
                    expand=_map, power_terms=("dissipate",)),

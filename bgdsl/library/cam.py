@@ -50,7 +50,7 @@ import math
 from bgdsl.compiler.units import DIMENSIONLESS, FORCE, LENGTH, PRESSURE, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import choice, number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 
 ROT = PortSpec("rotational")
 TRANS = PortSpec("translational")
@@ -263,7 +263,33 @@ def _check_profile(ctx, cam: CamLaw, r_p: float, r_r: float) -> None:
                                help="increase R_base or the rise/return angles, or use a smaller roller")
 
 
-_LAW = ("law", "stroke", "rise", "dwell", "ret", "phase", "theta0")
+_LAW = (
+    ParamSpec("law", "", '"poly345"', "motion law of rise and return: poly345 | poly4567 | cycloidal | harmonic"),
+    ParamSpec("stroke", "m", "", "follower stroke; > 0"),
+    ParamSpec("rise", "rad", "120 deg", "cam angle of the rise; > 0"),
+    ParamSpec("dwell", "rad", "0 deg", "cam angle of the dwell at full stroke; ≥ 0"),
+    ParamSpec("ret", "rad", "", "cam angle of the return; > 0; default: equal to rise"),
+    ParamSpec("phase", "rad", "0 deg", "cam angle where the rise starts"),
+    ParamSpec("theta0", "rad", "0 rad", "cam angle at the start"),
+)
+_LOSS = (
+    ParamSpec("R_base", "m", "60 mm", "base circle radius; > 0"),
+    ParamSpec("R_roller", "m", "20 mm", "roller radius; > 0"),
+    ParamSpec("L", "m", "15 mm", "length of the line contact; > 0"),
+    ParamSpec("rolling", "", '"coefficient"', "rolling resistance: coefficient (f_roll) or ehl (from the film)"),
+    ParamSpec("f_roll", "", "0.002", "rolling resistance coefficient; ≥ 0; 0.001 to 0.005 for a roller on a cam"),
+    ParamSpec("eta0", "Pa*s", "0.06 Pa*s", "dynamic viscosity at ambient pressure (ehl); > 0"),
+    ParamSpec("alpha_pv", "1/Pa", "2e-8 1/Pa", "pressure-viscosity coefficient (ehl); > 0"),
+    ParamSpec("E_red", "Pa", "2.31e11 Pa", "reduced modulus E' of the contact, steel on steel 2.31e11 Pa; > 0"),
+    ParamSpec("mu_b", "", "0.002", "friction coefficient of the roller bearing, M = ½·mu_b·N·d_b; ≥ 0"),
+    ParamSpec("d_b", "m", "", "bore of the roller bearing; default: R_roller; ≥ 0"),
+    ParamSpec("M0", "N*m", "0 N*m", "load-independent moment of the roller bearing (seals); ≥ 0"),
+    ParamSpec("mu_s", "", "0.05", "sliding friction coefficient while the roller slips; ≥ 0"),
+    ParamSpec("slip", "", "0", "sliding fraction of the rolling speed; 0 (pure rolling) to 1"),
+    ParamSpec("mu_guide", "", "0", "friction coefficient of the follower guide under the side load; ≥ 0"),
+    ParamSpec("F_pre", "N", "0 N", "preload of each roller of a conjugate cam pair; ≥ 0"),
+    ParamSpec("w_eps", "rad/s", "0.5 rad/s", "speed scale of the smooth sign ω/√(ω² + w_eps²); > 0"),
+)
 _PORTS = {"shaft": ROT, "follower": TRANS}
 IMPLEMENTATIONS = (
     Implementation("cam.ideal", _PORTS, outputs=OUTPUTS, params=_LAW, required=("stroke",),
@@ -271,8 +297,7 @@ IMPLEMENTATIONS = (
                        "cycloidal, harmonic); cam angle θ = ∫ω dt as an internal signal state",
                    expand=_ideal, power_terms=("lossless",)),
     Implementation("cam.loss", _PORTS, outputs=OUTPUTS,
-                   params=(*_LAW, "R_base", "R_roller", "L", "rolling", "f_roll", "eta0", "alpha_pv", "E_red",
-                           "mu_b", "d_b", "M0", "mu_s", "slip", "mu_guide", "F_pre", "w_eps"),
+                   params=(*_LAW, *_LOSS),
                    required=("stroke",),
                    doc="cam & roller follower with rolling resistance (coefficient or EHL), sliding, "
                        "roller bearing and guide friction as one loss torque on the cam shaft, "

@@ -33,7 +33,7 @@ import math
 from bgdsl.compiler.units import DIMENSIONLESS, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -114,22 +114,39 @@ def _angle(ctx) -> None:
     _out(ctx, "speed", ctx.var("c", "f"))
 
 
+_PI_PARAMS = (
+    ParamSpec("kp", "N*m*s/rad", "", "proportional gain; > 0; with ki instead of J and bandwidth"),
+    ParamSpec("ki", "N*m/rad", "0 N*m/rad", "integral gain; ≥ 0"),
+    ParamSpec("J", "kg*m^2", "", "inertia the controller drives: places kp and ki for the bandwidth; > 0"),
+    ParamSpec("bandwidth", "Hz", "1 Hz", "closed-loop bandwidth when the gains are placed from J; > 0"),
+    ParamSpec("zeta", "", "1", "damping ratio of the placed closed loop; > 0"),
+    ParamSpec("T_max", "N*m", "0 N*m", "output limit with back-calculation anti-windup; 0: none"),
+    ParamSpec("T_ff", "N*m", "0 N*m", "constant feed-forward torque added to the PI output"),
+    ParamSpec("w_ref", "rad/s", "0 rad/s", "constant speed reference when the input w_ref is not connected"),
+    ParamSpec("x0", "", "0", "initial value of the integral state"),
+)
 IMPLEMENTATIONS = (
     Implementation("control.pi", {}, inputs=("w", "w_ref"), outputs=("torque", "error"),
-                   params=("kp", "ki", "J", "bandwidth", "zeta", "T_max", "T_ff", "w_ref", "x0"),
+                   params=_PI_PARAMS,
                    doc="PI speed controller: torque = sat(kp·e + ki·∫e + T_ff), e = w_ref − w; gains kp, ki "
                        "or placed from J and a bandwidth [Hz]; back-calculation anti-windup with T_max",
                    expand=_pi),
-    Implementation("control.lowpass", {}, inputs=("u",), outputs=("y",), params=("fc", "y0"), required=("fc",),
+    Implementation("control.lowpass", {}, inputs=("u",), outputs=("y",),
+                   params=(ParamSpec("fc", "Hz", "", "cut-off frequency; > 0"),
+                           ParamSpec("y0", "", "0", "initial output")),
+                   required=("fc",),
                    doc="first-order low-pass y' = 2π·fc·(u − y)", expand=_lowpass),
-    Implementation("control.gain", {}, inputs=("u",), outputs=("y",), params=("k",), doc="y = k·u",
+    Implementation("control.gain", {}, inputs=("u",), outputs=("y",), params=(ParamSpec("k", "", "1", "gain"),),
+                   doc="y = k·u",
                    expand=_gain),
-    Implementation("control.sum", {}, inputs=("a", "b", "c"), outputs=("y",), params=("ka", "kb", "kc"),
+    Implementation("control.sum", {}, inputs=("a", "b", "c"), outputs=("y",),
+                   params=tuple(ParamSpec(f"k{n}", "", "1", f"weight of input {n}") for n in "abc"),
                    doc="y = ka·a + kb·b + kc·c over the inputs the component declares", expand=_sum),
     Implementation("sensor.power", {"a": ROT, "b": ROT}, outputs=("P", "e", "f"),
                    doc="power meter in series on a rotational connection (takes no power): P = e·f from a to b",
                    expand=_power, power_terms=("transfer",)),
-    Implementation("sensor.angle", {"shaft": ROT}, outputs=("angle", "speed"), params=("theta0",),
+    Implementation("sensor.angle", {"shaft": ROT}, outputs=("angle", "speed"),
+                   params=(ParamSpec("theta0", "rad", "0 rad", "angle at the start"),),
                    doc="shaft angle ∫ω dt and speed of the junction it hangs on (a zero-stiffness "
                        "compliance: no torque, no energy)", expand=_angle, power_terms=("store",)),
 )

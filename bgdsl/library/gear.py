@@ -38,7 +38,7 @@ import math
 
 from bgdsl.compiler.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
 from bgdsl.library.args import choice, number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -224,11 +224,40 @@ def mesh_loss(H_V: float, c_mu: float, k_f: float, k_v: float, v_eps: float, p_e
 
 
 _RATIO = ("ratio",)
+_A_SIDE = ParamSpec("a_side", "", '"torque"', 'what drives shaft a: "torque" (a motor torque) or "speed" (an '
+                    "inertia); picks the formulation without an algebraic loop")
+_P_EPS = ParamSpec("p_eps", "W", "1 W", "power scale of the smooth sign of the power flow: the loss fades out "
+                   "below a few p_eps of transmitted power; > 0")
+_RATIO_SPEC = ParamSpec("ratio", "", "", "transmission ratio ω_a/ω_b")
+_EFFICIENCY_PARAMS = (_RATIO_SPEC, ParamSpec("eta", "", "0.99", "efficiency on |P| in both power directions; "
+                                             "0.55 < eta ≤ 1"), _P_EPS, _A_SIDE)
+_MESH_PARAMS = (
+    ParamSpec("z1", "", "20", "teeth of the gear on shaft a; ≥ 5"),
+    ParamSpec("z2", "", "40", "teeth of the gear on shaft b; ≥ 5; ratio = z2/z1"),
+    ParamSpec("m_n", "m", "3 mm", "normal module; > 0"),
+    ParamSpec("width", "m", "30 mm", "face width; > 0"),
+    ParamSpec("alpha_n", "rad", "20 deg", "normal pressure angle; 0.1 to 0.6 rad"),
+    ParamSpec("beta", "rad", "0 deg", "helix angle; 0 (spur) to 0.8 rad"),
+    ParamSpec("x1", "", "0", "profile shift coefficient of gear z1; −1 to 1"),
+    ParamSpec("x2", "", "0", "profile shift coefficient of gear z2; −1 to 1"),
+    ParamSpec("eta_oil", "Pa*s", "17.2 mPa*s", "dynamic viscosity of the oil at its temperature; > 0 "
+              "(ISO VG 68 at 70 °C: about 17 mPa·s)"),
+    ParamSpec("Ra", "m", "0.5 um", "arithmetic mean roughness of the flanks; > 0"),
+    ParamSpec("X_L", "", "1", "lubricant factor of the mean friction coefficient: 1 for mineral oil, less for "
+              "synthetic gear oils; > 0"),
+    ParamSpec("v_eps", "m/s", "0.1 m/s", "floor of the sum velocity in the friction law, √(v² + v_eps²), so that "
+              "the friction coefficient stays finite at standstill; > 0"),
+    _P_EPS,
+    ParamSpec("T0", "N*m", "0 N*m", "load-independent (splash, churning) drag torque on shaft a; ≥ 0"),
+    ParamSpec("c0", "N*m*s/rad", "0 N*m*s/rad", "viscous load-independent drag on shaft a, c0·ω; ≥ 0"),
+    ParamSpec("w_eps", "rad/s", "0.1 rad/s", "speed scale of the smooth sign of the drag torque T0; > 0"),
+    _A_SIDE,
+)
 IMPLEMENTATIONS = (
-    Implementation("gear.ideal", {"a": ROT, "b": ROT}, params=_RATIO, required=_RATIO,
+    Implementation("gear.ideal", {"a": ROT, "b": ROT}, params=(_RATIO_SPEC,), required=_RATIO,
                    doc="lossless gear stage: ω_a = ratio·ω_b, T_b = ratio·T_a", expand=_ideal,
                    power_terms=("lossless",)),
-    Implementation("gear.efficiency", {"a": ROT, "b": ROT}, params=("ratio", "eta", "p_eps", "a_side"),
+    Implementation("gear.efficiency", {"a": ROT, "b": ROT}, params=_EFFICIENCY_PARAMS,
                    required=_RATIO,
                    doc="gear stage with constant efficiency eta on |P| in both power directions: "
                        "TF + loss resistor on shaft a, T_loss = T·tanh(P/p_eps)·k (no division); "
@@ -236,8 +265,7 @@ IMPLEMENTATIONS = (
                        "loop-free formulation",
                    expand=_efficiency, power_terms=("lossless", "dissipate")),
     Implementation("gear.mesh", {"a": ROT, "b": ROT},
-                   params=("z1", "z2", "m_n", "width", "alpha_n", "beta", "x1", "x2", "eta_oil", "Ra", "X_L",
-                           "v_eps", "p_eps", "T0", "c0", "w_eps", "a_side"),
+                   params=_MESH_PARAMS,
                    doc="load-dependent spur/helical mesh loss (ISO/TR 14179-2 style: Ohlendorf H_V × "
                        "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
                        "defaults = the loss-models.md §6.2 example",

@@ -45,7 +45,7 @@ import numpy as np
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.shaft import DAMPING, STIFFNESS
 
 N_TABLE = 720  # interpolation points per revolution: J error ~(2π/N)^4·J'''' ≪ 1e-6 J
@@ -318,20 +318,51 @@ def _cosim(kind: str):
 UNIT_PARAMS = ("theta0", "omega0", "substeps", "youngs_modulus", "n_modes")
 SHAFT_PARAMS = ("shaft_stiffness", "shaft_damping")
 
+#: What a user reads about each parameter (the defaults are those of solvers/exudyn/geometry.py).
+PARAM_SPECS = {p.name: p for p in (
+    ParamSpec("crank_radius", "m", "60 mm", "crank pin eccentricity; > 0"),
+    ParamSpec("coupler_length", "m", "180 mm", "distance of the coupler's two ball joints; > 0"),
+    ParamSpec("rocker_length", "m", "90 mm", "rocker arm from its axis to the ball joint; > 0"),
+    ParamSpec("axial_split_crank", "", "1", "share of the crank shaft's axial load on joint 1 (rest: 2); 0 to 1"),
+    ParamSpec("axial_split_rocker", "", "1", "share of the rocker shaft's axial load on joint 6 (rest: 5); 0 to 1"),
+    ParamSpec("crank_mass", "kg", "3.2 kg", "mass of the crank disc"),
+    ParamSpec("coupler_section", "m", "20 mm", "side of the coupler's square section"),
+    ParamSpec("coupler_density", "kg/m^3", "7850 kg/m^3", "density of the coupler (steel)"),
+    ParamSpec("rocker_mass", "kg", "2 kg", "mass of the rocker with its gear segment"),
+    ParamSpec("gear_ratio", "", "4.6", "wheel angle over rocker angle (gear segment to wheel pinion); > 0"),
+    ParamSpec("wheel_inertia", "kg*m^2", "0.017 kg*m^2", "inertia of the rapier wheel about its axis"),
+    ParamSpec("wheel_radius", "m", "170 mm", "pitch radius of the band on the wheel"),
+    ParamSpec("band_mass", "kg", "0.23 kg", "mass of the band and gripper head, moved on the wheel's pitch radius"),
+    ParamSpec("shaft_stiffness", "N*m/rad", "", "torsional stiffness of the crank's shaft end; > 0"),
+    ParamSpec("shaft_damping", "N*m*s/rad", "", "torsional damping of the crank's shaft end; ≥ 0"),
+    ParamSpec("theta0", "rad", "0 rad", "crank angle at the start"),
+    ParamSpec("omega0", "rad/s", "0 rad/s", "crank speed at the start"),
+    ParamSpec("substeps", "", "1", "Exudyn steps per co-simulation macro step; ≥ 1"),
+    ParamSpec("youngs_modulus", "Pa", "2.1e11 Pa", "Young's modulus of the flexible coupler; > 0"),
+    ParamSpec("n_modes", "", "4", "fixed-interface (Hurty-Craig-Bampton) modes of the flexible coupler; ≥ 0"),
+)}
+
+
+def _specs(*names: str) -> tuple[ParamSpec, ...]:
+    return tuple(PARAM_SPECS[n] for n in names)
+
+
 ROT_IN = PortSpec("rotational", "effort_in")
 PORTS = {"crank": PortSpec("rotational", "flow_in"), **{f"joint{j}": ROT_IN for j in JOINT_IDS}}
 OUTPUTS = ("crank_speed", "shaft_torque", *(f"joint{j}.{q}" for j in JOINT_IDS for q in ("Fr", "Fa")))
 
 IMPLEMENTATIONS = (
     Implementation("mechanism.kinematic", PORTS, outputs=OUTPUTS,
-                   params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, "theta0", "omega0"),
+                   params=_specs(*GEOMETRY_PARAMS, *SHAFT_PARAMS, "theta0", "omega0"),
                    doc="rapier drive as a configuration-dependent inertia with θ-modulated joint transformers "
                        "(model exchange, inside the 1D ODE)", expand=_kinematic,
                    power_terms=("store", "dissipate", "lossless")),
-    Implementation("mechanism.rigid", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
+    Implementation("mechanism.rigid", PORTS, outputs=OUTPUTS,
+                   params=_specs(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
                    doc="rapier drive as a rigid multibody model in Exudyn, co-simulated", expand=_cosim("rigid"),
                    power_terms=("cosim",)),
-    Implementation("mechanism.flexible", PORTS, outputs=OUTPUTS, params=(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
+    Implementation("mechanism.flexible", PORTS, outputs=OUTPUTS,
+                   params=_specs(*GEOMETRY_PARAMS, *SHAFT_PARAMS, *UNIT_PARAMS),
                    doc="rapier drive with an HCB-reduced flexible coupler (FFRF) in Exudyn, co-simulated",
                    expand=_cosim("flexible"), power_terms=("cosim",)),
 )

@@ -53,7 +53,7 @@ from bgdsl.compiler.units import DIMENSIONLESS, POWER, TORQUE, VOLTAGE, Dim
 from bgdsl.constants import LOCAL_MAX_EXPAND, LOCAL_MAX_ITER, LOCAL_RTOL
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import choice, number, text
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -477,13 +477,36 @@ def _map(ctx) -> None:
 
 
 _IN = ("command",)
+_T_MAX = ParamSpec("T_max", "N*m", "0 N*m", "torque limit: the demand is clamped to ±T_max; 0: none")
+_SHARE_MEANING = {"s_cus": "stator copper", "s_cur": "rotor copper", "s_fe": "iron", "s_fw": "friction and windage",
+                  "s_ll": "stray load"}
+_MAP_PARAMS = (
+    ParamSpec("P_rated", "W", "", "rated shaft power; > 0; the IE-class polynomial holds from 0.75 to 200 kW"),
+    ParamSpec("n_rated", "rad/s", "1460 rpm", "rated (base) speed; > 0"),
+    ParamSpec("eta_rated", "", "", "rated efficiency; default: the IE-class minimum (4-pole, 50 Hz); 0.5 to < 1"),
+    ParamSpec("ie_class", "", '"IE3"', "efficiency class for the default eta_rated: IE2 | IE3 | IE4"),
+    *(ParamSpec(k, "", f"{v:g}", f"share of the {_SHARE_MEANING[k]} loss in the rated loss; 0 to 1, the five "
+                "shares sum to 1") for k, v in DEFAULT_SHARES.items()),
+    ParamSpec("i0", "", "0.45", "magnetising current over rated current; 0 to < 1 (0.4 to 0.55 typical)"),
+    ParamSpec("k_h", "", "0.7", "hysteresis part of the iron loss (the rest: eddy currents); 0 to 1"),
+    ParamSpec("a_fw", "", "0.4", "part of friction and windage linear in speed (the rest: cubic, the fan); 0 to 1"),
+    ParamSpec("loss_split", "", '"mechanical"', "mechanical: only friction and windage act as shaft torque, the "
+              "rest is electrical; torque: all losses as one loss torque"),
+    ParamSpec("file", "", "", "CSV loss-torque map T(|ω|, T2) instead of the parametric model"),
+    ParamSpec("T_rated", "N*m", "0 N*m", "rated torque; needed with `file` for the converter's current"),
+    ParamSpec("w_eps", "rad/s", "0.5 rad/s", "speed scale of the smooth sign of the loss torque; > 0"),
+    ParamSpec("U_dc", "V", "560 V", "DC link voltage; > 0"),
+    ParamSpec("cdm_P0", "W", "0 W", "converter idle losses (control, fan); ≥ 0"),
+    ParamSpec("cdm_k1", "W", "0 W", "converter losses linear in the current, at rated current; ≥ 0"),
+    ParamSpec("cdm_k2", "W", "0 W", "converter losses quadratic in the current, at rated current; ≥ 0"),
+    _T_MAX,
+)
 IMPLEMENTATIONS = (
-    Implementation("motor.ideal", {"shaft": ROT}, inputs=_IN, outputs=OUTPUTS, params=("T_max",),
+    Implementation("motor.ideal", {"shaft": ROT}, inputs=_IN, outputs=OUTPUTS, params=(_T_MAX,),
                    doc="ideal torque source: shaft torque = command (clamped to ±T_max when T_max > 0)",
                    expand=_ideal, power_terms=("supply",)),
     Implementation("motor.map", {"shaft": ROT}, inputs=_IN, outputs=OUTPUTS,
-                   params=("P_rated", "n_rated", "eta_rated", "ie_class", *DEFAULT_SHARES, "i0", "k_h", "a_fw",
-                           "loss_split", "file", "T_rated", "w_eps", "U_dc", "cdm_P0", "cdm_k1", "cdm_k2", "T_max"),
+                   params=_MAP_PARAMS,
                    doc="motor + converter with a loss map: parametric IE-class model calibrated to "
                        "P_rated, n_rated, eta_rated (default: the IE-class 4-pole polynomial), or a CSV "
                        "loss-torque map (`file`); T2 = T1 − L(ω, T2) solved locally; converter losses "

@@ -26,7 +26,7 @@ from bgdsl.compiler.units import parse_unit
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import number
 from bgdsl.library.bearing import EPS_SPEED, RPM_PER_RAD_S
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 
 ROT = PortSpec("rotational")
@@ -68,13 +68,18 @@ def _lip(ctx) -> None:
 
 
 _PORTS = {"shaft": ROT}
+_EPS = ParamSpec("eps", "rad/s", "0.1 rad/s", "speed scale of the smooth sign, T = M·tanh(ω/eps); > 0")
 
 IMPLEMENTATIONS = (
     Implementation("seal.ideal", _PORTS, outputs=("T_loss",), doc="lossless seal: a resistor with T = 0",
                    expand=ideal_loss, power_terms=("dissipate",)),
-    Implementation("seal.viscous", _PORTS, outputs=("T_loss",), params=("c",), required=("c",),
+    Implementation("seal.viscous", _PORTS, outputs=("T_loss",),
+                   params=(ParamSpec("c", "N*m*s/rad", "", "viscous coefficient, T = c·ω; ≥ 0"),), required=("c",),
                    doc="viscous seal drag T = c·ω", expand=_viscous, power_terms=("dissipate",)),
-    Implementation("seal.lip", _PORTS, outputs=("T_loss",), params=("d", "count", "eps"), required=("d",),
+    Implementation("seal.lip", _PORTS, outputs=("T_loss",),
+                   params=(ParamSpec("d", "m", "", "shaft diameter at the lip; > 0, at most 2 m"),
+                           ParamSpec("count", "", "1", "number of lip seals on the shaft; ≥ 0"), _EPS),
+                   required=("d",),
                    doc="radial lip seal, ISO/TR 14179-2: T = 7.343e-5·d[mm]²·count·tanh(ω/eps) N·m",
                    expand=_lip, power_terms=("dissipate",)),
 )

@@ -17,7 +17,7 @@ from __future__ import annotations
 from bgdsl.compiler.units import DIMENSIONLESS, TORQUE, Dim
 from bgdsl.ir import bondgraph as bg
 from bgdsl.library.args import number
-from bgdsl.library.registry import Implementation, PortSpec
+from bgdsl.library.registry import Implementation, ParamSpec, PortSpec
 
 ROT = PortSpec("rotational")
 STIFFNESS = TORQUE  # N·m/rad: the radian is dimensionless
@@ -44,14 +44,17 @@ def _frame(ctx, spring: bool, damper: bool) -> None:
         ctx.output("twist", ctx.var("K", "q") if spring else bg.FConst(0.0))
 
 
+_K = ParamSpec("k", "N*m/rad", "", "torsional stiffness; > 0")
+_D = ParamSpec("d", "N*m*s/rad", "", "torsional damping coefficient; > 0")
+_Q0 = ParamSpec("q0", "rad", "0 rad", "initial twist of the spring")
 IMPLEMENTATIONS = (
-    Implementation("shaft.spring", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=("k", "q0"),
+    Implementation("shaft.spring", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=(_K, _Q0),
                    required=("k",), doc="torsional spring k [N·m/rad] between shafts a and b",
                    expand=lambda ctx: _frame(ctx, True, False), power_terms=("store",)),
-    Implementation("shaft.damper", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=("d",),
+    Implementation("shaft.damper", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=(_D,),
                    required=("d",), doc="torsional damper d [N·m·s/rad] between shafts a and b",
                    expand=lambda ctx: _frame(ctx, False, True), power_terms=("dissipate",)),
-    Implementation("shaft.compliant", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=("k", "d", "q0"),
+    Implementation("shaft.compliant", {"a": ROT, "b": ROT}, outputs=("T", "twist"), params=(_K, _D, _Q0),
                    required=("k", "d"), doc="compliant shaft: spring k and damper d in parallel",
                    expand=lambda ctx: _frame(ctx, True, True), power_terms=("store", "dissipate")),
 )
