@@ -6,7 +6,7 @@ model with N bearings, skf / map against ideal.
 1. One call of the law that the generated code binds (`bgdsl.library.bearing.skf_torque` /
    `map_torque`), best of 7 repeats of 200,000 calls, for the types of the library.
 2. One call of the generated RHS of a model with N rotors, each on one Bearing of
-   models/lib/machine.bg, at each fidelity (the difference to `ideal` is the cost of the laws).
+   bgdsl/stdlib/machine.bg, at each fidelity (the difference to `ideal` is the cost of the laws).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def laws() -> None:
     for label, options, args in cases:
         law = skf_torque(**skf_setup(label.split(" +")[0], 20e-6, **options).factory_params())
         print(f"   skf  {label:24s} Fa = {args[2]:6g} N: {per_call(law, *args) * 1e6:6.2f}")
-    table = load_loss_table(ROOT / "models" / "data" / "6205_loss.csv")
+    table = load_loss_table(ROOT / "bgdsl" / "stdlib" / "data" / "6205_loss.csv")
     law = map_torque(**table.factory_params())
     print(f"   map  6205 table ({len(table.T)} points)        : {per_call(law, 157.0, 1500.0, 300.0) * 1e6:6.2f}")
     base = per_call(lambda w, r, a: 0.0, 1.0, 2.0, 3.0)
@@ -61,7 +61,7 @@ def rhs(n: int) -> None:
                  f"w{i} -> B{i}", f"signal F{i} = {500 + 50 * i} N", f"F{i} -> B{i}.Fr"]
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "many.bg"
-        path.write_text(MODEL.format(machine=ROOT / "models" / "lib" / "machine.bg", body="\n".join(body)))
+        path.write_text(MODEL.format(machine=ROOT / "bgdsl" / "stdlib" / "machine.bg", body="\n".join(body)))
         print(f"2. one RHS call, {n} bearings (physical states only, no ledger)  [µs]")
         times = {}
         for fidelity in ("ideal", "skf", "map"):

@@ -39,8 +39,8 @@ from bgdsl.runner.simulate import run_variant
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = Path(__file__).resolve().parent / "models" / "bearing_drive.bg"
-MACHINE = REPO / "models" / "lib" / "machine.bg"
-EXAMPLE_TABLE = REPO / "models" / "data" / "6205_loss.csv"
+MACHINE = REPO / "bgdsl" / "stdlib" / "machine.bg"
+EXAMPLE_TABLE = REPO / "bgdsl" / "stdlib" / "data" / "6205_loss.csv"
 BGDSL = Path(sys.executable).with_name("bgdsl")
 RPM = 2 * math.pi / 60  # r/min → rad/s
 NMM = 1e3  # N·m → N·mm
@@ -179,7 +179,7 @@ def test_designations_and_their_errors():
 
 
 def test_example_table_is_the_skf_model():
-    """models/data/6205_loss.csv is what make_6205_loss.py writes: the SKF model at the grid points
+    """bgdsl/stdlib/data/6205_loss.csv is what make_6205_loss.py writes: the SKF model at the grid points
     (1e-9: the file holds repr floats, so this only fails if the model or the script changed)."""
     table = load_loss_table(EXAMPLE_TABLE)
     setup = skf_setup("6205", 20e-6, lubrication="grease")

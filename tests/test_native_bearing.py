@@ -26,7 +26,7 @@ from bgdsl.native.registry import disagreements, kernel_callable
 
 REPO = Path(__file__).resolve().parents[1]
 LOOM_MAPS = sorted((REPO / "models" / "data" / "loom_bearings").glob("*.csv"))
-EXAMPLE_TABLE = REPO / "models" / "data" / "6205_loss.csv"
+EXAMPLE_TABLE = REPO / "bgdsl" / "stdlib" / "data" / "6205_loss.csv"
 SKF = "bgdsl.library.bearing:skf_torque"
 MAP = "bgdsl.library.bearing:map_torque"
 RTOL, ATOL = 1e-12, 1e-300

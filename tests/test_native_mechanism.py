@@ -1,7 +1,7 @@
 """C twins of bgdsl.library.mechanism (bgdsl/native/kernels/mechanism.c) against the Python closures.
 
 Geometries: the loom's rapier drive (the `rt.bind` parameters of models/loom.bg, variant `quick`:
-models/lib/mechanism.bg's defaults) and a second one with split axial loads (axial_split_crank
+bgdsl/stdlib/mechanism.bg's defaults) and a second one with split axial loads (axial_split_crank
 0.3, axial_split_rocker 0.75 — the share branches of make_load) and other lengths and masses.
 Arguments: random crank angles over several revolutions both ways, the table nodes themselves
 (s = 0), the last cell (k wraps to 0), angles whose reduction lands on 2π exactly (the

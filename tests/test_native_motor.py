@@ -63,7 +63,7 @@ def model_params(p_n: float = 4000.0, ie: int = 3, eta: float | None = None, w_n
 
 
 #: The loom's motor (models/loom.bg: 4 kW, 1460 rpm, IE3; variant efficient_motor: IE4) with the
-#: converter of models/lib/machine.bg (P0 = 30 W, k2 = 0.0225·P_rated), the bench of
+#: converter of bgdsl/stdlib/machine.bg (P0 = 30 W, k2 = 0.0225·P_rated), the bench of
 #: tests/test_motor.py (converter 30/10/80 W), IE2, the §5.3 reference motor (5.5 kW, η 0.896),
 #: a small motor with another rated speed and ε.
 MODELS = {

@@ -64,7 +64,7 @@ def runs():
 
 
 def test_laws_in_the_model(runs):
-    """S : Seal(d = 25 mm) with the defaults of models/lib/machine.bg (c = 4e-4 N·m·s/rad,
+    """S : Seal(d = 25 mm) with the defaults of bgdsl/stdlib/machine.bg (c = 4e-4 N·m·s/rad,
     eps = 0.1 rad/s, count = 1): the torque column is the law of each fidelity, to rounding."""
     for fidelity, (_cm, run, ledger) in runs.items():
         w = run.table["S.r.f"].to_numpy()

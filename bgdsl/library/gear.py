@@ -268,6 +268,6 @@ IMPLEMENTATIONS = (
                    params=_MESH_PARAMS,
                    doc="load-dependent spur/helical mesh loss (ISO/TR 14179-2 style: Ohlendorf H_V × "
                        "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
-                       "defaults = the loss-models.md §6.2 example",
+                       "defaults: a 20/40-tooth, module 3 mm pair in ISO VG 68 at 70 °C",
                    expand=_mesh, power_terms=("lossless", "dissipate")),
 )

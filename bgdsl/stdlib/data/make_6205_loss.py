@@ -1,8 +1,8 @@
-"""Regenerate models/data/6205_loss.csv: the SKF model of an open 6205 as a `bearing.map` table.
+"""Regenerate bgdsl/stdlib/data/6205_loss.csv: the SKF model of an open 6205 as a `bearing.map` table.
 
-    /tmp/venv/bin/python models/data/make_6205_loss.py
+    python bgdsl/stdlib/data/make_6205_loss.py      (from a checkout, in its venv)
 
-Settings (those of the `Bearing` defaults in models/lib/machine.bg): 6205 deep groove ball bearing,
+Settings (those of the `Bearing` defaults in bgdsl/stdlib/machine.bg): 6205 deep groove ball bearing,
 open, grease (K_rs = 6e-8), ν = 20 mm²/s (ISO VG 68 at ≈ 70 °C), μ_bl = 0.12, μ_EHL = 0.05, no oil
 bath. T is the moment magnitude M(|ω|, |Fr|, |Fa|) of `bgdsl.library.bearing.skf_moment`; the map
 fidelity multiplies it by tanh(ω/ε) as the skf fidelity does, so at the grid points the two agree.
