@@ -276,3 +276,17 @@ def test_library_doc_is_in_step_with_the_library():
     path = REPO / "docs" / "library.md"
     text = path.read_text(encoding="utf-8")
     assert sync(text) == text, "docs/library.md is out of step: run `python -m bgdsl.library.docsync`"
+
+
+def test_components_styles_show_the_same_rows():
+    """The rich tables (a terminal) and the markdown tables hold the rows of the plain text."""
+    from bgdsl.library.catalog import catalog
+
+    lib = [STDLIB_DIR / "machine.bg"]
+    plain, _, _ = catalog(lib, "Seal", "plain")
+    rich, _, _ = catalog(lib, "Seal", "rich", width=200)
+    rich = re.sub(r"\x1b\[[0-9;]*m", "", rich)  # the terminal's styles
+    markdown, _, _ = catalog(lib, "Seal", "markdown")
+    assert re.search(r"\n    d +m +30 mm +shaft diameter at the seal lip", plain)
+    assert re.search(r"│ d +│ m +│ 30 mm +│ shaft diameter at the seal lip", rich)
+    assert "| `d` | m | 30 mm | shaft diameter at the seal lip; > 0, at most 2 m |" in markdown
