@@ -290,3 +290,81 @@ def test_components_styles_show_the_same_rows():
     assert re.search(r"\n    d +m +30 mm +shaft diameter at the seal lip", plain)
     assert re.search(r"│ d +│ m +│ 30 mm +│ shaft diameter at the seal lip", rich)
     assert "| `d` | m | 30 mm | shaft diameter at the seal lip; > 0, at most 2 m |" in markdown
+
+
+# ---------------------------------------------------------------------------------- parameter specs
+
+
+def _si(text: str) -> float:
+    """A spec's default as written in a model (`20 mm^2/s`, `0.12`) in SI."""
+    from bgdsl.compiler.units import parse_unit
+
+    number, _, unit = text.partition(" ")
+    factor, _, offset = parse_unit(unit) if unit else (1.0, None, 0.0)
+    return float(number) * factor + offset
+
+
+def _literal(node, module) -> float | None:
+    """The value of a default written in the library's code: a number, a module constant, math.pi,
+    math.radians(…) and arithmetic of those; None for anything else (a local variable)."""
+    import ast
+
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and isinstance(getattr(module, node.id, None), int | float):
+        return float(getattr(module, node.id))
+    if isinstance(node, ast.Attribute) and ast.unparse(node) == "math.pi":
+        return math.pi
+    if isinstance(node, ast.Call) and ast.unparse(node.func) == "math.radians" and len(node.args) == 1:
+        inner = _literal(node.args[0], module)
+        return None if inner is None else math.radians(inner)
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Mult | ast.Div | ast.Add | ast.Sub):
+        a, b = _literal(node.left, module), _literal(node.right, module)
+        if a is None or b is None:
+            return None
+        return {ast.Mult: a * b, ast.Add: a + b, ast.Sub: a - b}.get(type(node.op), a / b if b else None)
+    return None
+
+
+def _code_defaults(module) -> dict[str, set[float]]:
+    """name → the defaults of every `number(ctx, "name", default, …)` call in the module's source."""
+    import ast
+    import inspect
+
+    out: dict[str, set[float]] = {}
+    for node in ast.walk(ast.parse(inspect.getsource(module))):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "number"
+                and len(node.args) >= 3 and isinstance(node.args[1], ast.Constant)):
+            value = _literal(node.args[2], module)
+            if value is not None:
+                out.setdefault(node.args[1].value, set()).add(value)
+    return out
+
+
+def test_spec_defaults_are_the_defaults_the_code_uses():
+    """What `bgdsl components` shows as an implementation's default is what its expand code takes
+    when the argument is not given (read from the code's `number(…)` calls, and for the mechanism
+    from the geometry's dataclass). 1e-9 relative: the decimal text of a default."""
+    import dataclasses
+    import importlib
+
+    from bgdsl.library.registry import registry
+    from solvers.exudyn.geometry import MechanismGeometry
+
+    geometry = {f.name: f.default for f in dataclasses.fields(MechanismGeometry)}
+    compared = 0
+    for impl in registry().values():
+        module_name = impl.expand.__module__ if impl.expand is not None else ""
+        if not module_name.startswith("bgdsl.library."):
+            continue
+        code = _code_defaults(importlib.import_module(module_name))
+        for spec in impl.specs.values():
+            if not spec.default or spec.default.startswith('"'):
+                continue
+            expected = _si(spec.default)
+            found = code.get(spec.name) or ({float(geometry[spec.name])} if spec.name in geometry else set())
+            if len(found) != 1:  # not read through `number`, or two defaults in one module: not comparable
+                continue
+            assert expected == pytest.approx(found.pop(), rel=1e-9, abs=1e-300), (impl.name, spec.name)
+            compared += 1
+    assert compared >= 100  # the comparison covers the numeric defaults (108 when written), not a handful
