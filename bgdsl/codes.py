@@ -25,6 +25,7 @@ CODES: dict[str, str] = {
     "ES010": "keyword used as a name",
     "ES011": "invalid junction (only `0` and `1` are junctions)",
     "ES012": "invalid escape or string",
+    "ES020": "an unquoted import is not a library name (a path needs quotes)",
     # ---- ER: names, imports, structure
     "ER001": "undefined name",
     "ER002": "duplicate name",

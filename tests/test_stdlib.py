@@ -368,3 +368,19 @@ def test_spec_defaults_are_the_defaults_the_code_uses():
             assert expected == pytest.approx(found.pop(), rel=1e-9, abs=1e-300), (impl.name, spec.name)
             compared += 1
     assert compared >= 100  # the comparison covers the numeric defaults (108 when written), not a handful
+
+
+def test_unquoted_path_and_quoted_name_are_explained(tmp_path):
+    """`import lib/parts.bg` (a path without quotes) is ES020 at the first character that no name
+    has, with both spellings in the help; `import "machine"` (a name in quotes) is ER003 telling to
+    import the library by name."""
+    model = tmp_path / "m.bg"
+    model.write_text("model m\nimport lib/parts.bg  # the drive's parts\n", encoding="utf-8")
+    _, diags = check_file(model)
+    (d,) = diags
+    assert d.code == "ES020" and (d.span.line, d.span.column) == (2, 11)
+    assert '`import "lib/parts.bg"`' in d.help and "`import lib`" in d.help
+    model.write_text('model m\nimport "machine"\n', encoding="utf-8")
+    _, diags = check_file(model)
+    (d,) = diags
+    assert d.code == "ER003" and "`import machine`" in d.help

@@ -134,6 +134,8 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
                 from bgdsl.compiler.names import did_you_mean
 
                 hint = did_you_mean(target.name, [p.name for p in target.parent.glob("*.bg")])
+            if stmt.path.isidentifier() and find_library(stmt.path, importer_path.parent)[0] is not None:
+                hint = f"`{stmt.path}` is a library on the search path: import it by name, `import {stmt.path}`"
             result.diagnostics.append(error(
                 "ER003", f"import not found: `{stmt.path}`", stmt.path_span,
                 notes=[Note(f"looked for {target}")],

@@ -173,10 +173,31 @@ def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput, parsed: str | N
         if _keyword_of(tok.value) and "NAME" in expected:
             return error("ES010", f"`{tok.value}` is a keyword and cannot be used as a name", span,
                          help=f"rename it, e.g. `{tok.value}_`")
+        unquoted = _unquoted_import(parsed or text, start)
+        if unquoted is not None:
+            name, path = unquoted
+            return error("ES020", "an unquoted import is a library name: letters, digits and `_` only", span,
+                         label="the name ends before this",
+                         help=f'a file is imported by its path in quotes (`import "{path}"`), a library by '
+                              f"its name alone (`import {name}`)")
         return error("ES001", f"unexpected {_describe(tok)}", span,
                      label=f"expected {_expected(expected)}" if expected else None,
                      help=_hint_for(tok, expected, _paren_open(parsed or text, start)))
     return error("ES001", f"syntax error: {exc}", None)
+
+
+_UNQUOTED_IMPORT = re.compile(r"[ \t]*import[ \t]+([A-Za-z_][A-Za-z_0-9]*)[ \t]*")
+
+
+def _unquoted_import(text: str, pos: int) -> tuple[str, str] | None:
+    """(the library name, the rest of the line from it) when the statement at `pos` is `import NAME`
+    followed by more (a path written without quotes, `import lib/parts.bg`), else None."""
+    m = _UNQUOTED_IMPORT.fullmatch(text, _statement_start(text, pos), pos)
+    if m is None:
+        return None
+    end = text.find("\n", pos)
+    rest = text[m.start(1):end if end != -1 else len(text)].split("#")[0].strip()
+    return m.group(1), rest
 
 
 def _hint_for(tok: Token, expected: set[str], paren_open: bool) -> str | None:
