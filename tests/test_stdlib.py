@@ -29,30 +29,9 @@ from bgdsl.syntax.parser import parse_source
 REPO = Path(__file__).resolve().parents[1]
 BGDSL = Path(sys.executable).with_name("bgdsl")
 
-#: A user's first model: the standard library by name, an SKF bearing (loaded and unloaded-sealed)
-#: and the IE3 motor with its converter, written outside the repository.
-DRIVE = """\
-model drive "A motor spinning up a flywheel on two bearings, from the standard library"
-import machine
-
-M   : Motor(P_rated = 4 kW)
-B1  : Bearing(series = "6206")
-B2  : Bearing(series = "6206-2RS1")
-fly : I(0.2 kg*m^2)
-w   : 1
-
-M.shaft -> w
-w -> fly
-w -> B1.shaft
-w -> B2.shaft
-
-signal demand = 20 N*m
-demand -> M.command
-signal radial = 1500 N
-radial -> B1.Fr
-
-simulate { t_end = 1 s, output_step = 10 ms }
-"""
+#: A user's first model, the first example of docs/library.md: the standard library by name, an SKF
+#: bearing (loaded), another one sealed and unloaded, and the IE3 motor with its converter.
+DRIVE = re.search(r"```bg\n(.*?)```", (REPO / "docs" / "library.md").read_text(encoding="utf-8"), re.S).group(1)
 
 
 # ---------------------------------------------------------------------------------- the wheel
@@ -266,6 +245,18 @@ def test_every_declaration_of_the_standard_library_is_documented():
         if impl.name.split(".")[0] in {"gear", "bearing", "seal", "motor", "cam", "control", "shaft",
                                        "sensor", "mechanism"}:
             assert all(s.meaning for s in impl.specs.values()), impl.name
+
+
+def test_library_doc_examples_check_clean_outside_the_repository(tmp_path):
+    """Every ```bg model of docs/library.md, written to a directory outside the checkout, checks clean."""
+    text = (REPO / "docs" / "library.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```bg\n(.*?)```", text, re.S)
+    assert blocks
+    for i, block in enumerate(blocks):
+        path = tmp_path / f"example{i}.bg"
+        path.write_text(block, encoding="utf-8")
+        program, diags = check_file(path)
+        assert program is not None and not diags, (i, diags)
 
 
 def test_library_doc_is_in_step_with_the_library():
