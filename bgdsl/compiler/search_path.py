@@ -14,6 +14,7 @@ contents.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +38,7 @@ class Place:
     why: str  # "importing file's directory" | "BGDSL_PATH" | "standard library"
 
 
-def user_dirs(environ: os._Environ[str] | dict[str, str] | None = None) -> list[Path]:
+def user_dirs(environ: Mapping[str, str] | None = None) -> list[Path]:
     """The directories of BGDSL_PATH, in order (empty entries skipped)."""
     value = (os.environ if environ is None else environ).get(ENV_VAR, "")
     return [Path(p) for p in value.split(os.pathsep) if p.strip()]
