@@ -25,6 +25,7 @@ CODES: dict[str, str] = {
     "ES010": "keyword used as a name",
     "ES011": "invalid junction (only `0` and `1` are junctions)",
     "ES012": "invalid escape or string",
+    "ES020": "an unquoted import is not a library name (a path needs quotes)",
     # ---- ER: names, imports, structure
     "ER001": "undefined name",
     "ER002": "duplicate name",
@@ -44,6 +45,7 @@ CODES: dict[str, str] = {
     "ER016": "invalid simulate setting",
     "ER017": "interface port not connected exactly once inside a fidelity",
     "ER018": "invalid `via` loop-breaker",
+    "ER020": "library not found on the search path (`import NAME`)",
     "ER030": "unknown key in an operating point (`--at`)",
     "ER031": "missing or repeated key in an operating point (`--at`)",
     "ER032": "no evaluable loss law for this component type (`--at`)",
