@@ -140,7 +140,7 @@ def test_cli_at_prints_the_moment_its_parts_and_the_power():
 
 
 def test_cli_at_bad_input_is_a_diagnostic_and_exit_1():
-    r = _run("components", "Bearing", "--at", "series=61811-2RSX, n=1500 rpm, nu=20 mm^2/s", "--format", "concise")
+    r = _run("components", "Bearing", "--at", "series=61811-2RSX, n=1500 rpm, nu=20 mm^2/s", "--messages", "concise")
     assert r.returncode == 1
     assert "--at:1:8: error[ER034]" in r.stderr and "`61811-2RS1`" in r.stderr
     assert "Traceback" not in r.stderr
