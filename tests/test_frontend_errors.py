@@ -234,7 +234,8 @@ def _check_text(tmp_path: Path, text: str) -> tuple[list[Diagnostic], float]:
 
 @pytest.mark.parametrize("n", [250, 3000])
 def test_long_parameter_chain(tmp_path: Path, n: int):
-    text = "model chain\n" + "".join(f"param p{i} = 2 * p{i + 1}\n" for i in range(n)) + f"param p{n} = 1 kg\n"
+    # A factor 1.01 per link: 2 per link would overflow double precision past ~1000 links (EU003).
+    text = "model chain\n" + "".join(f"param p{i} = 1.01 * p{i + 1}\n" for i in range(n)) + f"param p{n} = 1 kg\n"
     diags, elapsed = _check_text(tmp_path, text)
     assert diags == [], [render_concise(d) for d in diags]
     assert elapsed < 5.0

@@ -1,6 +1,8 @@
 """Dimension inference over bonds: does each element's parameter fit the bond it sits on?
 
-Contract: `check_body_dims(body, scope, env)` returns diagnostics (EU002) and nothing else.
+Contract: `check_body_dims(body, scope, env)` returns diagnostics (EU002) and nothing else;
+`infer_body_dims(body, scope)` also the inferred effort dimension of every bond (for run-time expressions,
+`bgdsl.compiler.rtcheck`).
 
 Every bond b carries an unknown effort dimension E_b (its flow dimension is W/E_b, since effort ×
 flow is power). Junctions give all their bonds one E; TF(n) gives E_1 = [n]·E_2; GY(r) gives
@@ -86,6 +88,21 @@ def _effort_from(kind: str, arg: str, d: Dim) -> Dim | None:
 
 
 def check_body_dims(body, scope, env) -> list[Diagnostic]:
+    """The mismatches between the bonds' inferred dimensions and the elements' values."""
+    return infer_body_dims(body, scope)[0]
+
+
+def infer_body_dims(body, scope) -> tuple[list[Diagnostic], dict[str, list[tuple[int, str]]],
+                                          list[Dim | None]]:
+    """The mismatches; per element, its bonds `(index, "in"|"out")` (seen from the element); per
+    bond, its effort dimension where an observation fixes it (the first of a group wins)."""
+    at, adj, obs = body_relations(body, scope)
+    diags, efforts = solve(len(body.bonds), adj, obs)
+    return diags, at, efforts
+
+
+def body_relations(body, scope):
+    """The bonds at each element, the relations between bonds' efforts and the observations."""
     bonds = body.bonds
     at: dict[str, list[tuple[int, str]]] = defaultdict(list)  # element → [(bond, "in"|"out")]
     obs: list[_Obs] = []
@@ -142,7 +159,7 @@ def check_body_dims(body, scope, env) -> list[Diagnostic]:
             effort = _effort_from(el.kind, key, d)
             if effort is not None:
                 obs.append(_Obs(bond, effort, f"`{name}`", a.span, el, d, key))
-    return solve(len(bonds), adj, obs)[0]
+    return at, adj, obs
 
 
 def _has_signals(expr: ast.Expr) -> bool:

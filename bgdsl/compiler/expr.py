@@ -4,8 +4,12 @@ Contract: `evaluate(expr, lookup)` walks the AST of an expression and returns a 
 and dimension) or a `str`. Names are resolved only through `lookup`, which the caller provides
 for the scope at hand (parameters; plus `t`, signals and element variables where those are
 allowed). Quantities whose value is only known at run time (time, states, signals) are passed in
-with value NaN: the same walk then checks dimensions without inventing values. Every problem is an
-`ExprError` carrying a diagnostic code and the span of the offending sub-expression.
+with value NaN: the same walk then checks dimensions without inventing values. A run-time value
+whose dimension nothing declares (an undeclared signal of a built-in component) is `UNKNOWN`: it
+satisfies every dimension rule and makes what it touches unknown too, so the rest of the expression
+is still checked. Every problem is an `ExprError` carrying a diagnostic code and the span of the
+offending sub-expression. A constant that overflows or is not a number (`1e308 * 10`) is EU003:
+the walk never hands on a non-finite value it computed from finite ones.
 
 Function rules (x, y quantities; "same" = all arguments must share one dimension):
   sin cos tan asin acos atan sinh cosh tanh exp log log10 : dimensionless → dimensionless
@@ -51,30 +55,33 @@ class FunctionSpec:
     max_args: int
     rule: str  # "dimensionless" | "sqrt" | "same" | "sign" | "atan2"
     impl: Callable[..., float]
-    py: str
+    py: str  # the callable in the generated Python module
+    c: str  # the C function (bgdsl.native.cgen); min/max: the two-argument form, folded left to right
 
 
 def _sign(x: float) -> float:
     return (x > 0) - (x < 0) if not math.isnan(x) else math.nan
 
 
+#: The one list of the language's functions: the checker, constant folding and both code
+#: generators read it, so a name the checker accepts is always one they can emit.
 FUNCTIONS: dict[str, FunctionSpec] = {
-    **{name: FunctionSpec(1, 1, "dimensionless", getattr(math, name), f"math.{name}")
+    **{name: FunctionSpec(1, 1, "dimensionless", getattr(math, name), f"math.{name}", name)
        for name in ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh", "exp", "log",
                     "log10")},
-    "sqrt": FunctionSpec(1, 1, "sqrt", math.sqrt, "math.sqrt"),
-    "abs": FunctionSpec(1, 1, "same", abs, "abs"),
+    "sqrt": FunctionSpec(1, 1, "sqrt", math.sqrt, "math.sqrt", "sqrt"),
+    "abs": FunctionSpec(1, 1, "same", abs, "abs", "fabs"),
     "floor": FunctionSpec(1, 1, "same", lambda x: float(math.floor(x)) if math.isfinite(x) else x,
-                          "math.floor"),
+                          "math.floor", "floor"),
     "ceil": FunctionSpec(1, 1, "same", lambda x: float(math.ceil(x)) if math.isfinite(x) else x,
-                         "math.ceil"),
-    "sign": FunctionSpec(1, 1, "sign", _sign, "_sign"),
+                         "math.ceil", "ceil"),
+    "sign": FunctionSpec(1, 1, "sign", _sign, "rt._sign", "bg_sign"),
     # Called with the arguments spread (`impl(*values)`); Python's min/max of a single number would
     # try to iterate it, so they take the arguments as one tuple.
-    "min": FunctionSpec(1, 16, "same", lambda *xs: min(xs), "min"),
-    "max": FunctionSpec(1, 16, "same", lambda *xs: max(xs), "max"),
-    "hypot": FunctionSpec(2, 2, "same", math.hypot, "math.hypot"),
-    "atan2": FunctionSpec(2, 2, "atan2", math.atan2, "math.atan2"),
+    "min": FunctionSpec(1, 16, "same", lambda *xs: min(xs), "min", "bg_min2"),
+    "max": FunctionSpec(1, 16, "same", lambda *xs: max(xs), "max", "bg_max2"),
+    "hypot": FunctionSpec(2, 2, "same", math.hypot, "math.hypot", "bg_hypot"),
+    "atan2": FunctionSpec(2, 2, "atan2", math.atan2, "math.atan2", "atan2"),
 }
 
 #: Named constants of the language (dimensionless).
@@ -101,15 +108,41 @@ def _unit_span(node: ast.Number) -> Span:
     return span
 
 
-def _number(v: Value, span: Span, what: str) -> Quantity:
+class Unknown:
+    """A run-time value of undeclared dimension (see the module docstring); use `UNKNOWN`."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "UNKNOWN"
+
+
+UNKNOWN = Unknown()
+
+Operand = Quantity | Unknown
+
+
+def _number(v: Value | Unknown, span: Span, what: str) -> Operand:
     if isinstance(v, str):
         raise ExprError("EU005", f"a string cannot be used in {what}", span,
                         help="strings are only for settings such as file names and series codes")
     return v
 
 
-def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value]) -> Value:
-    """Evaluate `expr`; names go through `lookup` (which raises ExprError for unknown names)."""
+def _finite(value: float, inputs: list[float], span: Span, what: str) -> float:
+    """`value` unless finite inputs gave a non-finite result (an overflow or 0·∞ in a constant)."""
+    if not math.isfinite(value) and all(math.isfinite(v) for v in inputs):
+        word = "overflows" if math.isinf(value) else "is not a number"
+        raise ExprError("EU003", f"{what} {word} (beyond ±1.8e308)" if math.isinf(value)
+                        else f"{what} {word}", span,
+                        help="check the magnitudes and units of the values; a result this large "
+                             "cannot be represented in double precision")
+    return value
+
+
+def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value | Unknown]) -> Value | Unknown:
+    """Evaluate `expr`; names go through `lookup` (which raises ExprError for unknown names).
+    `UNKNOWN` is returned only where `lookup` returned it for some name."""
     if isinstance(expr, ast.Number):
         return literal(expr)
     if isinstance(expr, ast.String):
@@ -119,7 +152,8 @@ def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value]) -> Value:
             return Quantity(CONSTANTS[expr.parts[0]], DIMENSIONLESS)
         return lookup(expr)
     if isinstance(expr, ast.Neg):
-        return -_number(evaluate(expr.operand, lookup), expr.span, "arithmetic")
+        operand = _number(evaluate(expr.operand, lookup), expr.span, "arithmetic")
+        return operand if isinstance(operand, Unknown) else -operand
     if isinstance(expr, ast.BinOp):
         return _binop(expr, lookup)
     if isinstance(expr, ast.Call):
@@ -127,35 +161,59 @@ def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value]) -> Value:
     raise ExprError("EU003", f"cannot evaluate {type(expr).__name__}", getattr(expr, "span", None))
 
 
-def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value]) -> Quantity:
+def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
     left = _number(evaluate(expr.left, lookup), expr.left.span, "arithmetic")
     right = _number(evaluate(expr.right, lookup), expr.right.span, "arithmetic")
     op = expr.op
+    if isinstance(left, Unknown) or isinstance(right, Unknown):
+        return _binop_unknown(expr, left, right)
     try:
         if op == "+":
-            return left + right
-        if op == "-":
-            return left - right
+            result = left + right
+        elif op == "-":
+            result = left - right
         # `*` and `/` as Quantity.__mul__/__truediv__ compute them, with the dimension cached
-        if op == "*":
-            return Quantity(left.value * right.value, _dim_product(left.dim, right.dim, 1))
-        if op == "/":
+        elif op == "*":
+            result = Quantity(left.value * right.value, _dim_product(left.dim, right.dim, 1))
+        elif op == "/":
             if right.value == 0.0:
                 raise ExprError("EU003", "division by zero", expr.right.span,
                                 help="check the value of the divisor")
-            return Quantity(left.value / right.value, _dim_product(left.dim, right.dim, -1))
-        if not right.dim.is_dimensionless:
-            raise ExprError("EU002", f"an exponent must be dimensionless, this one is {right.dim}",
-                            expr.right.span)
-        if not left.dim.is_dimensionless and math.isnan(right.value):
-            raise ExprError("EU005", "a quantity with a unit can only be raised to a constant power",
-                            expr.right.span)
-        return left ** right.value
+            result = Quantity(left.value / right.value, _dim_product(left.dim, right.dim, -1))
+        else:
+            _check_exponent(expr, left, right)
+            result = left ** right.value
     except DimensionError as exc:
         raise ExprError("EU002", f"dimension mismatch: {exc}", expr.span,
                         help="both sides of + and - need the same dimension") from None
     except (OverflowError, ZeroDivisionError, ValueError) as exc:
         raise ExprError("EU003", f"invalid arithmetic: {exc}", expr.span) from None
+    _finite(result.value, [left.value, right.value], expr.span, "this value")
+    return result
+
+
+def _check_exponent(expr: ast.BinOp, base: Operand, exponent: Operand) -> None:
+    """`x ^ y`: y dimensionless; a base with a dimension needs a constant exponent."""
+    if isinstance(exponent, Quantity) and not exponent.dim.is_dimensionless:
+        raise ExprError("EU002", f"an exponent must be dimensionless, this one is {exponent.dim}",
+                        expr.right.span)
+    if isinstance(base, Quantity) and not base.dim.is_dimensionless and (
+            isinstance(exponent, Unknown) or math.isnan(exponent.value)):
+        raise ExprError("EU005", "a quantity with a unit can only be raised to a constant power",
+                        expr.right.span)
+
+
+def _binop_unknown(expr: ast.BinOp, left: Operand, right: Operand) -> Operand:
+    """A binary operation with an operand of unknown dimension: what can still be checked is."""
+    if expr.op == "^":
+        _check_exponent(expr, left, right)
+        if isinstance(left, Quantity):  # a dimensionless base: a dimensionless power
+            return Quantity(math.nan, DIMENSIONLESS)
+        return UNKNOWN
+    if expr.op in "+-":  # the sum has the dimension of its known side
+        known = left if isinstance(left, Quantity) else right
+        return Quantity(math.nan, known.dim) if isinstance(known, Quantity) else UNKNOWN
+    return UNKNOWN
 
 
 @functools.lru_cache(maxsize=1024)
@@ -165,7 +223,7 @@ def _dim_product(a: Dim, b: Dim, sign: int) -> Dim:
     return a * b if sign == 1 else a / b
 
 
-def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value]) -> Quantity:
+def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
     spec = FUNCTIONS.get(expr.func)
     if spec is None:
         from bgdsl.compiler.names import did_you_mean
@@ -181,27 +239,36 @@ def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value]) -> Quantity:
         want = (str(spec.min_args) if spec.min_args == spec.max_args
                 else f"{spec.min_args} to {spec.max_args}")
         raise ExprError("EU003", f"`{expr.func}` takes {want} argument{'s' if want != '1' else ''}, "
-                        f"got {n}", expr.span)
+                        f"got {n}", expr.func_span)
     args = [_number(evaluate(a.value, lookup), a.span, f"`{expr.func}`") for a in expr.args]
-    dims = {a.dim for a in args}
-    if spec.rule in ("dimensionless",) and not args[0].dim.is_dimensionless:
-        raise ExprError("EU002", f"`{expr.func}` needs a dimensionless argument, this one is {args[0].dim}",
-                        expr.args[0].span, help="divide by a reference value, e.g. `sin(omega*t)`")
+    known = [a for a in args if isinstance(a, Quantity)]
+    if spec.rule == "dimensionless":
+        for a, node in zip(args, expr.args):
+            if isinstance(a, Quantity) and not a.dim.is_dimensionless:
+                raise ExprError("EU002", f"`{expr.func}` needs a dimensionless argument, this one is "
+                                f"{a.dim}", node.span,
+                                help="divide by a reference value, e.g. `sin(omega*t)` or `exp(-t/tau)`")
+    dims = {a.dim for a in known}
     if spec.rule in ("same", "atan2") and len(dims) > 1:
         raise ExprError("EU002", f"the arguments of `{expr.func}` must have one dimension, got "
                         + ", ".join(sorted(str(d) for d in dims)), expr.span)
-    values = [a.value for a in args]
+    if len(known) < len(args):  # an argument of unknown dimension: no value, maybe no dimension
+        if spec.rule in ("dimensionless", "sign", "atan2"):
+            return Quantity(math.nan, DIMENSIONLESS)
+        if spec.rule == "same" and known:
+            return Quantity(math.nan, known[0].dim)
+        return UNKNOWN
+    values = [a.value for a in known]
     try:
         value = spec.impl(*values) if not any(math.isnan(v) for v in values) else math.nan
     except (ValueError, OverflowError, ZeroDivisionError) as exc:
         raise ExprError("EU003", f"`{expr.func}` is not defined here ({exc})", expr.span) from None
-    if isinstance(value, float) and math.isinf(value):
-        raise ExprError("EU003", f"`{expr.func}` overflows", expr.span)
+    value = _finite(float(value), values, expr.span, f"`{expr.func}`")
     if spec.rule == "sqrt":
-        return Quantity(value, args[0].dim ** 0.5)
+        return Quantity(value, known[0].dim ** 0.5)
     if spec.rule in ("same",):
-        return Quantity(float(value), args[0].dim)
-    return Quantity(float(value), DIMENSIONLESS)
+        return Quantity(value, known[0].dim)
+    return Quantity(value, DIMENSIONLESS)
 
 
 def references(expr: ast.Expr) -> list[ast.Ref]:

@@ -23,6 +23,7 @@ from bgdsl.compiler.expr import ExprError, Value, evaluate, references
 from bgdsl.compiler.loader import gc_paused
 from bgdsl.compiler.names import did_you_mean
 from bgdsl.compiler.primitives import ELEMENT_VARIABLES, PRIMITIVES
+from bgdsl.compiler.rtcheck import check_runtime
 from bgdsl.compiler.scope import ParamScope, annotation_dim, check_annotation
 from bgdsl.compiler.units import DIMENSIONLESS, DOMAINS, TIME, Quantity
 from bgdsl.diagnostics import Diagnostic, DiagnosticBag, Note, error, warning
@@ -361,8 +362,15 @@ class Resolver:
         for sig in body.signals.values():
             self._check_signal_expr(sig.value, scope, env, body)
         self._check_signal_sinks(body, env)
+        at: dict[str, list[tuple[int, str]]] = {}
+        efforts = None
         if len(self.bag.errors()) == errors_before:  # dimensions only make sense on a sound body
-            self.bag.extend(dimcheck.check_body_dims(body, scope, env))
+            mismatches, at, efforts = dimcheck.infer_body_dims(body, scope)
+            self.bag.extend(mismatches)
+            if mismatches:
+                efforts = None  # which side of a mismatch is right is the user's call
+        # names, arity and dimensions inside run-time expressions (bonds unknown if the body is unsound)
+        self.bag.extend(check_runtime(body, scope, env, efforts, at))
         return body
 
     def _check_element(self, el: ast.Element, scope: ParamScope, env: BodyEnv, body: Body) -> None:
