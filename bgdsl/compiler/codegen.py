@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import math
 import os
 import re
 import sys
@@ -65,11 +66,29 @@ class Names:
         return ident
 
 
+def py_float(value: float) -> str:
+    """A float as Python source: `repr` for finite values, `math.inf`/`math.nan` otherwise (a bare
+    `inf` or `nan` is no Python name). Negative values are parenthesised, so the text can stand as
+    an operand anywhere."""
+    v = float(value)
+    if v != v:
+        return "math.nan"
+    if v in (math.inf, -math.inf):
+        return "math.inf" if v > 0 else "(-math.inf)"
+    text = repr(v)
+    return f"({text})" if v < 0 else text
+
+
+def py_floats(values) -> str:
+    """A tuple of floats as Python source (see `py_float`)."""
+    items = [py_float(v) for v in values]
+    return f"({', '.join(items)}{',' if len(items) == 1 else ''})"
+
+
 def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
     """Python text for an expression (parenthesised only where precedence needs it)."""
     if isinstance(expr, bg.FConst):
-        text = repr(float(expr.value))
-        return f"({text})" if expr.value < 0 or text in ("inf", "nan") else text
+        return py_float(expr.value)
     if isinstance(expr, bg.FTime):
         return "t"
     if isinstance(expr, bg.FSig):
@@ -100,8 +119,7 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
         if expr.func in ("min", "max") and len(expr.args) == 1:  # Python's min(x) wants an iterable
             return emit_expr(expr.args[0], names, parent)
         spec = FUNCTIONS[expr.func]
-        func = "rt._sign" if spec.py == "_sign" else spec.py
-        return f"{func}({', '.join(emit_expr(a, names) for a in expr.args)})"
+        return f"{spec.py}({', '.join(emit_expr(a, names) for a in expr.args)})"
     raise TypeError(f"cannot emit {expr!r}")
 
 
@@ -158,7 +176,7 @@ def _extern_lines(names: Names) -> list[str]:
     and floats), and the reference is checked against an allow-list by `rt.bind`."""
     out = []
     for (ref, params), ident in names.externs.items():
-        kwargs = ", ".join(f"{k}={float(v)!r}" for k, v in params)
+        kwargs = ", ".join(f"{k}={py_float(v)}" for k, v in params)
         out.append(f"{ident} = rt.bind({ref!r}{', ' if kwargs else ''}{kwargs})")
     return out
 
@@ -207,7 +225,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         "",
         f"STATES = {tuple(s.var for s in system.states)!r}",
         f"N_PHYSICAL = {n}",
-        f"X0 = {tuple(float(s.initial) for s in system.states) + (0.0,) * (len(integ) + len(terms))!r}",
+        f"X0 = {py_floats([*(s.initial for s in system.states), *(0.0,) * (len(integ) + len(terms))])}",
         f"LEDGER = {tuple(ledger_index)!r}",
         f"VARIABLES = {tuple(var_list)!r}",
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
@@ -228,7 +246,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
 
 
 def _triples(rows) -> str:
-    return repr(tuple((r, c, float(v)) for r, c, v in rows))
+    return f"({''.join(f'({r!r}, {c!r}, {py_float(v)}), ' for r, c, v in rows)})"
 
 
 def _lti_lines(lti: LtiForm, names: Names, terms, integ) -> list[str]:
@@ -237,12 +255,12 @@ def _lti_lines(lti: LtiForm, names: Names, terms, integ) -> list[str]:
     n, k, m = lti.n, len(lti.inputs), len(lti.d)
     lines = ["LTI = True  # linear time-invariant: A and B are exact",
              f"_A = rt.matrix({n}, {n}, {_triples(lti.a)})",
-             f"_C = np.array({tuple(float(v) for v in lti.c)!r}, dtype=float)",
+             f"_C = np.array({py_floats(lti.c)}, dtype=float)",
              f"_B = rt.matrix({n}, {max(k, 1)}, {_triples(lti.b)})"]
     if m:
         lines += [f"_M = rt.matrix({m}, {n}, {_triples(lti.m)})",
                   f"_N = rt.matrix({m}, {max(k, 1)}, {_triples(lti.nm)})",
-                  f"_D = np.array({tuple(float(v) for v in lti.d)!r}, dtype=float)",
+                  f"_D = np.array({py_floats(lti.d)}, dtype=float)",
                   f"_SIGN = np.array({tuple(float(t.sign) for t in terms)!r}, dtype=float)",
                   f"_INTEG = np.array({tuple(i for i, t in enumerate(terms) if t.integrate)!r}, dtype=int)"]
     else:  # without ledger states the Jacobian is A itself

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from bgdsl.compiler.dims import const_dim
-from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, literal
+from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal
 from bgdsl.compiler.primitives import PRIMITIVES
 from bgdsl.compiler.scope import Override, ParamScope
 from bgdsl.compiler.units import Quantity
@@ -423,9 +423,10 @@ class Elaborator:
             args = tuple(self._flatten(a.value, ctx, law_var) for a in expr.args)
             if all(isinstance(a, bg.FConst) for a in args):
                 try:
-                    return bg.FConst(float(FUNCTIONS[expr.func].impl(*(a.value for a in args))))
+                    value = float(FUNCTIONS[expr.func].impl(*(a.value for a in args)))
                 except (ValueError, OverflowError, ZeroDivisionError) as exc:
                     raise _fail("EU003", f"`{expr.func}` is not defined here ({exc})", expr.span) from None
+                return bg.FConst(_folded(value, [a.value for a in args], expr.span))
             return bg.FCall(expr.func, args)
         raise _fail("EU003", "cannot compile this expression", getattr(expr, "span", None))
 
@@ -483,16 +484,27 @@ def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:
 def _fold(op: str, a: float, b: float, span: Span) -> float:
     try:
         if op == "+":
-            return a + b
-        if op == "-":
-            return a - b
-        if op == "*":
-            return a * b
-        if op == "/":
-            return a / b
-        return a ** b
-    except (ZeroDivisionError, OverflowError) as exc:
+            value = a + b
+        elif op == "-":
+            value = a - b
+        elif op == "*":
+            value = a * b
+        elif op == "/":
+            value = a / b
+        else:
+            value = math.pow(a, b)  # real or ValueError: `**` would give a complex number
+    except (ZeroDivisionError, OverflowError, ValueError) as exc:
         raise _fail("EU003", f"invalid arithmetic: {exc}", span) from None
+    return _folded(value, [a, b], span)
+
+
+def _folded(value: float, inputs: list[float], span: Span) -> float:
+    """A folded constant; finite inputs that give a non-finite result are the front end's EU003
+    (the check may not have seen these values: a `--set`, a sweep point)."""
+    try:
+        return finite(value, inputs, span, "this constant")
+    except ExprError as exc:
+        raise _fail(exc.code, exc.message, exc.span, exc.help) from None
 
 
 def _fixed(values: Mapping[str, Value], params: Mapping[str, ast.Param]) -> dict[str, Override]:

@@ -129,7 +129,7 @@ def _number(v: Value | Unknown, span: Span, what: str) -> Operand:
     return v
 
 
-def _finite(value: float, inputs: list[float], span: Span, what: str) -> float:
+def finite(value: float, inputs: list[float], span: Span, what: str) -> float:
     """`value` unless finite inputs gave a non-finite result (an overflow or 0·∞ in a constant)."""
     if not math.isfinite(value) and all(math.isfinite(v) for v in inputs):
         word = "overflows" if math.isinf(value) else "is not a number"
@@ -188,7 +188,7 @@ def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value | Unknown]) -> Ope
                         help="both sides of + and - need the same dimension") from None
     except (OverflowError, ZeroDivisionError, ValueError) as exc:
         raise ExprError("EU003", f"invalid arithmetic: {exc}", expr.span) from None
-    _finite(result.value, [left.value, right.value], expr.span, "this value")
+    finite(result.value, [left.value, right.value], expr.span, "this value")
     return result
 
 
@@ -263,7 +263,7 @@ def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value | Unknown]) -> Opera
         value = spec.impl(*values) if not any(math.isnan(v) for v in values) else math.nan
     except (ValueError, OverflowError, ZeroDivisionError) as exc:
         raise ExprError("EU003", f"`{expr.func}` is not defined here ({exc})", expr.span) from None
-    value = _finite(float(value), values, expr.span, f"`{expr.func}`")
+    value = finite(float(value), values, expr.span, f"`{expr.func}`")
     if spec.rule == "sqrt":
         return Quantity(value, known[0].dim ** 0.5)
     if spec.rule in ("same",):

@@ -19,6 +19,7 @@ module makes, float literals and a fixed set of C functions — never from model
 from __future__ import annotations
 
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
+from bgdsl.compiler.expr import FUNCTIONS
 from bgdsl.compiler.linear import extract_lti
 from bgdsl.constants import LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
@@ -26,10 +27,6 @@ from bgdsl.ir import bondgraph as bg
 from bgdsl.native.registry import kernels, packed
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2}
-#: The language's functions (bgdsl.compiler.expr.FUNCTIONS) in C; min/max take 1..16 arguments.
-_C_FUNCTIONS = {name: name for name in ("sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh",
-                                        "exp", "log", "log10", "sqrt", "floor", "ceil", "atan2")}
-_C_FUNCTIONS.update({"abs": "fabs", "sign": "bg_sign", "hypot": "bg_hypot"})
 
 
 #: Parameter blocks up to this size are written into the C text as constants, so that the compiler
@@ -110,16 +107,15 @@ def emit(expr: bg.FExpr, names: _Names, parent: int = 0) -> str:
         return f"{kernel.c_name}({block}, (const double[]){{{args}}})"
     if isinstance(expr, bg.FCall):
         args = [emit(a, names) for a in expr.args]
-        if expr.func in ("min", "max"):
-            fn = "bg_min2" if expr.func == "min" else "bg_max2"
+        spec = FUNCTIONS.get(expr.func)
+        if spec is None:
+            raise NativeUnsupported(f"function `{expr.func}` has no C form")
+        if expr.func in ("min", "max"):  # 1..16 arguments, folded by the two-argument form
             text = args[0]
             for a in args[1:]:  # left to right, as Python's min/max compare
-                text = f"{fn}({text}, {a})"
+                text = f"{spec.c}({text}, {a})"
             return text
-        c = _C_FUNCTIONS.get(expr.func)
-        if c is None:
-            raise NativeUnsupported(f"function `{expr.func}` has no C form")
-        return f"{c}({', '.join(args)})"
+        return f"{spec.c}({', '.join(args)})"
     raise NativeUnsupported(f"cannot emit {type(expr).__name__}")
 
 
