@@ -27,6 +27,7 @@ from lark.grammar import Rule
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import SourceFile, Span
 from bgdsl.syntax import ast
+from bgdsl.syntax.chains import Chains
 
 _NUMBER = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _NUMBER_PREFIX = re.compile(r"(\d[\d.]*|\.\d[\d.]*)([eE][+-]?[\d.]*)?")
@@ -54,8 +55,12 @@ class AstBuilder:
         # limit allowed ended in "expression nested too deeply". Building inline does not recurse;
         # the same bound is kept because later stages (evaluation, code generation) still walk
         # expressions recursively. Two frames per level was the cost of lark's tree walk.
+        # A long flat sum or product is balanced as it is built (bgdsl.syntax.chains), so only
+        # real nesting counts.
         self.max_depth = sys.getrecursionlimit() // 2 - 10
         self.too_deep = False
+        self.too_deep_span: Span | None = None  # the first expression found too deep
+        self.chains = Chains()
 
     def parse(self, parser: Lark, text: str) -> ast.Module:
         """Parse `text` (this builder's source, possibly with statements blanked out) with a parser
@@ -324,7 +329,8 @@ class AstBuilder:
 
     def binop(self, meta, children):
         left, op, right = children
-        return ast.BinOp(op.value, left, right, self._span(meta))
+        node, meta.depth = self.chains.binop(left, op.value, right, self._span(meta))
+        return node
 
     def neg(self, meta, children):
         op, operand = children
@@ -441,11 +447,11 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
         if method is None:
             raise RuntimeError(f"grammar rule `{name}` matched {len(kids)} children; AstBuilder has no method")
         builder = _ACTIVE.get()
-        depth += 1
-        if depth > builder.max_depth:
+        match = _Match(None, start, end, depth + 1)
+        match.value = method(builder, match, kids)  # `binop` sets the depth of the tree it returns
+        if match.depth > builder.max_depth and not builder.too_deep:
             builder.too_deep = True
-        match = _Match(None, start, end, depth)
-        match.value = method(builder, match, kids)
+            builder.too_deep_span = builder._span(match)
         return match
 
     return callback

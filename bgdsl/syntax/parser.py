@@ -328,7 +328,7 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
         if diags:
             return None, diags
         if builder.too_deep:
-            return None, [error("ES001", "expression nested too deeply", Span(source, 0, 0),
+            return None, [error("ES001", "expression nested too deeply", builder.too_deep_span or Span(source, 0, 0),
                                 help="split the expression into parameters")]
         return module, builder.diagnostics
     return None, diags
