@@ -124,12 +124,15 @@ def test_non_finite_constants_never_reach_generated_code_as_bare_names():
     assert _const(math.inf) == "INFINITY" and _const(math.nan) == "NAN"
 
 
-def test_overflow_from_a_set_value_is_a_diagnostic_not_inf(tmp_path: Path):
-    """Values the front end never saw (`--set`, sweeps) are folded with the same check."""
+@pytest.mark.parametrize("where", [
+    "S : Se(e = a * 1e10 * (1 + 0*t / 1 s))",   # folded into a run-time expression
+    "param b = a * 1e10\nS : Se(b)",           # a parameter evaluated with the new value
+])
+def test_overflow_from_a_set_value_is_a_diagnostic_not_inf(tmp_path: Path, where: str):
+    """Values the front end never saw (sweep points) are folded with the same check."""
     from bgdsl.compiler.units import Quantity, parse_unit
 
-    path = _write(tmp_path, "model h\nparam a = 2 N\nM : I(1 kg)\nS : Se(e = a * 1e10 * (1 + 0*t / 1 s))\n"
-                            "v : 1\nS -> v\nv -> M\n")
+    path = _write(tmp_path, f"model h\nparam a = 2 N\nM : I(1 kg)\n{where}\nv : 1\nS -> v\nv -> M\n")
     program, diags = check_file(path)
     assert diags == []
     with pytest.raises(CompileError) as exc:

@@ -78,9 +78,9 @@ class Elaborator:
 
     # ------------------------------------------------------------ entry
     def run(self) -> bg.BondGraph:
-        scope = self._root_scope()
-        ctx = _Ctx("", scope, self.program.components)
         try:
+            scope = self._root_scope()  # a `--set` or sweep value can break a parameter here
+            ctx = _Ctx("", scope, self.program.components)
             self._expand(self.program.root.body, ctx)
             self._finish_inputs()
             settings = evaluate_settings(self.program.simulate, scope)
