@@ -21,7 +21,8 @@ bond unknown. Names that resolve to nothing are left to the resolver (ER001/ER00
 The result of an element's expression is checked against its bond as a constant value is: a
 dimensionless result is taken to be in the SI unit the bond needs, any other must match
 (`Se(e = 1 V)` on a shaft is EU002). A signal defining a component output with a unit must match
-that unit.
+that unit, and so must a signal connected to a component input with a unit (a dimensionless signal
+is taken to be in that unit, as a bare number is).
 """
 
 from __future__ import annotations
@@ -195,6 +196,34 @@ class _Walker:
         return e1 / e2 if base == "TF" else e1 * e2 / POWER  # TF: e1 = n·e2; GY: e1 = r·f2
 
 
+    def end_dim(self, ref: ast.PortRef, source: bool) -> tuple[Dim | None, bool]:
+        """The dimension at one end of a signal connection, and whether that end is a signal at
+        all (a bond's ends are not): a source end is a named signal, a component input or an
+        instance output; a destination an instance input or a fragment's output."""
+        head = ref.parts[0]
+        if len(ref.parts) == 1:
+            if source and head in self.body.signals:
+                value = self.signal(head)
+                return (None if isinstance(value, Unknown) else value.dim), True
+            decl = (self.env.inputs if source else self.env.outputs).get(head)
+            return (_declared(decl) if decl is not None else None), decl is not None
+        el = self.body.elements.get(head)
+        ctype = self.env.components.get(el.kind) if el is not None else None
+        if ctype is None:
+            return None, False
+        decl = (ctype.outputs if source else ctype.inputs).get(".".join(ref.parts[1:]))
+        return (_declared(decl) if decl is not None else None), decl is not None
+
+    def connection(self, conn: ast.Connection) -> None:
+        src, src_is_signal = self.end_dim(conn.src, True)
+        dst, dst_is_signal = self.end_dim(conn.dst, False)
+        if src_is_signal and dst_is_signal and src is not None and dst is not None and src != dst \
+                and not src.is_dimensionless:
+            self.diags.append(error("EU002", f"dimension mismatch: `{conn.src.dotted}` is in {src}, but "
+                                    f"`{conn.dst.dotted}` takes {dst}", conn.span,
+                                    help=f"connect a signal in {dst}, or convert it in a `signal` expression"))
+
+
 def _nan(dim: Dim | None) -> Operand:
     return UNKNOWN if dim is None else Quantity(math.nan, dim)
 
@@ -219,4 +248,6 @@ def check_runtime(body, scope: ParamScope, env, efforts: list[Dim | None] | None
         decl = env.outputs.get(name)
         if decl is not None:
             walker.expect(value, _declared(decl), f"output `{name}`", body.signals[name].value.span)
+    for conn in body.connections:
+        walker.connection(conn)
     return walker.diags
