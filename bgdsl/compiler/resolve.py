@@ -7,7 +7,9 @@ a did-you-mean; element kinds and their arguments; component instances' argument
 interfaces (domains, port causality, signals, fidelities, default; that each inline fidelity
 connects every interface port exactly once and defines every output); connections (bond vs signal,
 undefined ports, strokes, `via`); parameter values, units and dimensions (`bgdsl.compiler.dims`
-checks dimensions against bond domains); variants and simulate settings (`bgdsl.compiler.variants`).
+checks dimensions against bond domains); run-time expressions — sources, moduli, laws, signals —
+with the rules of constants (`bgdsl.compiler.rtcheck`); variants and simulate settings
+(`bgdsl.compiler.variants`).
 It does not expand components or assign causality — elaboration and causality do.
 """
 
