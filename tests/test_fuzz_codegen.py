@@ -12,8 +12,8 @@ of the model (a division by zero, a non-finite derivative), never for a bug in t
 (NameError, TypeError …).
 
 Two modes: the default (CI) takes a few mutants per model; `pytest -m slow
-tests/test_fuzz_codegen.py` takes many per model, the loom's libraries and every variant of the
-loom (docs/language.md §21 names the command).
+tests/test_fuzz_codegen.py` takes many per model, half of them with two substitutions, mutants of
+the loom's libraries and every variant of the loom (README.md names the command).
 """
 
 from __future__ import annotations
@@ -110,14 +110,19 @@ def carry(model: Path, all_variants: bool) -> str:
     return f"run failed: {reason}"
 
 
-def _fuzz(target: Path, model: Path, seed: int, count: int, all_variants: bool) -> None:
+def _fuzz(target: Path, model: Path, seed: int, count: int, all_variants: bool,
+          second: float = 0.0) -> None:
     """`count` mutants of `target` (the model itself or a library it imports), each carried
-    through `carry(model)`; the target's text is restored afterwards."""
+    through `carry(model)`; with probability `second` a mutant gets a second substitution. The
+    target's text is restored afterwards."""
     rng = random.Random(seed)
     original = target.read_text(encoding="utf-8")
     try:
         for _ in range(count):
             text, what = mutate(original, rng)
+            if rng.random() < second:
+                text, more = mutate(text, rng)
+                what = f"{what}; {more}"
             target.write_text(text, encoding="utf-8")
             try:
                 carry(model, all_variants)
@@ -145,20 +150,21 @@ def test_mutants_of_the_loom(tree: Path):
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_many_mutants_of_examples(tree: Path, name: str):
     path = tree / "examples" / name
-    _fuzz(path, path, seed=1000 + sum(map(ord, name)), count=120, all_variants=True)
+    _fuzz(path, path, seed=1000 + sum(map(ord, name)), count=120, all_variants=True,
+          second=0.5)
 
 
 @pytest.mark.slow
 def test_many_mutants_of_the_loom(tree: Path):
     path = tree / "loom.bg"
-    _fuzz(path, path, seed=2100, count=60, all_variants=True)
+    _fuzz(path, path, seed=2100, count=60, all_variants=True, second=0.5)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", LIBRARIES)
 def test_mutants_of_the_loom_libraries(tree: Path, name: str):
     _fuzz(tree / "lib" / name, tree / "loom.bg", seed=3100 + sum(map(ord, name)), count=25,
-          all_variants=False)
+          all_variants=False, second=0.5)
 
 
 def test_the_mutator_makes_each_kind_of_change():
