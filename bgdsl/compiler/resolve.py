@@ -7,7 +7,9 @@ a did-you-mean; element kinds and their arguments; component instances' argument
 interfaces (domains, port causality, signals, fidelities, default; that each inline fidelity
 connects every interface port exactly once and defines every output); connections (bond vs signal,
 undefined ports, strokes, `via`); parameter values, units and dimensions (`bgdsl.compiler.dims`
-checks dimensions against bond domains); variants and simulate settings (`bgdsl.compiler.variants`).
+checks dimensions against bond domains); run-time expressions — sources, moduli, laws, signals —
+with the rules of constants (`bgdsl.compiler.rtcheck`); variants and simulate settings
+(`bgdsl.compiler.variants`).
 It does not expand components or assign causality — elaboration and causality do.
 """
 
@@ -22,6 +24,7 @@ from bgdsl.compiler import dims as dimcheck
 from bgdsl.compiler.expr import ExprError, Value, evaluate, references
 from bgdsl.compiler.loader import gc_paused
 from bgdsl.compiler.primitives import ELEMENT_VARIABLES, PRIMITIVES
+from bgdsl.compiler.rtcheck import check_runtime
 from bgdsl.compiler.scope import ParamScope, annotation_dim, check_annotation
 from bgdsl.diagnostics import Diagnostic, DiagnosticBag, Note, error, warning
 from bgdsl.ir.program import ComponentType, Program, frozen
@@ -361,8 +364,15 @@ class Resolver:
         for sig in body.signals.values():
             self._check_signal_expr(sig.value, scope, env, body)
         self._check_signal_sinks(body, env)
+        at: dict[str, list[tuple[int, str]]] = {}
+        efforts = None
         if len(self.bag.errors()) == errors_before:  # dimensions only make sense on a sound body
-            self.bag.extend(dimcheck.check_body_dims(body, scope, env))
+            mismatches, at, efforts = dimcheck.infer_body_dims(body, scope)
+            self.bag.extend(mismatches)
+            if mismatches:
+                efforts = None  # which side of a mismatch is right is the user's call
+        # names, arity and dimensions inside run-time expressions (bonds unknown if the body is unsound)
+        self.bag.extend(check_runtime(body, scope, env, efforts, at))
         return body
 
     def _check_element(self, el: ast.Element, scope: ParamScope, env: BodyEnv, body: Body) -> None:
