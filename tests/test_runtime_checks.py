@@ -130,7 +130,7 @@ def test_non_finite_constants_never_reach_generated_code_as_bare_names():
 ])
 def test_overflow_from_a_set_value_is_a_diagnostic_not_inf(tmp_path: Path, where: str):
     """Values the front end never saw (sweep points) are folded with the same check."""
-    from bgdsl.compiler.units import Quantity, parse_unit
+    from bgdsl.units import Quantity, parse_unit
 
     path = _write(tmp_path, f"model h\nparam a = 2 N\nM : I(1 kg)\n{where}\nv : 1\nS -> v\nv -> M\n")
     program, diags = check_file(path)

@@ -33,9 +33,9 @@ from collections.abc import Callable, Mapping
 from bgdsl.compiler.expr import UNKNOWN, ExprError, Unknown, Value, evaluate, references
 from bgdsl.compiler.primitives import PRIMITIVES
 from bgdsl.compiler.scope import ParamScope, annotation_dim
-from bgdsl.compiler.units import DOMAINS, POWER, TIME, Dim, Quantity
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.syntax import ast
+from bgdsl.units import DOMAINS, POWER, TIME, Dim, Quantity
 
 Operand = Quantity | Unknown
 
