@@ -4,8 +4,6 @@ from __future__ import annotations
 
 #: Syntax errors reported per file before the parser gives up on it.
 MAX_SYNTAX_ERRORS = 10
-#: Diagnostics of one kind shown before the rest are summarised.
-MAX_DIAGNOSTICS = 200
 #: Largest candidate distance ratio accepted for a did-you-mean suggestion (difflib cutoff).
 DID_YOU_MEAN_CUTOFF = 0.6
 #: Deepest import chain followed before reporting (protects against runaway generated imports).
@@ -26,7 +24,7 @@ LOCAL_MAX_EXPAND = 60
 #: Where generated simulation code is cached (overridden by the BGDSL_CACHE environment variable).
 CACHE_DIR_NAME = "bgdsl"
 #: Below this many states the straight-line RHS beats a matrix product (measured with
-#: benchmarks/compiler.py: at 38 states straight-line 3.9 µs against ~5 µs for numpy overhead).
+#: benchmarks/compiler.py: docs/performance.md).
 LTI_MIN_STATES = 48
 #: A linear system's matrix is stored sparse when it has more than this many states and at most
 #: this fraction of non-zeros.

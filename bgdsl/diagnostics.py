@@ -98,10 +98,6 @@ class DiagnosticBag:
     def __len__(self) -> int:
         return len(self.items)
 
-    def raise_if_errors(self) -> None:
-        if self.has_errors:
-            raise CompileError(self.items)
-
 
 class CompileError(Exception):
     """Raised by a stage that cannot continue; carries every diagnostic collected so far."""

@@ -44,9 +44,6 @@ class CausalGraph:
     arbitrary: tuple[int, ...] = ()  # bonds whose causality was an arbitrary choice
     warnings: tuple[Diagnostic, ...] = ()
 
-    def receives_effort(self, element: str, bond: FlatBond) -> bool:
-        return self.recv[bond.index] == element
-
 
 @dataclass
 class _State:

@@ -31,7 +31,7 @@ from bgdsl.syntax import ast
 
 _HALF = Fraction(1, 2)
 #: The dimensionless Dim that junctions relate their bonds with. `_scaled` compares it by
-#: identity: Dim arithmetic on Fraction exponents costs ~15 µs an operation, and a model of 10,000
+#: identity: Dim arithmetic on Fraction exponents is slow (docs/performance.md), and a model of 10,000
 #: elements would otherwise spend most of its checking time multiplying by one.
 _ONE = Dim()
 

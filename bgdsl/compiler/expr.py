@@ -160,7 +160,7 @@ def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value]) -> Quantity:
 
 @functools.lru_cache(maxsize=1024)
 def _dim_product(a: Dim, b: Dim, sign: int) -> Dim:
-    """a·b (sign 1) or a/b (sign -1). Cached: Dim arithmetic on Fraction exponents costs ~15 µs,
+    """a·b (sign 1) or a/b (sign -1). Cached: Dim arithmetic on Fraction exponents is slow,
     and a model evaluates the same few products (`1/k`, `b_c*2`) once or twice per element."""
     return a * b if sign == 1 else a / b
 

@@ -501,7 +501,7 @@ class Resolver:
                            help=did_you_mean(member, pool) or f"its signals are {', '.join(pool) or 'none'}"))
 
     # ------------------------------------------------------------ connections
-    def _resolve_end(self, ref: ast.PortRef, env: BodyEnv, body: Body, is_src: bool) -> End | None:
+    def _resolve_end(self, ref: ast.PortRef, env: BodyEnv, body: Body) -> End | None:
         head, rest = ref.parts[0], ref.parts[1:]
         if not rest:
             if head in body.elements:
@@ -558,8 +558,8 @@ class Resolver:
         return None
 
     def _check_connection(self, conn: ast.Connection, env: BodyEnv, body: Body) -> None:
-        a = self._resolve_end(conn.src, env, body, True)
-        b = self._resolve_end(conn.dst, env, body, False)
+        a = self._resolve_end(conn.src, env, body)
+        b = self._resolve_end(conn.dst, env, body)
         if a is None or b is None:
             return
         if a.is_power and b.is_power:

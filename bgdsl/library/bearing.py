@@ -59,7 +59,7 @@ Readings taken where the reference leaves a choice (and why):
 
 The run-time callable (`skf_torque`, bound once per bearing by the generated code) precomputes
 every load-independent constant; per call it costs one log, four exp, a few powers of the loads
-and a tanh, in plain `math` (≈ 0.5–0.9 µs on the development machine: benchmarks/bearing.py).
+and a tanh, in plain `math` (its cost: docs/performance.md).
 `skf_moment` is the readable reference implementation of the same model (SI in and out); the
 tests hold the two together.
 
@@ -783,10 +783,6 @@ def _dim(unit: str):
 def _opt(ctx, key: str, unit: str = "1") -> float | None:
     """An optional number ≥ 0 in SI (None when not given: the model's default applies)."""
     return number(ctx, key, None, _dim(unit), lo=0.0) if key in ctx.params else None
-
-
-
-
 
 
 def _skf(ctx) -> None:

@@ -45,10 +45,6 @@ def lip_seal_power(d: float, omega: float) -> float:
     return ISO_LIP_COEFF * (d * 1e3) ** 2 * abs(omega) * RPM_PER_RAD_S
 
 
-
-
-
-
 def _viscous(ctx) -> None:
     c = number(ctx, "c", None, parse_unit("N*m*s")[1], lo=0.0)
     loss_resistor(ctx, bg.FBin("*", bg.FConst(c), ctx.law_var("f")))

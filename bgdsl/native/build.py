@@ -32,8 +32,8 @@ from bgdsl.compiler.codegen import cache_dir
 NATIVE_DIR = Path(__file__).resolve().parent
 KERNEL_DIR = NATIVE_DIR / "kernels"
 SOLVER_SOURCE = NATIVE_DIR / "rk45.c"
-#: Model code is straight-line: -O1 runs the loom's RHS as fast as -O2/-O3 (2.21 / 2.14 / 2.15 µs,
-#: measured) and compiles in half the time (1.3 s against 2.6 s), which a parameter sweep pays per
+#: Model code is straight-line: -O1 runs the loom's RHS as fast as -O2/-O3 and compiles in about
+#: half the time (measured: docs/performance.md), which a parameter sweep pays per
 #: job. The integrator's loops vectorise at -O3 (10 % of a loom run); it is compiled once.
 MODEL_FLAGS = ("-O1",)
 SOLVER_FLAGS = ("-O3",)

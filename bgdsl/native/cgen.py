@@ -34,7 +34,7 @@ _C_FUNCTIONS.update({"abs": "fabs", "sign": "bg_sign", "hypot": "bg_hypot"})
 
 #: Parameter blocks up to this size are written into the C text as constants, so that the compiler
 #: folds them into the inlined kernels (a bearing's type branch and its constant factors vanish:
-#: measured 2.4 → 2.0 µs per loom RHS); larger ones (tables) are passed at run time as ctx->p[i].
+#: measured faster, docs/performance.md); larger ones (tables) are passed at run time as ctx->p[i].
 CONSTANT_BLOCK_MAX = 64
 
 

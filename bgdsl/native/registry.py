@@ -5,7 +5,7 @@ generated code) is a `NativeKernel`: the C function `c_name` in bgdsl/native/ker
 the signature `double c_name(const double *p, const double *a)`, and `pack(params) -> floats`,
 which turns the factory's keyword parameters into the block `p` (precomputing what the Python
 factory precomputes, tables included). `a` holds the run-time arguments in the order of the Python
-callable. A twin must return what the Python callable returns (tests/test_native_kernels.py holds
+callable. A twin must return what the Python callable returns (tests/test_native_*.py hold
 them equal); a reference without a twin makes its model run in Python.
 
 `kernel_callable(ref, params)` compiles one kernel behind a small wrapper, and `disagreements`

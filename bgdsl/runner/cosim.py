@@ -20,9 +20,8 @@ the 1D model on an interpolation through the units' fresh outputs (shaft torques
 loads). The seed paper steps the 1D model first (`master = model`). The units-first order is
 measured better for the loom, because what the 1D side sends is smooth — the speed of the heavy
 main shaft, friction torques behind a load low-pass — while the units' shaft torques swing with
-the mechanisms' inertia forces within a macro step: at 1 ms the 1D-first order left a balance
-residual of 5.2 J and +2.1 % input energy against the single-ODE `quick`, the units-first order
-−0.04 J and −0.17 % (docs/loom.md §3). The implicit loop between a joint's bearing torque (1D) and
+the mechanisms' inertia forces within a macro step (the balance residuals of both orders:
+docs/loom.md §3). The implicit loop between a joint's bearing torque (1D) and
 its load (3D) is broken by the same order: the units use the extrapolated friction torques; a
 `via previous` on a load connection makes the 1D side hold the load received at the step's start
 instead (constant over the step).

@@ -346,12 +346,11 @@ class OdeUnit(CosimUnit):
         self._t = t + h
         self._u = c0 + h * (c1 + h * c2)
 
-
     def _direct_step(self, f: Callable[[float, np.ndarray], Any], t: float, h: float) -> None:
         """An explicit Runge–Kutta method stepped through scipy's solver object directly: the
         macro step is usually one internal step, and the adapter's per-call bookkeeping (output
-        grid, dense output, checks) would cost several times the integration itself (measured
-        1.4 ms against 0.23 ms per 1 ms macro step for a 50-state model). Failures still name the
+        grid, dense output, checks) would cost several times the integration itself (measured:
+        docs/performance.md). Failures still name the
         time reached; non-finite states are caught after each internal step."""
         p = self._settings_proto
         first = min(h, 2.0 * self._h_internal) if self._h_internal else h
