@@ -72,6 +72,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_format(p)
     p.set_defaults(func=cmd_equations)
 
+    p = sub.add_parser("dump", help="print one compiler stage: ast, graph, causality, equations, python or c",
+                       description="Print what one stage of the compiler made of a model: the syntax tree "
+                       "(`ast`), the flat bond graph (`graph`), the causality assignment (`causality`), the "
+                       "sorted equations (`equations`), the generated Python (`python`) or the generated C "
+                       "right-hand side (`c`). Exit 1 when the model does not get through that stage.")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--stage", required=True, choices=DUMP_STAGES, help="the stage to print")
+    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_format(p)
+    p.set_defaults(func=cmd_dump)
+
     p = sub.add_parser("run", help="simulate model variants and write their results and energy reports",
                        description="Compile and simulate each variant; writes DIR/<model>/<variant>/ with the "
                        "time series, energy.csv, summary.json, report.md, figures and graph.svg, and "
@@ -232,6 +245,71 @@ def cmd_equations(args: argparse.Namespace) -> int:
     print()
     print(equations_text(cm))
     return EXIT_OK
+
+
+DUMP_STAGES = ("ast", "graph", "causality", "equations", "python", "c")
+
+
+def _dump_text(args: argparse.Namespace) -> tuple[str | None, int]:
+    """The text of the stage `args.stage` (None after printing why the model did not get there)."""
+    from bgdsl.compiler import dump, show
+    from bgdsl.compiler.causality import assign_causality
+    from bgdsl.compiler.elaborate import elaborate
+    from bgdsl.compiler.equations import generate_equations
+    from bgdsl.compiler.loader import load
+    from bgdsl.compiler.pipeline import front_end
+    from bgdsl.compiler.variants import check_cli_uses
+    from bgdsl.diagnostics import CompileError
+
+    if args.stage == "ast":  # the parser's output: shown before names and units are resolved
+        loaded = load(args.model)
+        emit(loaded.diagnostics, args.format)
+        if loaded.root is None or any(d.is_error for d in loaded.diagnostics):
+            return None, EXIT_MODEL
+        return dump.ast_text([loaded.root, *(m for m in loaded.modules.values() if m is not loaded.root)]), EXIT_OK
+    if args.stage in ("python", "c"):  # the code generators take the whole compiled model
+        cm, code = _compile(args)
+        if cm is None:
+            return None, code
+        if args.stage == "python":
+            return cm.code.source, EXIT_OK
+        from bgdsl.native.cgen import NativeUnsupported
+        from bgdsl.native.model import model_c
+
+        try:
+            return model_c(cm)[0], EXIT_OK
+        except NativeUnsupported as exc:
+            print(f"bgdsl: this model has no C form ({exc}); it runs in Python", file=sys.stderr)
+            return None, EXIT_MODEL
+    uses = _parse_uses(args.use)
+    try:
+        program, warnings = front_end(args.model, args.variant)
+        graph = elaborate(program, args.variant, uses)
+        problems = check_cli_uses(program, graph.instances, uses)
+        if problems:
+            emit(problems, args.format)
+            return None, EXIT_MODEL
+        if args.stage == "graph":
+            emit(warnings, args.format)
+            return dump.graph_text(graph), EXIT_OK
+        causal = assign_causality(graph)
+        warnings += causal.warnings
+        if args.stage == "causality":
+            emit(warnings, args.format)
+            return dump.causal_text(causal, show.causality_table(dump.Stages(graph, causal))), EXIT_OK
+        system = generate_equations(causal)
+    except CompileError as exc:
+        emit(exc.diagnostics, args.format)
+        return None, EXIT_MODEL
+    emit([*warnings, *system.warnings], args.format)
+    return show.equations_text(dump.Stages(graph, causal, system)), EXIT_OK
+
+
+def cmd_dump(args: argparse.Namespace) -> int:
+    text, code = _dump_text(args)
+    if text is not None:
+        print(text, end="" if text.endswith("\n") else "\n")
+    return code
 
 
 def _run_variants(args: argparse.Namespace) -> list[str | None] | None:

@@ -43,11 +43,17 @@ _D = ctypes.c_double
 _L = ctypes.c_long
 
 
-def source_of(compiled) -> tuple[str, list[tuple]]:
-    """The full C translation unit of a compiled model and its external functions."""
+def model_c(compiled) -> tuple[str, list[tuple]]:
+    """The generated C of a compiled model (its RHS and variables, without the kernel library) and
+    its external functions; raises NativeUnsupported for a model the C generator does not take."""
     module = compiled.code.module
     ledger = len(module.LEDGER) > 0
-    body, externs = generate_c(compiled.system, ledger, tuple(module.EXT_INPUTS), selected_variables(compiled))
+    return generate_c(compiled.system, ledger, tuple(module.EXT_INPUTS), selected_variables(compiled))
+
+
+def source_of(compiled) -> tuple[str, list[tuple]]:
+    """The full C translation unit of a compiled model and its external functions."""
+    body, externs = model_c(compiled)
     return "\n".join([kernel_source(), '#include "bgdsl_native.h"', body]), externs
 
 
