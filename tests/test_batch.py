@@ -263,7 +263,10 @@ def test_killed_job_process_fails_that_job_only(tmp_path: Path) -> None:
 def test_a_job_over_its_time_limit_is_killed_and_the_batch_goes_on(tmp_path: Path) -> None:
     """A job that would run for hours (a stiff shaft in Python RK23: microsecond steps over 1000 s)
     is killed at the batch's job-timeout and recorded failed; the other job completes. The limit
-    (20 s) leaves the normal job, a 2 s drivetrain run, a wide margin on a slow machine."""
+    (20 s) leaves the normal job, a 2 s drivetrain run (~1.5 s of CPU, but ~6 s of wall time with
+    the machine loaded four times over, and a 12 s limit was seen to fail then), a wide margin. No
+    wall-clock bound on the batch itself is asserted: the killed job's recorded reason shows that
+    the limit, not the job's end, stopped it."""
     model = _short_drivetrain(tmp_path)
     text = model.read_text(encoding="utf-8")
     text = text.replace('simulate { t_end = 2 s, output_step = 10 ms, method = "LSODA" }',
@@ -272,9 +275,7 @@ def test_a_job_over_its_time_limit_is_killed_and_the_batch_goes_on(tmp_path: Pat
                         '  simulate { t_end = 1000 s, output_step = 1 s, method = RK23 }\nend\n')
     model.write_text(text, encoding="utf-8")
     jobs = plan(model, ["baseline", "hang"], out_root=tmp_path / "out")
-    t0 = time.monotonic()
     ok, hung = run_batch(jobs, jobs_n=2, live=False, timeout=20.0)
-    assert time.monotonic() - t0 < 90
     assert ok["status"] == "ok", ok
     assert hung["status"] == "failed" and hung["error"].startswith("timed out after 20 s"), hung
     assert not (jobs[1].directory / "job.json").exists()  # nothing published for the killed job
@@ -339,21 +340,20 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
         while not _job_files(out) and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.05)
         assert _job_files(out), "the first job did not finish"
-        time.sleep(0.3)  # let the second job's process start
+        time.sleep(0.3)  # let the second job's process start (it needs over a second to finish)
         assert proc.poll() is None, "the batch ended before it could be interrupted"
-        t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
-        stopped = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=10)
     assert proc.returncode == 130, err
-    assert stopped < 10, f"took {stopped:.1f} s to stop"
     assert "interrupted" in err and TRACEBACK not in err
     done = _job_files(out)
-    assert 1 <= len(done) < 3
+    # stopped at once, not after the running job (checked without a clock): only the first job,
+    # done before the interrupt, is published; the second was killed mid-run
+    assert len(done) == 1
     assert all(json.loads(p.read_text())["status"] == "ok" for p in done)
     assert not _tmp_files(tmp_path), _tmp_files(tmp_path)
     assert not [p for p in tmpdir.iterdir() if p.name.startswith("bgdsl-job-")]
@@ -584,7 +584,8 @@ def test_run_with_a_sweep_runs_as_a_resumable_batch(tmp_path):
 
     from bgdsl.cli import main as cli_main
 
-    model = Path(__file__).resolve().parents[1] / "models" / "examples" / "drivetrain.bg"
+    (tmp_path / "model").mkdir()
+    model = _short_drivetrain(tmp_path / "model")  # 2 s: the job's cost is start-up and compilation
     argv = ["run", str(model), "--variant", "baseline", "--sweep", "J_out=0.5 kg*m^2,1 kg*m^2", "--jobs", "2",
             "-o", str(tmp_path)]
     assert cli_main(argv) == 0

@@ -16,7 +16,7 @@ from bgdsl.cli import EXIT_MODEL, EXIT_OK, main
 from bgdsl.compiler.causality import assign_causality
 from bgdsl.compiler.elaborate import elaborate
 from bgdsl.compiler.loader import load
-from bgdsl.compiler.pipeline import compile_model, front_end
+from bgdsl.compiler.pipeline import front_end
 from bgdsl.compiler.show import equations_text
 from bgdsl.native.model import model_c
 
@@ -90,26 +90,26 @@ def test_causality_of_a_model_whose_equations_fail_is_still_shown(capsys):
     assert rc == EXIT_OK and "J2" in out  # the graph is still there to inspect
 
 
-def test_equations_are_those_of_bgdsl_equations(capsys):
+def test_equations_are_those_of_bgdsl_equations(capsys, compiled):
     rc, out, _ = dump(capsys, "--stage", "equations", LOOP)
     assert rc == EXIT_OK
-    assert out.rstrip("\n") == equations_text(compile_model(LOOP))
+    assert out.rstrip("\n") == equations_text(compiled(LOOP))
     assert "algebraic loop (linear, solved exactly)" in out
 
 
-def test_python_is_the_generated_module(capsys):
+def test_python_is_the_generated_module(capsys, compiled):
     rc, out, _ = dump(capsys, "--stage", "python", MSD)
     assert rc == EXIT_OK
-    cm = compile_model(MSD)
+    cm = compiled(MSD)
     assert out.rstrip("\n") == cm.code.source.rstrip("\n")
     assert main(["equations", "--emit", "py", str(MSD)]) == EXIT_OK  # the same text as `--emit py`
     assert capsys.readouterr().out.rstrip("\n") == out.rstrip("\n")
 
 
-def test_c_is_the_native_models_code(capsys):
+def test_c_is_the_native_models_code(capsys, compiled):
     rc, out, _ = dump(capsys, "--stage", "c", MSD)
     assert rc == EXIT_OK
-    cm = compile_model(MSD)
+    cm = compiled(MSD)
     assert out.rstrip("\n") == model_c(cm)[0].rstrip("\n")
     n = len(cm.x0)  # every derivative, physical and ledger, is written, and no more
     assert f"dx[{n - 1}] =" in out and f"dx[{n}] =" not in out

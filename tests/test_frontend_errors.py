@@ -221,55 +221,51 @@ def test_min_and_max_of_one_argument(tmp_path: Path):
 # or took seconds to minutes (following `extends` from every variant with a list of those seen).
 
 
-def _check_text(tmp_path: Path, text: str) -> tuple[list[Diagnostic], float]:
-    import time
-
+def _check_text(tmp_path: Path, text: str) -> list[Diagnostic]:
+    """Check a generated model. No wall-clock bound is asserted (it would depend on the machine and
+    its load): a return to quadratic behaviour shows in `pytest --durations` and in
+    benchmarks/frontend.py; the sizes here keep the recursion and the diagnostics honest."""
     path = tmp_path / "scale.bg"
     path.write_text(text, encoding="utf-8")
-    check_file(CASES_DIR / "unknown_unit.bg")  # one-time set-up (unit registry) outside the timing
-    started = time.perf_counter()
     _, diags = check_file(path)
-    return diags, time.perf_counter() - started
+    return diags
 
 
 @pytest.mark.parametrize("n", [250, 3000])
 def test_long_parameter_chain(tmp_path: Path, n: int):
     text = "model chain\n" + "".join(f"param p{i} = 2 * p{i + 1}\n" for i in range(n)) + f"param p{n} = 1 kg\n"
-    diags, elapsed = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     assert diags == [], [render_concise(d) for d in diags]
-    assert elapsed < 5.0
 
 
 def test_long_chain_to_an_error_reports_it_once_where_it_is(tmp_path: Path):
     n = 1000
     text = "model chain\n" + "".join(f"param p{i} = p{i + 1}\n" for i in range(n)) + f"param p{n} = 3 kgg\n"
-    diags, elapsed = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     assert [(d.code, d.span.line, d.span.column) for d in diags] == [("EU001", n + 2, 17)]
-    assert elapsed < 5.0
 
 
 def test_long_chain_into_a_cycle(tmp_path: Path):
     n = 1000
     text = "model chain\n" + "".join(f"param p{i} = p{i + 1}\n" for i in range(n)) + f"param p{n} = p{n}\n"
-    diags, _ = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     assert [(d.code, d.span.line, d.span.column) for d in diags] == [("EU004", n + 2, 7)]
 
 
 def test_parameter_cycle_too_long_to_follow_is_a_diagnostic(tmp_path: Path):
     n = 2000
     text = "model ring\n" + "".join(f"param p{i} = p{(i + 1) % n}\n" for i in range(n))
-    diags, elapsed = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     assert diags, "a cycle must be reported"
     assert {d.code for d in diags} <= {"EU003", "EU004"}
     assert all(d.span is not None and d.span.text.startswith("p") for d in diags)
-    assert elapsed < 5.0
 
 
 def test_variant_override_of_a_long_chain(tmp_path: Path):
     n = 1000
     text = ("model chain\n" + "".join(f"param p{i} = p{i + 1}\n" for i in range(n)) + f"param p{n} = 1 kg\n"
             "variant heavy\n  set p0 = 2 * p0\n  set p1 = 2 m\nend\n")
-    diags, _ = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     assert [(d.code, d.span.line) for d in diags] == [("EU002", n + 5)]
 
 
@@ -278,10 +274,9 @@ def test_many_variants(tmp_path: Path, cyclic: bool):
     n = 2000
     target = (lambda i: (i + 1) % n) if cyclic else (lambda i: i + 1)
     text = "model many\n" + "".join(f"variant v{i} extends v{target(i)}\nend\n" for i in range(n))
-    diags, elapsed = _check_text(tmp_path, text)
+    diags = _check_text(tmp_path, text)
     if cyclic:
         assert [d.code for d in diags] == ["EV002"] * n
         assert diags[0].message.startswith("variant inheritance cycle: v0 → v1 → v2")
     else:
         assert [(d.code, d.span.line, d.span.column) for d in diags] == [("EV001", 2 * n, 23)]
-    assert elapsed < 5.0

@@ -3,7 +3,7 @@ single-ODE variants close the energy balance and show the expected loss ranking.
 
 * `bgdsl check models/loom.bg` is clean: every variant (co-simulated ones included) compiles.
 * `quick` (kinematic rapier drives, SKF bearings, motor map) over one weaving cycle: the balance
-  closes to ≤ 1e-3 (the brief's bound; the exact ledger gives ~1e-5), bearings are among the two
+  closes to ≤ 1e-5 (see the test for the margin), bearings are among the two
   largest loss categories (the seed paper's figure 11: bearings first), and all five loss sources of
   the paper (bearings, motor, cam & follower, seals, gears) dissipate.
 * `ideal` (every loss model at its `ideal` fidelity, undamped shafts and follower links) dissipates
@@ -30,12 +30,11 @@ T_SHORT = 0.1  # s: one weaving cycle at 600 rpm (the model starts on its period
 PAPER_SOURCES = ("bearings", "motor", "cam_follower", "seals", "gears")
 
 
-def _run(variant: str, tmp_path: Path):
-    from bgdsl.compiler.pipeline import compile_model
+def _run(variant: str, tmp_path: Path, compiled):
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.runner.simulate import run_variant
 
-    cm = compile_model(MODEL, variant)
+    cm = compiled(MODEL, variant)
     run = run_variant(cm, tmp_path, {"t_end": T_SHORT})
     assert run.ok, run.failure_text()
     return build_ledger(cm, run.ode, run.table, run.cosim_energy)
@@ -47,27 +46,31 @@ def test_loom_checks_clean() -> None:
     assert "warning" not in proc.stderr
 
 
-def test_quick_balance_and_loss_ranking(tmp_path: Path) -> None:
-    ledger = _run("quick", tmp_path)
-    assert ledger.balance.relative <= 1e-3
+def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
+    ledger = _run("quick", tmp_path, compiled)
+    # the exact ledger integrates every power with the states, so the residual is the integration
+    # error of the energy states at the model's rtol: 1.9e-6 achieved; 1e-5 is five times that
+    assert ledger.balance.relative <= 1e-5
     losses = {k: v for k, v in ledger.by_category.items() if v > 0}
     ranking = sorted(losses, key=losses.get, reverse=True)
     assert "bearings" in ranking[:2], ranking
     for source in PAPER_SOURCES:
         assert losses.get(source, 0.0) > 0.0, source
-    # a few kW at the main shaft (loom-data.md §6 #8: 1.5-3 kW electrical for the modelled chain)
-    assert 0.5e3 < ledger.mean_input_power_W < 5e3
+    # 1.50 kW achieved over this cycle (1.51 kW over the committed 0.6 s run, docs/loom.md §5.2);
+    # ±20 % leaves room for loss-model and data revisions, not for a wrong order of magnitude
+    assert 1.2e3 < ledger.mean_input_power_W < 1.8e3
     assert (tmp_path / "loom" / "quick" / "timeseries.csv").exists()
 
 
-def test_ideal_dissipates_nothing(tmp_path: Path) -> None:
-    ledger = _run("ideal", tmp_path)
+def test_ideal_dissipates_nothing(tmp_path: Path, compiled) -> None:
+    ledger = _run("ideal", tmp_path, compiled)
     b = ledger.balance
     assert abs(b.dissipated_J) <= 1e-9 * max(1.0, abs(b.supplied_J))
     assert all(abs(v) <= 1e-9 for v in ledger.by_category.values())
-    # the motor's work goes into storage only
+    # the motor's work goes into storage only: 2e-5 of it apart achieved (the integration error), 1e-4 five times that
     assert abs(b.supplied_J - b.stored_J) <= 1e-4 * max(1.0, abs(b.supplied_J), abs(b.stored_J)) + 1e-6
-    assert b.relative <= 1e-3
+    # 1.9e-7 achieved (the integration error of the energy states, as in `quick`); five times that
+    assert b.relative <= 1e-6
 
 
 def test_instance_set_may_use_its_own_value(tmp_path: Path) -> None:

@@ -41,20 +41,27 @@ def reference(t_eval):
     return g, solve_ivp(rhs, (0, t_eval[-1]), [0.0, OMEGA0], t_eval=t_eval, rtol=1e-10, atol=1e-10, method="DOP853")
 
 
-def test_crank_speed_matches_the_lagrange_equation(run):
+@pytest.fixture(scope="module")
+def ref(run):
+    """The reference solution on the run's output grid, solved once for the module (a few seconds:
+    a Python right-hand side at rtol 1e-10)."""
     _cm, r = run
-    t = r.table["time"].to_numpy()
-    _g, ref = reference(t)
+    return reference(r.table["time"].to_numpy())
+
+
+def test_crank_speed_matches_the_lagrange_equation(run, ref):
+    _cm, r = run
+    _g, ref = ref
     omega = r.table["mech.crank_speed"].to_numpy()
     # J(θ) is interpolated from 720 points per revolution (cubic Hermite): the speed differs from the
     # exact-kinematics reference by the interpolation error, ~1e-6 relative; 1e-5 leaves margin
     assert np.max(np.abs(omega - ref.y[1])) <= 1e-5 * np.max(np.abs(ref.y[1]))
 
 
-def test_joint_loads_match_inverse_dynamics(run):
+def test_joint_loads_match_inverse_dynamics(run, ref):
     _cm, r = run
     t = r.table["time"].to_numpy()
-    g, ref = reference(t)
+    g, ref = ref
     for i in (50, 200, 400):
         theta, omega = ref.y[0][i], ref.y[1][i]
         alpha = float(kin.crank_acceleration(g, theta, omega, shaft_torque(t[i], theta))[0])
@@ -66,11 +73,11 @@ def test_joint_loads_match_inverse_dynamics(run):
         assert r.table["mech.joint1.Fa"].to_numpy()[i] == pytest.approx(exact.axial[1], rel=1e-4, abs=1e-3)
 
 
-def test_stored_energy_is_kinetic_plus_potential(run):
+def test_stored_energy_is_kinetic_plus_potential(run, ref):
     cm, r = run
     ledger = build_ledger(cm, r.ode, r.table)
     t = r.table["time"].to_numpy()
-    g, ref = reference(t)
+    g, ref = ref
     j, _ = kin.reduced_inertia(g, np.array([ref.y[0][0], ref.y[0][-1]]))
     v = kin.potential_energy(g, np.array([ref.y[0][0], ref.y[0][-1]]))
     spring = 0.5 * np.array([shaft_torque(t[0], ref.y[0][0]), shaft_torque(t[-1], ref.y[0][-1])]) ** 2 / K_SHAFT

@@ -7,14 +7,16 @@ agree to round-off amplified by the integration (tolerances below say how much).
 
 from __future__ import annotations
 
+import subprocess
 import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from bgdsl.compiler.pipeline import compile_model
 from bgdsl.native import build
-from bgdsl.native.model import native_model, native_reason
+from bgdsl.native.model import native_model, native_reason, source_of
 from bgdsl.runner.simulate import simulate, solver_settings
 from solvers.ode import integrate
 
@@ -44,11 +46,11 @@ def test_two_tank_native_equals_scipy_rk45():
     np.testing.assert_allclose(c.y, py.y, rtol=0, atol=1e-12 * np.max(np.abs(py.y)))
 
 
-def test_loom_quick_native_matches_python_energies():
+def test_loom_quick_native_matches_python_energies(compiled):
     """The loom's `quick` over 50 ms: every ledger energy of the C run equals the Python run's to
     1e-6 relative (both integrate to rtol 1e-5; a step taken one rounding apart changes later
     steps, so agreement is at the tolerance level of the integration, not round-off)."""
-    cm = compile_model(ROOT / "models/loom.bg", "quick")
+    cm = compiled(ROOT / "models/loom.bg", "quick")
     assert native_model(cm) is not None, native_reason(cm)
     s_c, c = simulate(cm, {"t_end": 0.05})
     assert c.stats.message == "native RK45 (C)"
@@ -61,10 +63,19 @@ def test_loom_quick_native_matches_python_energies():
     assert abs(c.stats.n_steps - py.stats.n_steps) <= 0.02 * py.stats.n_steps
 
 
-def test_loom_variants_compile_natively():
-    for variant in ("quick", "map_bearings", "ideal", "efficient_motor", "baseline"):
-        cm = compile_model(ROOT / "models/loom.bg", variant)
-        assert native_model(cm) is not None, f"{variant}: {native_reason(cm)}"
+@pytest.mark.skipif(build.compiler() is None, reason="no C compiler")
+@pytest.mark.parametrize("variant", ["quick", "map_bearings", "ideal", "efficient_motor", "baseline"])
+def test_loom_variants_compile_natively(variant, tmp_path, compiled):
+    """Every loom variant has a C form and the compiler accepts it. Checked with `-fsyntax-only`
+    (the same flags, no code generation): what a full build adds, linking and loading, is what
+    test_loom_quick_native_matches_python_energies exercises on `quick`."""
+    cm = compiled(ROOT / "models/loom.bg", variant)
+    source, _externs = source_of(cm)  # raises NativeUnsupported if the C generator refuses it
+    c_file = tmp_path / "model.c"
+    c_file.write_text(source, encoding="utf-8")
+    proc = subprocess.run([build.compiler(), *build.MODEL_FLAGS, *build.COMMON_FLAGS, "-fsyntax-only", str(c_file)],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[:2000]
 
 
 def test_cosim_model_unit_native_matches_python(monkeypatch):

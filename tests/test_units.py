@@ -7,7 +7,6 @@ import math
 import os
 import subprocess
 import sys
-import time
 from fractions import Fraction
 from pathlib import Path
 
@@ -302,14 +301,18 @@ def test_cache_returns_identical_object() -> None:
     assert parse_unit.cache_info().hits == before + 1
 
 
-def test_many_conversions_are_fast() -> None:
+def test_repeated_conversions_reuse_the_parsed_unit() -> None:
+    """What kept 10,000 conversions cheap, checked without a clock: after the first conversion of a
+    unit text, every further one is a cache hit (no new parse through pint)."""
     texts = ["N", "m/s", "kg", "N*s/m", "rpm", "mm", "bar", "N*m", "kW", "degC"]
     for t in texts:
         parse_unit(t)  # warm the registry and the cache
-    start = time.perf_counter()
+    before = parse_unit.cache_info()
     for i in range(10_000):
         quantity(1.0, texts[i % len(texts)])
-    assert time.perf_counter() - start < 0.1
+    after = parse_unit.cache_info()
+    assert after.misses == before.misses
+    assert after.hits - before.hits >= 10_000
 
 
 def test_import_does_not_build_registry() -> None:
