@@ -1,12 +1,14 @@
 """Speed of the bearing loss laws (run by hand): one run-time evaluation, and one RHS call of a
 model with N bearings, skf / map against ideal.
 
-    python benchmarks/bearing.py [--bearings 30]
+    python benchmarks/bearing.py [--bearings 30] [--smoke]
 
 1. One call of the law that the generated code binds (`bgdsl.library.bearing.skf_torque` /
    `map_torque`), best of 7 repeats of 200,000 calls, for the types of the library.
 2. One call of the generated RHS of a model with N rotors, each on one Bearing of
    models/lib/machine.bg, at each fidelity (the difference to `ideal` is the cost of the laws).
+
+`--smoke` (CI: it must only work) times 200 calls once per law and 3 bearings with 20 RHS calls.
 """
 
 from __future__ import annotations
@@ -23,9 +25,13 @@ sys.path.insert(0, str(ROOT))
 
 from bgdsl.library.bearing import load_loss_table, map_torque, skf_setup, skf_torque  # noqa: E402
 
+#: calls per timing and repeats (best of) of part 1; `--smoke` makes them small
+LAW_CALLS, REPEATS = 200_000, 7
 
-def per_call(fn, *args, number: int = 200_000) -> float:
-    return min(timeit.repeat(lambda: fn(*args), number=number, repeat=7)) / number
+
+def per_call(fn, *args, number: int | None = None) -> float:
+    number = number or LAW_CALLS
+    return min(timeit.repeat(lambda: fn(*args), number=number, repeat=REPEATS)) / number
 
 
 def laws() -> None:
@@ -49,7 +55,7 @@ import "{machine}"
 """
 
 
-def rhs(n: int) -> None:
+def rhs(n: int, calls: int = 2000) -> None:
     import numpy as np
 
     from bgdsl.compiler.pipeline import compile_model
@@ -67,7 +73,7 @@ def rhs(n: int) -> None:
         for fidelity in ("ideal", "skf", "map"):
             cm = compile_model(path, None, uses=[("Bearing", fidelity)], ledger=False)
             x = np.full(cm.x0.shape, 0.3)
-            times[fidelity] = per_call(cm.rhs, 0.0, x, number=2000)
+            times[fidelity] = per_call(cm.rhs, 0.0, x, number=calls)
             print(f"   {fidelity:5s}: {times[fidelity] * 1e6:8.1f}"
                   + (f"   (+{(times[fidelity] - times['ideal']) / n * 1e6:.2f} per bearing)" if fidelity != "ideal"
                      else ""))
@@ -76,10 +82,14 @@ def rhs(n: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bearings", type=int, default=30)
+    parser.add_argument("--smoke", action="store_true", help="a few calls of each, once: checks that it runs")
     args = parser.parse_args()
+    global LAW_CALLS, REPEATS
+    if args.smoke:
+        LAW_CALLS, REPEATS = 200, 1
     print(f"Python {platform.python_version()} on {platform.processor() or platform.machine()}")
     laws()
-    rhs(args.bearings)
+    rhs(3 if args.smoke else args.bearings, 20 if args.smoke else 2000)
 
 
 if __name__ == "__main__":

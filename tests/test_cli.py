@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from bgdsl import __version__
-from bgdsl.cli import EXIT_MODEL, EXIT_OK, EXIT_USAGE, build_parser
+from bgdsl.cli import EXIT_MODEL, EXIT_OK, EXIT_USAGE, build_parser, main
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((REPO / "models" / "examples").glob("*.bg"))
@@ -85,10 +85,13 @@ def test_help_lists_every_subcommand():
 
 
 @pytest.mark.parametrize("name", sorted(SUBCOMMANDS))
-def test_subcommand_help(name: str):
-    r = run(name, "--help")
-    assert r.returncode == EXIT_OK, r.stderr
-    assert r.stdout.startswith("usage: bgdsl " + name), r.stdout
+def test_subcommand_help(name: str, capsys):
+    # in-process: the console script's own start-up is covered above; the parser is the same object
+    with pytest.raises(SystemExit) as exc:
+        main([name, "--help"])
+    assert exc.value.code == EXIT_OK
+    out = capsys.readouterr().out
+    assert out.startswith("usage: bgdsl " + name), out
 
 
 def test_no_arguments_is_a_usage_error():
@@ -111,12 +114,13 @@ def test_check_unknown_option_is_a_usage_error(bad_file: Path):
     assert "invalid choice" in r.stderr
 
 
-@pytest.mark.parametrize("model", EXAMPLES, ids=[p.stem for p in EXAMPLES])
-def test_check_examples_are_clean(model: Path):
-    r = run("check", model)
+def test_check_examples_are_clean():
+    # one console-script run for all of them (`check` takes several models; each process costs
+    # the interpreter's start-up): clean means no error in any of them (warnings allowed, as before)
+    r = run("check", *EXAMPLES)
     assert r.returncode == EXIT_OK, r.stderr
     assert "error[" not in r.stderr
-    assert r.stderr.startswith("check ok: 1 model, "), r.stderr
+    assert r.stderr.startswith(f"check ok: {len(EXAMPLES)} models, "), r.stderr
 
 
 def test_examples_exist():
