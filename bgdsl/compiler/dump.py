@@ -16,6 +16,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from bgdsl.compiler.causality import CausalGraph
+from bgdsl.compiler.equations import EquationSystem
 from bgdsl.ir import bondgraph as bg
 from bgdsl.source import SourceFile, Span
 from bgdsl.syntax import ast
@@ -36,7 +37,7 @@ def _node_lines(node: object, indent: str, label: str) -> list[str]:
     """One line for the node (its scalar fields inline), then its child nodes indented."""
     scalars: list[str] = []
     children: list[tuple[str, object]] = []
-    for f in dataclasses.fields(node):  # type: ignore[arg-type]
+    for f in dataclasses.fields(node):  # type: ignore[arg-type]  # a dataclass instance (_is_node)
         value = getattr(node, f.name)
         if isinstance(value, Span | SourceFile) or value is None:
             continue  # where a node is written shows as @line:col; absent optionals are left out
@@ -185,4 +186,4 @@ class Stages:
 
     graph: bg.BondGraph
     causal: CausalGraph
-    system: object = None  # the EquationSystem, when the equations were generated
+    system: EquationSystem | None = None  # when the equations were generated
