@@ -260,12 +260,30 @@ def test_killed_job_process_fails_that_job_only(tmp_path: Path) -> None:
     assert "job process died" in (tmp_path / "out" / "drivetrain" / "study.csv").read_text()
 
 
+def _freeze_job_process(variant: str, within: float = 60.0) -> subprocess.Popen | None:
+    """SIGSTOP the job process of `variant` as soon as it runs (found by the job file it was given)."""
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        for proc in RUNNING.snapshot():
+            try:
+                job = Job.from_json(Path(proc.args[-1]).read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue  # its job file is gone: it has finished
+            if job.variant == variant:
+                os.kill(proc.pid, signal.SIGSTOP)
+                return proc
+        time.sleep(0.01)
+    return None
+
+
 def test_a_job_over_its_time_limit_is_killed_and_the_batch_goes_on(tmp_path: Path) -> None:
     """A job that would run for hours (a stiff shaft in Python RK23: microsecond steps over 1000 s)
-    is killed at the batch's job-timeout and recorded failed; the other job completes. The limit
-    (20 s) leaves the normal job, a 2 s drivetrain run (~1.5 s of CPU, but ~6 s of wall time with
-    the machine loaded four times over, and a 12 s limit was seen to fail then), a wide margin. No
-    wall-clock bound on the batch itself is asserted: the killed job's recorded reason shows that
+    is killed at the batch's job-timeout and recorded failed; the other job completes. The runaway
+    job is also stopped (SIGSTOP) as soon as it runs, as a job blocked on I/O would be: stopped, it
+    burns no CPU, so the other job has the machine and the test costs no CPU while it waits. The
+    limit (30 s) must still cover the normal job, a 2 s drivetrain run (~1.5 s of CPU, but over 20 s
+    of wall time was seen with the machine loaded five times over and the runaway job running).
+    No wall-clock bound on the batch itself is asserted: the killed job's recorded reason shows that
     the limit, not the job's end, stopped it."""
     model = _short_drivetrain(tmp_path)
     text = model.read_text(encoding="utf-8")
@@ -275,9 +293,21 @@ def test_a_job_over_its_time_limit_is_killed_and_the_batch_goes_on(tmp_path: Pat
                         '  simulate { t_end = 1000 s, output_step = 1 s, method = RK23 }\nend\n')
     model.write_text(text, encoding="utf-8")
     jobs = plan(model, ["baseline", "hang"], out_root=tmp_path / "out")
-    ok, hung = run_batch(jobs, jobs_n=2, live=False, timeout=20.0)
+    result: dict = {}
+
+    def batch() -> None:
+        result["records"] = run_batch(jobs, jobs_n=2, live=False, timeout=30.0)
+
+    thread = threading.Thread(target=batch, daemon=True)
+    thread.start()
+    frozen = _freeze_job_process("hang")
+    thread.join(timeout=300)
+    assert not thread.is_alive()
+    assert frozen is not None, "the runaway job's process was not seen running"
+    ok, hung = result["records"]
     assert ok["status"] == "ok", ok
-    assert hung["status"] == "failed" and hung["error"].startswith("timed out after 20 s"), hung
+    assert hung["status"] == "failed" and hung["error"].startswith("timed out after 30 s"), hung
+    assert frozen.poll() is not None  # killed, although stopped
     assert not (jobs[1].directory / "job.json").exists()  # nothing published for the killed job
 
 
