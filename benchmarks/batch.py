@@ -4,7 +4,7 @@ Run by hand (it prints a table; it is not a timed test):
 
     python benchmarks/batch.py               # 16 jobs
     python benchmarks/batch.py --jobs-n 32   # more jobs
-    python benchmarks/batch.py --smoke       # 2 tiny jobs, for CI: checks it runs, exits 0
+    python benchmarks/batch.py --smoke       # 1 tiny job, for CI: checks it runs, exits 0
     python benchmarks/batch.py --model drivetrain   # the drivetrain jobs even when loom.bg exists
 
 The jobs: `models/loom.bg --variant quick` N times (a sweep over its first parameter, so that the
@@ -200,9 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-dask", action="store_true", help="skip the dask executor")
     ap.add_argument("--model", choices=("auto", "loom", "drivetrain"), default="auto",
                     help="auto (default): loom.bg --variant quick when it exists and checks clean, else drivetrain")
-    ap.add_argument("--smoke", action="store_true", help="2 tiny jobs, one repeat: checks that it runs")
+    ap.add_argument("--smoke", action="store_true", help="1 tiny job, one repeat: checks that it runs")
     args = ap.parse_args(argv)
-    n, repeats = (2, 1) if args.smoke else (args.jobs_n, args.repeats)
+    # smoke: every part once on one job (each job is a process start-up: seconds on a loaded machine)
+    n, repeats = (1, 1) if args.smoke else (args.jobs_n, args.repeats)
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bgdsl-bench-batch-") as tmpdir:
         tmp = Path(tmpdir)
