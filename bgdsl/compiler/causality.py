@@ -50,9 +50,6 @@ class CausalGraph:
     #: equation generation cannot merge it
     dependent: Mapping[str, Diagnostic] = field(default_factory=dict)
 
-    def receives_effort(self, element: str, bond: FlatBond) -> bool:
-        return self.recv[bond.index] == element
-
 
 @dataclass
 class _State:
