@@ -83,11 +83,12 @@ def test_causality_names_the_effort_receiver_of_every_bond(capsys):
 
 
 def test_causality_of_a_model_whose_equations_fail_is_still_shown(capsys):
-    rigid = REPO / "tests" / "models" / "rigid_inertias.bg"  # derivative causality: EC002 at equations
-    rc, _, err = dump(capsys, "--stage", "equations", rigid)
+    # a capacitor straight across an ideal supply: derivative causality that cannot be merged (EC002)
+    cap = REPO / "tests" / "cases" / "causality" / "derivative_c_on_source.bg"
+    rc, _, err = dump(capsys, "--stage", "equations", cap)
     assert rc == EXIT_MODEL and "error[EC002]" in err
-    rc, out, _ = dump(capsys, "--stage", "graph", rigid)
-    assert rc == EXIT_OK and "J2" in out  # the graph is still there to inspect
+    rc, out, _ = dump(capsys, "--stage", "graph", cap)
+    assert rc == EXIT_OK and "Cb" in out  # the graph is still there to inspect
 
 
 def test_equations_are_those_of_bgdsl_equations(capsys, compiled):
