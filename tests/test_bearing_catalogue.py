@@ -103,7 +103,7 @@ def test_unknown_designation_in_a_model_is_a_diagnostic_with_did_you_mean(tmp_pa
     model.write_text(textwrap.dedent("""\
         model m
         J : I(0.01 kg*m^2)
-        B : R(e = f*0)
+        B : R(1e-3 N*m*s/rad)
         w : 1
         w -> J
         w -> B
