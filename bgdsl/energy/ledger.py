@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bgdsl.energy.terms import PowerTerm, power_terms
+from bgdsl.energy.cumulative import cumulative_terms, is_exact
+from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
 
 TINY = 1e-300
@@ -75,6 +76,9 @@ class ComponentEnergy:
     dissipated_J: float
     activity_J: float
     balance: Balance
+    #: Σ ∫|P| dt of its ports, sources, resistors and storage: the energy it handles, against
+    #: which its own residual is judged
+    throughput_J: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -100,12 +104,6 @@ class Ledger:
         return self.balance.supplied_J / self.duration if self.duration > 0 else 0.0
 
 
-def _stored_energy(el: bg.FlatElement, x: np.ndarray) -> np.ndarray:
-    """½q²/c or ½p²/m for a linear storage element, from its state values."""
-    param = el.value.value if isinstance(el.value, bg.FConst) else np.nan
-    return 0.5 * x * x / param
-
-
 def _category(graph: bg.BondGraph, owner: str | None, role: str) -> str:
     if owner and owner in graph.instances:
         return graph.instances[owner].category
@@ -119,53 +117,27 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
     graph = compiled.graph
     system = compiled.system
     terms = power_terms(system)
-    exact = any(True for _ in compiled.code.module.LEDGER)
+    exact = is_exact(compiled)
     t = np.asarray(ode.t)
     t0, t1 = float(t[0]), float(t[-1])
-    state_row = {s.element: i for i, s in enumerate(system.states)}
-    energy: dict[str, float] = {}
-    activity: dict[str, float] = {}
-    if exact:
-        for index, kind, key in compiled.code.module.LEDGER:
-            (energy if kind == "E" else activity)[key] = float(ode.y[index, -1] - ode.y[index, 0])
-    else:
-        dt = np.diff(t)
-        for term in terms:
-            p = term.sign * table[_col(term, "e")].to_numpy() * table[_col(term, "f")].to_numpy()
-            energy[term.key] = float(np.sum(p[:-1] * dt))  # eq. 5: Σ P(t_i)·Δt_i
-            activity[term.key] = float(np.sum(np.abs(p[:-1]) * dt))
-    rows: list[ElementEnergy] = []
-    per_element: dict[str, dict[str, float]] = defaultdict(lambda: defaultdict(float))
-    for term in terms:
-        acc = per_element[term.element]
-        acc["activity"] += activity.get(term.key, 0.0)
-        if term.role == "supply":
-            acc["supplied"] += -energy[term.key]
-        elif term.role == "dissipate":
-            acc["dissipated"] += energy[term.key]
-        elif term.role in ("transfer", "cosim"):  # cosim: into a co-simulated unit (3D solver)
-            acc["transferred"] += energy[term.key]
-        elif term.role == "store":
-            el = graph.elements[term.element]
-            if term.integrate:
-                acc["stored"] += energy[term.key]
-            else:
-                x = ode.y[state_row[term.element]]
-                e = _stored_energy(el, np.array([x[0], x[-1]]))
-                acc["stored"] += float(e[1] - e[0])
+    # the totals are the cumulative energies at the last grid point (one computation for the
+    # ledger and for the stored `X.energy` columns that windows are taken from)
+    cumulative = cumulative_terms(compiled, ode, table)
+    energy = {key: float(e[-1]) for key, (e, _a) in cumulative.items()}
+    activity = {key: float(a[-1]) for key, (_e, a) in cumulative.items()}
     duration = max(t1 - t0, TINY)
-    by_term_role = {}
+    energy_of: dict[str, float] = defaultdict(float)
+    activity_of: dict[str, float] = defaultdict(float)
+    role_of: dict[str, str] = {}
     for term in terms:
-        by_term_role.setdefault(term.element, term)
-    for name, acc in per_element.items():
-        term = by_term_role[name]
+        energy_of[term.element] += energy.get(term.key, 0.0)
+        activity_of[term.element] += activity.get(term.key, 0.0)
+        role_of.setdefault(term.element, term.role)
+    rows: list[ElementEnergy] = []
+    for name, role in role_of.items():
         el = graph.elements[name]
-        owner = el.owner
-        main = {"supply": acc["supplied"], "dissipate": acc["dissipated"], "store": acc["stored"],
-                "transfer": acc["transferred"]}.get(term.role, 0.0)
-        rows.append(ElementEnergy(name, el.kind, term.role, owner or "", _category(graph, owner, term.role),
-                                  acc["supplied"], acc["stored"], acc["dissipated"], acc["transferred"],
-                                  acc["activity"], main / duration))
+        rows.append(element_energy(name, el.kind, role, el.owner or "", _category(graph, el.owner, role),
+                                   energy_of[name], activity_of[name], duration))
     if cosim:  # each co-simulated bond's energy as the 1D side sees it: exactly its ledger term
         cosim = {**cosim, "bonds": dict(cosim.get("bonds", {}))}
         for name, spec in graph.cosim.items():
@@ -190,36 +162,56 @@ def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
             rows.append(ElementEnergy(f"{instance}.3D.damping", "unit", "dissipate", instance,
                                       _category(graph, instance, "dissipate"), dissipated_J=damping,
                                       mean_power_W=damping / duration))
-    supplied = sum(r.supplied_J for r in rows)
-    stored = sum(r.stored_J for r in rows)
-    dissipated = sum(r.dissipated_J for r in rows)
-    components = _components(graph, rows)
-    cats: dict[str, float] = defaultdict(float)
-    for r in rows:
-        if r.dissipated_J:
-            cats[r.category] += r.dissipated_J
-    throughput = sum(r.activity_J for r in rows if r.role in THROUGHPUT_ROLES)
     post = {}
     for element, shadow in graph.postprocessed.items():
         if shadow in table and f"{element}.f" in table:
             p = table[shadow].to_numpy() * table[f"{element}.f"].to_numpy()
             post[element] = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
-    return Ledger("exact" if exact else "postprocess", t0, t1, tuple(rows), tuple(components),
-                  Balance.of(supplied, stored, dissipated, throughput), dict(cats), dict(cosim or {}), post)
+    instances = [(n, i.type_name, i.category, i.fidelity) for n, i in graph.instances.items()]
+    return assemble("exact" if exact else "postprocess", t0, t1, rows, instances, dict(cosim or {}), post)
 
 
-def _col(term: PowerTerm, what: str) -> str:
-    """The table column of a term's effort or flow (see bgdsl.runner.columns)."""
-    if term.role == "lossless":
-        element, port = term.key.rsplit(".", 1)
-        return f"{element}.{what}{port}"
-    return f"{term.element}.{what}"
+def element_energy(name: str, kind: str, role: str, component: str, category: str, energy: float,
+                   activity: float, duration: float) -> ElementEnergy:
+    """One ledger row from the element's energy into it (∫P dt, summed over its terms) and its
+    activity, by role: a source supplies −∫P dt, a resistor dissipates ∫P dt, a storage element
+    stores ∫P dt (its change of energy), a component port (or a co-simulated bond: `cosim`)
+    transfers ∫P dt into the component; a lossless two-port carries none of them."""
+    fields = {"supply": "supplied_J", "dissipate": "dissipated_J", "store": "stored_J",
+              "transfer": "transferred_J", "cosim": "transferred_J"}
+    values = {"supplied_J": 0.0, "stored_J": 0.0, "dissipated_J": 0.0, "transferred_J": 0.0}
+    main = 0.0
+    if role in fields:
+        main = -energy if role == "supply" else energy
+        values[fields[role]] = main
+    if role == "cosim":  # as before: a co-simulated bond has no main energy of its own
+        main = 0.0
+    return ElementEnergy(name, kind, role, component, category, activity_J=activity,
+                         mean_power_W=main / max(duration, TINY), **values)
 
 
-def _components(graph: bg.BondGraph, rows: list[ElementEnergy]) -> list[ComponentEnergy]:
+def assemble(method: str, t0: float, t1: float, rows: list[ElementEnergy],
+             instances: list[tuple[str, str, str, str]], cosim: dict | None = None,
+             postprocessed: dict[str, float] | None = None) -> Ledger:
+    """The ledger of element rows over [t0, t1]: totals, per-instance balances (`instances`: name,
+    type, category, fidelity), dissipation per category and the global balance."""
+    supplied = sum(r.supplied_J for r in rows)
+    stored = sum(r.stored_J for r in rows)
+    dissipated = sum(r.dissipated_J for r in rows)
+    cats: dict[str, float] = defaultdict(float)
+    for r in rows:
+        if r.dissipated_J:
+            cats[r.category] += r.dissipated_J
+    throughput = sum(r.activity_J for r in rows if r.role in THROUGHPUT_ROLES)
+    return Ledger(method, t0, t1, tuple(rows), tuple(_components(instances, rows)),
+                  Balance.of(supplied, stored, dissipated, throughput), dict(cats), dict(cosim or {}),
+                  dict(postprocessed or {}))
+
+
+def _components(instances: list[tuple[str, str, str, str]], rows: list[ElementEnergy]) -> list[ComponentEnergy]:
     """Each instance with everything inside it (nested instances included) and what crossed its ports."""
     out = []
-    for name, inst in graph.instances.items():
+    for name, type_name, category, fidelity in instances:
         prefix = name + "."
         inside = [r for r in rows if r.element.startswith(prefix) and r.role != "transfer"]
         ports = [r for r in rows if r.role == "transfer" and r.component == name]
@@ -230,6 +222,7 @@ def _components(graph: bg.BondGraph, rows: list[ElementEnergy]) -> list[Componen
         stored = sum(r.stored_J for r in inside)
         dissipated = sum(r.dissipated_J for r in inside)
         activity = sum(r.activity_J for r in inside)
-        out.append(ComponentEnergy(name, inst.type_name, inst.category, inst.fidelity, supplied, stored,
-                                   dissipated, activity, Balance.of(supplied, stored, dissipated, throughput)))
+        out.append(ComponentEnergy(name, type_name, category, fidelity, supplied, stored,
+                                   dissipated, activity, Balance.of(supplied, stored, dissipated, throughput),
+                                   throughput))
     return out

@@ -98,3 +98,18 @@ def _port_columns(name: str, b, e: Dim | None, f: Dim | None, owner: str, sign: 
     return [Column(f"{name}.e{suffix}", _unit(e), "effort", name, owner, (ev,)),
             Column(f"{name}.f{suffix}", _unit(f), "flow", name, owner, (fv,)),
             Column(f"{name}.P{suffix}", _unit(POWER), "power", name, owner, (ev, fv), sign)]
+
+
+def energy_columns(cm, ode, table) -> tuple[dict, list[Column]]:
+    """The cumulative ledger columns `X.energy` (∫P dt into X since the start, J) and `X.activity`
+    (∫|P| dt, J) of every element that carries power, on the output grid (bgdsl.energy.cumulative):
+    a window's energies are differences of two rows."""
+    from bgdsl.energy.cumulative import cumulative_terms, element_columns
+
+    values = element_columns(cm, cumulative_terms(cm, ode, table))
+    g = cm.graph
+    cols = []
+    for name in values:
+        element = name.rsplit(".", 1)[0]
+        cols.append(Column(name, "J", "energy", element, g.elements[element].owner or "", ()))
+    return values, cols

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from bgdsl.atomic import write_csv, write_parquet
-from bgdsl.runner.columns import Column, columns
+from bgdsl.runner.columns import Column, columns, energy_columns
 from solvers.ode import OdeResult, SolverSettings, integrate, state_report
 
 DEFAULTS = {"t_start": 0.0, "t_end": 1.0, "method": "LSODA", "rtol": 1e-6, "atol": 1e-9}
@@ -95,7 +95,9 @@ def table(compiled, ode: OdeResult, ext: np.ndarray | None = None) -> tuple[pd.D
             data[c.name] = c.sign * values[c.source[0]] * values[c.source[1]]
         else:
             data[c.name] = values[c.source[0]]
-    return pd.DataFrame(data), cols
+    df = pd.DataFrame(data)
+    energies, energy_cols = energy_columns(compiled, ode, df)  # the cumulative ledger, for windows
+    return pd.concat([df, pd.DataFrame(energies, index=df.index)], axis=1), cols + energy_cols
 
 
 def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, OdeResult]:
