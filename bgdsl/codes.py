@@ -67,11 +67,21 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    # ---- EX05x: analysis of stored results (bgdsl energy, bearing diagnostics)
+    "EX050": "energy window outside the stored run",
+    "EX051": "empty or reversed energy window",
+    "EX052": "malformed energy window",
+    "EX053": "stored run missing or without the cumulative energy columns",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",
     "WC001": "algebraic loop solved numerically",
     "WC002": "arbitrary causality choice",
+    "WX050": "energy window moved to the stored output grid",
+    "WX051": "energy window without the co-simulated units' own energies",
+    "WX052": "bearing rating life below the threshold",
+    "WX053": "bearing static safety below the threshold",
+    "WX054": "component energy residual large against its own throughput",
 }
 
 

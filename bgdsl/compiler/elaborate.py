@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from bgdsl.compiler.dims import const_dim
 from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, literal
@@ -218,8 +218,8 @@ class Elaborator:
             values[pname] = value
         scope = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
                            overrides=_fixed(values, ctype.params))
-        for pname in ctype.params:
-            scope.value(pname)  # every parameter evaluates for this instance (or the error shows here)
+        evaluated = {pname: scope.value(pname) for pname in ctype.params}  # (or the error shows here)
+        self.instances[name] = replace(self.instances[name], params={k: _plain(v) for k, v in evaluated.items()})
         inner = _Ctx(name + ".", scope, self.program.component_scopes.get(ctype.module_key, ctx.components),
                      owner=name)
         for port in ctype.ports:
@@ -244,7 +244,9 @@ class Elaborator:
         if impl is None or impl.expand is None:
             raise _fail("ER013", f"built-in `{ref.dotted}` cannot be expanded", ref.span)
         args = {a.name: scope.evaluate(a.value) for a in ref.args if a.name is not None}
-        inst = self.instances[name]  # data paths: the instance's file first, then the component's
+        inst = self.instances[name] = replace(self.instances[name],
+                                              builtin=(ref.dotted, {k: _plain(v) for k, v in args.items()}))
+        # data paths: the instance's file first, then the component's
         ctx = ExpandContext(self, name, ref.span, args, inner.ports, inner.inputs, inner.outputs, name,
                             base_dir=source_dir(inst.span), component_dir=source_dir(ref.span))
         impl.expand(ctx)
@@ -546,3 +548,8 @@ def elaborate(program: Program, variant: str | None = None, uses: Sequence[tuple
 
 
 __all__ = ["elaborate", "evaluate_settings", "math"]
+
+
+def _plain(value: Value) -> object:
+    """A parameter value as the IR keeps it for the analysis: SI float for a quantity, else as is."""
+    return value.value if isinstance(value, Quantity) else value

@@ -185,6 +185,12 @@ class Instance:
     ports: Mapping[str, tuple[str, str | None]]  # port → (domain, fixed causality)
     span: Span
     owner: str | None = None
+    #: the component's parameters as evaluated for this instance (SI floats, strings) — what the
+    #: analysis of stored results reads (a bearing's designation, its load ratings)
+    params: Mapping[str, object] = field(default_factory=dict)
+    #: the built-in implementation of its fidelity and the arguments it was expanded with (SI
+    #: floats, strings); None for an inline fragment
+    builtin: tuple[str, Mapping[str, object]] | None = None
 
 
 @dataclass(frozen=True)

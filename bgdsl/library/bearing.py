@@ -76,7 +76,7 @@ import functools
 import math
 import re
 from bisect import bisect_right
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -151,6 +151,7 @@ class BearingData:
     d: float
     D: float
     B: float
+    C: float  # N, basic dynamic load rating (0 when not tabulated: angular contact, cylindrical roller)
     C0: float  # N (0 when not tabulated: only deep groove ball bearings need it)
     d1: float | None
     d2_rsh: float | None
@@ -196,19 +197,19 @@ def bearing_data(designation: str) -> BearingData:
         series, bore, both, seal = m.groups()
         row = _row(series + bore, designation)
         seal_name = (both + seal) if seal else "none"
-        return BearingData(designation, DGBB, series, row["d"], row["D"], row["B"], row["C0"] * 1e3,
+        return BearingData(designation, DGBB, series, row["d"], row["D"], row["B"], row["C"] * 1e3, row["C0"] * 1e3,
                            row["d1"], row["d2_rsh"], row["d2_rsl"], seal_name)
     m = _ACBB_RE.match(text)
     if m:
         series, bore, angle = m.groups()
         row = _row(("62" if series == "72" else "63") + bore, designation)
         key = series + ("AC" if angle == "AC" else "B")
-        return BearingData(designation, ACBB, key, row["d"], row["D"], row["B"], 0.0, None, None, None, "none")
+        return BearingData(designation, ACBB, key, row["d"], row["D"], row["B"], 0.0, 0.0, None, None, None, "none")
     m = _CRB_RE.match(text)
     if m:
         _prefix, series, bore, _ec = m.groups()
         row = _row(("62" if series == "2" else "63") + bore, designation)
-        return BearingData(designation, CRB, series, row["d"], row["D"], row["B"], 0.0, None, None, None, "none")
+        return BearingData(designation, CRB, series, row["d"], row["D"], row["B"], 0.0, 0.0, None, None, None, "none")
     raise BearingError(f"unknown bearing designation `{designation}`: known are deep groove ball "
                        "62xx/63xx (with -2RSH, -2RSL, -2RS1, -2Z … suffixes), angular contact ball "
                        "72xx/73xx B or AC, cylindrical roller NU 2xx/3xx, bore codes 00–12")
@@ -789,15 +790,28 @@ def _opt(ctx, key: str, unit: str = "1") -> float | None:
 
 
 
+def setup_of_args(args: Mapping[str, object]) -> SkfSetup:
+    """The `SkfSetup` of a `bearing.skf` instance from its arguments (SI floats and strings, as
+    the expansion checked them and `bgdsl.ir.bondgraph.Instance.builtin` keeps them; an absent
+    one takes its default). Raises BearingError."""
+    def opt(key: str) -> float | None:
+        value = args.get(key)
+        return None if value is None else float(value)  # type: ignore[arg-type]
+
+    return skf_setup(bearing_data(str(args.get("series") or "")), float(args["nu"]),  # type: ignore[arg-type]
+                     lubrication=str(args.get("lubrication", "grease")), K_rs=opt("K_rs"),
+                     seal=str(args.get("seal", "auto")), d_s=opt("d_s"), oil_level=opt("oil_level") or 0.0,
+                     mu_bl=float(args.get("mu_bl", MU_BL)), mu_EHL=opt("mu_EHL"), K_Z=opt("K_Z"))  # type: ignore[arg-type]
+
+
 def _skf(ctx) -> None:
-    series = text(ctx, "series") or ""
-    lubrication = choice(ctx, "lubrication", "grease", K_RS)
-    seal = choice(ctx, "seal", "auto", SEAL_CHOICES)
+    args = {"series": text(ctx, "series") or "", "lubrication": choice(ctx, "lubrication", "grease", K_RS),
+            "seal": choice(ctx, "seal", "auto", SEAL_CHOICES),
+            "nu": number(ctx, "nu", None, _dim("m^2/s"), lo=0.0, lo_open=True), "K_rs": _opt(ctx, "K_rs"),
+            "d_s": _opt(ctx, "d_s", "m"), "oil_level": _opt(ctx, "oil_level", "m"),
+            "mu_bl": number(ctx, "mu_bl", MU_BL, lo=0.0), "mu_EHL": _opt(ctx, "mu_EHL"), "K_Z": _opt(ctx, "K_Z")}
     try:
-        setup = skf_setup(bearing_data(series), number(ctx, "nu", None, _dim("m^2/s"), lo=0.0, lo_open=True),
-                          lubrication=lubrication, K_rs=_opt(ctx, "K_rs"), seal=seal, d_s=_opt(ctx, "d_s", "m"),
-                          oil_level=_opt(ctx, "oil_level", "m") or 0.0, mu_bl=number(ctx, "mu_bl", MU_BL, lo=0.0),
-                          mu_EHL=_opt(ctx, "mu_EHL"), K_Z=_opt(ctx, "K_Z"))
+        setup = setup_of_args(args)
     except BearingError as exc:
         raise ctx.fail(str(exc)) from None
     law = ctx.ext(f"{_MODULE}:skf_torque", setup.factory_params(_eps(ctx)), ctx.law_var("f"),

@@ -8,6 +8,7 @@ variant's directory:
   energy_share.png  relative dissipation per category (the seed paper's fig. 11)
   power.png         power per category over time
   sankey.png        energy flow from sources through categories to losses and storage
+  bearings.csv      every rolling bearing: loads, rating life, static safety, loss parts (when any)
   graph.svg         the bond graph (graph.dot too; only graph.dot when no Graphviz renderer exists)
 and returns the summary dict. `write_comparison(model_dir, summaries)` writes comparison.csv and
 comparison.md across variants. Nothing here re-simulates. docs/outputs.md documents every file.
@@ -38,6 +39,7 @@ def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Se
         files["timeseries"] = Path(run.timeseries).name
     write_csv(energy_frame(ledger), directory / files["energy"])
     doc = summary(run, ledger, uses)
+    extra = _analysis(compiled, run, ledger, doc, directory, files)
     label = f"{compiled.graph.model} / {compiled.graph.variant}"
     cats, totals = doc["by_category"], doc["totals"]
     fig.energy_share_png(directory / FIGURES["energy_share"], cats, totals, label)
@@ -60,8 +62,23 @@ def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Se
         doc["drawing"] = drawing_note
     text = json.dumps(json_safe(doc), indent=2, ensure_ascii=False, allow_nan=False)
     write_text(text + "\n", directory / files["summary"])
-    write_text(report_md(doc, ledger, files), directory / files["report"])
+    write_text(report_md(doc, ledger, files, extra), directory / files["report"])
     return doc
+
+
+def _analysis(compiled, run, ledger, doc: dict, directory: Path, files: dict[str, str]) -> list[str]:
+    """Throughput and bearing diagnostics: bearings.csv, summary.json's `bearings`, and the
+    report.md sections (bgdsl.report.sections)."""
+    from bgdsl.report.bearings import bearing_frame, bearing_rows, bearings_summary, limits_of
+    from bgdsl.report.sections import bearings_md, throughput_md
+
+    limits = limits_of(compiled.graph.settings)
+    rows = bearing_rows(run.table, doc["fidelity"], ledger, limits)
+    if rows:
+        files["bearings"] = "bearings.csv"
+        write_csv(bearing_frame(rows), directory / files["bearings"])
+    doc["bearings"] = bearings_summary(rows, limits)
+    return throughput_md(doc["throughput"], ledger.duration) + bearings_md(rows, limits, files.get("bearings"))
 
 
 __all__ = ["ENERGY_COLUMNS", "SUMMARY_KEYS", "comparison_frame", "energy_frame", "summary", "write_comparison",

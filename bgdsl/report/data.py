@@ -16,8 +16,9 @@ from collections.abc import Sequence
 import pandas as pd
 
 import bgdsl
-from bgdsl.constants import BALANCE_TOL_COSIM, BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS
-from bgdsl.energy.ledger import Balance, Ledger
+from bgdsl.constants import BALANCE_TOL_COSIM, BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS, COMPONENT_SELF_TOL
+from bgdsl.energy.ledger import THROUGHPUT_ROLES, Balance, Ledger
+from bgdsl.energy.throughput import component_flows, gross_input_J, source_flows
 
 #: energy.csv, one row per element that carries power (junctions carry none):
 ENERGY_COLUMNS = (
@@ -35,7 +36,8 @@ ENERGY_COLUMNS = (
 )
 
 SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "t_start", "t_end", "ledger",
-                "solver", "totals", "by_category", "balance", "files", "cosim", "loop_breakers", "postprocessed_losses")
+                "solver", "totals", "by_category", "balance", "throughput", "bearings", "files", "cosim",
+                "loop_breakers", "postprocessed_losses")
 
 
 def energy_frame(ledger: Ledger) -> pd.DataFrame:
@@ -43,25 +45,82 @@ def energy_frame(ledger: Ledger) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(ENERGY_COLUMNS))
 
 
-def balance_tolerance(method: str, settings) -> float:
-    """The model's `simulate { balance_tol = … }`, else the default of the ledger method."""
+def ledger_kind(run, ledger: Ledger) -> str:
+    """The ledger kind a run's balance is judged by: `cosim` when components ran in their own
+    solvers (the coupling's energy error is part of the residual), else the ledger method."""
+    return "cosim" if getattr(run, "cosim", None) is not None or ledger.cosim else ledger.method
+
+
+def balance_tolerance(kind: str, settings) -> float:
+    """The model's `simulate { balance_tol = … }`, else the default of the ledger kind (`exact`,
+    `postprocess`, `cosim`) the variant actually ran: a single-ODE variant of a model with a
+    `cosim` section is judged as exact or postprocessed, not at the co-simulation's tolerance."""
     tol = settings.get("balance_tol") if settings else None
     if tol is not None:
         return float(tol)
-    if settings and settings.get("cosim") is not None:
+    if kind == "cosim":
         # the coupling itself creates or loses energy, O(H^(k+1)) per step: the issue's 0.5 % bound
         return BALANCE_TOL_COSIM
-    return BALANCE_TOL_EXACT if method == "exact" else BALANCE_TOL_POSTPROCESS
+    return BALANCE_TOL_EXACT if kind == "exact" else BALANCE_TOL_POSTPROCESS
 
 
-def _balance_dict(b: Balance, tol: float, abs_tol: float = 0.0) -> dict:
-    ok = b.relative <= tol or abs(b.residual_J) <= abs_tol
-    return {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
-            "residual_J": b.residual_J, "relative": b.relative, "tolerance": tol, "ok": bool(ok)}
+def judged_relative(b: Balance, gross_supplied: float, throughput: float) -> float:
+    """The relative residual a balance is judged by: |residual| over the energy that went through
+    the system net — max(gross supplied, |Δstored| + |dissipated|) —, and over ½·throughput only
+    when those are themselves at round-off level against it (a lossless free oscillator)."""
+    scale = max(gross_supplied, abs(b.stored_J) + abs(b.dissipated_J))
+    if scale <= BALANCE_TOL_EXACT * 0.5 * throughput:
+        scale = 0.5 * throughput
+    return abs(b.residual_J) / max(scale, 1e-300)
+
+
+def _balance_dict(b: Balance, tol: float, abs_tol: float = 0.0, gross: float | None = None,
+                  judged: float | None = None, own_tol: float | None = None) -> dict:
+    """`judged` (global): the relative residual that decides `ok`; else `relative` or the
+    absolute `abs_tol` decide, and `own_tol` (components: COMPONENT_SELF_TOL × own throughput)
+    flags a residual large against the component's own energy whatever the machine's scale."""
+    flagged = own_tol is not None and abs(b.residual_J) > own_tol
+    if judged is not None:
+        ok = judged <= tol
+    else:
+        ok = (b.relative <= tol or abs(b.residual_J) <= abs_tol) and not flagged
+    out = {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
+           "residual_J": b.residual_J, "relative": b.relative,
+           "relative_to_supplied": abs(b.residual_J) / gross if gross else None, "tolerance": tol, "ok": bool(ok)}
+    if own_tol is not None:
+        out["large_against_own"] = bool(flagged)
+    return out
 
 
 def global_scale(b: Balance) -> float:
     return max(abs(b.supplied_J), abs(b.stored_J) + abs(b.dissipated_J))
+
+
+def balance_section(ledger: Ledger, tol: float) -> dict:
+    """summary.json's `balance`: global (with the residual relative to the gross supplied energy
+    and the judged figure) and per component (its residual against its own throughput too)."""
+    b = ledger.balance
+    gross = gross_input_J(ledger)
+    throughput = sum(e.activity_J for e in ledger.elements if e.role in THROUGHPUT_ROLES)
+    judged = judged_relative(b, gross, throughput)
+    glob = {**_balance_dict(b, tol, gross=gross, judged=judged), "judged_relative": judged}
+    scale = global_scale(b)
+    entered = {f.name: f.in_J for f in component_flows(ledger, min_ends=1)}
+    comps = {c.name: _balance_dict(c.balance, tol, tol * scale, entered.get(c.name),
+                                   own_tol=COMPONENT_SELF_TOL * c.throughput_J) for c in ledger.components}
+    return {"global": glob, "components": comps}
+
+
+def throughput_section(ledger: Ledger) -> dict:
+    """summary.json's `throughput`: gross input, sources delivered/absorbed, two-port components."""
+    duration = ledger.duration
+    gross = gross_input_J(ledger)
+    return {"gross_supplied_J": gross, "gross_input_power_W": gross / duration if duration > 0 else 0.0,
+            "sources": {s.element: {"delivered_J": s.delivered_J, "absorbed_J": s.absorbed_J, "net_J": s.net_J}
+                        for s in source_flows(ledger)},
+            "components": {f.name: {"type": f.type_name, "fidelity": f.fidelity, "in_J": f.in_J, "out_J": f.out_J,
+                                    "lost_J": f.lost_J, "stored_J": f.stored_J, "efficiency": f.efficiency}
+                           for f in component_flows(ledger)}}
 
 
 def by_category(ledger: Ledger) -> dict[str, dict[str, float | None]]:
@@ -112,6 +171,15 @@ def variant_definition(program, name: str, uses: Sequence[tuple[str, str]] = ())
     return out
 
 
+def instance_dict(inst) -> dict:
+    """summary.json's entry of one instance: type, category, fidelity, owner, its evaluated
+    parameters and the built-in its fidelity expanded (`ref`, `args`; null for a fragment) — what
+    the analysis of stored results (bearing diagnostics) reads."""
+    builtin = None if inst.builtin is None else {"ref": inst.builtin[0], "args": dict(inst.builtin[1])}
+    return {"type": inst.type_name, "category": inst.category, "fidelity": inst.fidelity, "owner": inst.owner,
+            "params": dict(inst.params), "builtin": builtin}
+
+
 def _finite(x):
     """JSON has no inf/nan: None stands for them."""
     if isinstance(x, float) and not math.isfinite(x):
@@ -144,30 +212,29 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
     """The summary.json document of one variant run (see docs/outputs.md)."""
     cm = run.compiled
     graph, program = cm.graph, cm.program
-    tol = balance_tolerance(ledger.method, graph.settings)
+    tol = balance_tolerance(ledger_kind(run, ledger), graph.settings)
     combined, hashes = file_hashes(program)
     b = ledger.balance
-    scale = global_scale(b)
     activity = sum(e.activity_J for e in ledger.elements if e.role != "transfer")
     return {
         "bgdsl_version": bgdsl.__version__,
         "model": {"name": graph.model, "doc": program.root.doc, "path": program.root.source.path,
                   "sha256": combined, "files": hashes},
         "variant": variant_definition(program, graph.variant, uses),
-        "fidelity": {name: {"type": inst.type_name, "category": inst.category, "fidelity": inst.fidelity,
-                            "owner": inst.owner} for name, inst in graph.instances.items()},
+        "fidelity": {name: instance_dict(inst) for name, inst in graph.instances.items()},
         "status": "ok" if run.ok else "failed",
         "t_start": ledger.t_start,
         "t_end": ledger.t_end,
-        "ledger": {"method": ledger.method, "balance_tol": tol},
+        "ledger": {"method": ledger.method, "kind": ledger_kind(run, ledger), "balance_tol": tol},
         "solver": {"t_start": run.settings.t_start, "t_end": run.settings.t_end, **solver_dict(run.settings, run.ode),
                    "backend": run.backend},
         "totals": {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
                    "activity_J": activity, "duration_s": ledger.duration,
                    "mean_input_power_W": ledger.mean_input_power_W},
         "by_category": by_category(ledger),
-        "balance": {"global": _balance_dict(b, tol),
-                    "components": {c.name: _balance_dict(c.balance, tol, tol * scale) for c in ledger.components}},
+        "balance": balance_section(ledger, tol),
+        "throughput": throughput_section(ledger),
+        "bearings": None,  # filled by write_variant_reports (bgdsl.report.bearings)
         "files": dict(files or {}),
         "cosim": _cosim_dict(run, ledger),
         "loop_breakers": list(graph.loop_breakers),

@@ -10,28 +10,20 @@ the bond-graph drawing (`figures`: role → file name, only the files that exist
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
 
+from bgdsl.constants import COMPONENT_SELF_TOL
 from bgdsl.energy.ledger import Ledger
 from bgdsl.report.fmt import fmt_pct, num
+from bgdsl.report.table import md_cell as _md
+from bgdsl.report.table import md_table as _table
 
 #: Rows shown in the rankings (the rest are counted in a last line; energy.csv has all).
 TOP_COMPONENTS = 10
 TOP_ACTIVITY = 15
-TOP_INSTANCES = 30
+TOP_INSTANCES = 64  # the loom's 32 bearings all in one table
 
 WARN = "⚠"
-
-
-def _table(header: list[str], rows: list[list[str]], align: str = "") -> list[str]:
-    align = align or "l" + "r" * (len(header) - 1)
-    marks = {"l": "---", "r": "---:", "c": ":---:"}
-    return ["| " + " | ".join(header) + " |", "| " + " | ".join(marks[a] for a in align) + " |",
-            *["| " + " | ".join(r) + " |" for r in rows]]
-
-
-def _md(text: str) -> str:
-    """Text safe inside a table cell."""
-    return text.replace("|", "\\|")
 
 
 def _variant_line(v: dict) -> str:
@@ -59,7 +51,7 @@ def _solver_line(s: dict) -> str:
     return text + _md(s["message"])
 
 
-def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
+def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Sequence[str] = ()) -> str:
     s = summary
     label = f"{s['model']['name']} / {s['variant']['name']}"
     tot = s["totals"]
@@ -83,8 +75,10 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
         ["solver", _solver_line(s["solver"])],
         ["bgdsl", s["bgdsl_version"]],
     ], "ll")
-    out += ["", f"**Mean input power: {num(tot['mean_input_power_W'])} W** "
-            f"({num(tot['supplied_J'])} J supplied over {num(tot['duration_s'])} s).", ""]
+    out += ["", f"**Mean input power: {num(tot['mean_input_power_W'])} W** net"
+            + (f", **{num(s['throughput']['gross_input_power_W'])} W** gross (what the sources delivered, "
+               f"{num(s['throughput']['gross_supplied_J'])} J)" if s.get("throughput") else "")
+            + f" ({num(tot['supplied_J'])} J supplied net over {num(tot['duration_s'])} s).", ""]
 
     # ---------------------------------------------------------------- shares by category
     cats = s["by_category"]
@@ -160,22 +154,31 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
         out += ["", f"… and {len(acts) - TOP_ACTIVITY} more (see `energy.csv`)."]
     out += [""]
 
+    out += list(extra)  # the analysis sections (throughput, bearings: bgdsl.report.sections)
+
     # ---------------------------------------------------------------- balance
     g = s["balance"]["global"]
     tol = s["ledger"]["balance_tol"]
-    out += ["## Energy balance", "", "supplied = Δ stored + dissipated + residual; relative residual = "
-            "|residual| / max(|supplied|, |Δ stored| + |dissipated|).", ""]
+    judged = g.get("judged_relative", g["relative"])
+    kind = s["ledger"].get("kind", s["ledger"]["method"])
+    out += ["## Energy balance", "", "supplied = Δ stored + dissipated + residual. The balance is judged by "
+            "|residual| / max(gross supplied, |Δ stored| + |dissipated|) — by ½·throughput only when those are at "
+            f"round-off level against it (a lossless oscillator) —, at the tolerance of the `{kind}` ledger "
+            "this run used; the throughput-normalised figure is shown beside it.", ""]
+    rel_sup = g.get("relative_to_supplied")
     out += _table(["", "energy [J]"], [["supplied", num(g["supplied_J"], 10)], ["Δ stored", num(g["stored_J"], 10)],
                                        ["dissipated", num(g["dissipated_J"], 10)], ["residual", num(g["residual_J"])],
-                                       ["relative residual", f"{num(g['relative'], 3)} (tolerance {num(tol)})"]])
+                                       ["residual / gross supplied", num(rel_sup, 3) if rel_sup is not None else "—"],
+                                       ["relative residual (judged)", f"{num(judged, 3)} (tolerance {num(tol)})"],
+                                       ["relative residual (½·throughput normaliser)", num(g["relative"], 3)]])
     out += [""]
     if not g["ok"]:
-        out += [f"{WARN} **The energy balance does not close**: relative residual {num(g['relative'], 3)} > "
+        out += [f"{WARN} **The energy balance does not close**: relative residual {num(judged, 3)} > "
                 f"tolerance {num(tol)}" + (" — a finer `output_step` shrinks it (postprocessed ledger)."
                                            if s["ledger"]["method"] == "postprocess" else
                                            " — tighten `rtol`/`atol` in `simulate { … }`."), ""]
     else:
-        out += [f"The balance closes within the tolerance ({num(g['relative'], 3)} ≤ {num(tol)}).", ""]
+        out += [f"The balance closes within the tolerance ({num(judged, 3)} ≤ {num(tol)}).", ""]
     comps = s["balance"]["components"]
     if comps:
         out += ["Per component (supplied includes the energy that entered through its ports; a component "
@@ -188,6 +191,10 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
         bad = [n for n, b in comps.items() if not b["ok"]]
         if bad:
             out += ["", f"{WARN} the balance of {', '.join(f'`{n}`' for n in bad)} exceeds the tolerance."]
+        own = [n for n, b in comps.items() if b.get("large_against_own")]
+        if own:
+            out += ["", f"{WARN} residual above {num(100 * COMPONENT_SELF_TOL)} % of the component's own throughput "
+                    f"(the energy it handled): {', '.join(f'`{n}`' for n in own)}."]
         out += [""]
 
     # ---------------------------------------------------------------- co-simulation
