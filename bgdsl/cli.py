@@ -124,6 +124,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
                    help="kill a job that runs longer and record it as failed (overrides the study)")
     p.set_defaults(func=cmd_batch)
+    p = sub.add_parser("energy", help="energies of a stored run over a time window, by element, category, "
+                       "component, source, two-port and bearing (no re-simulation)",
+                       description="Read a run directory written by `bgdsl run` (OUT/<model>/<variant>) and print "
+                       "its energy ledger over a window [t1, t2] — exact: differences of the stored cumulative "
+                       "energies — with the throughput of sources and two-port components and the bearing "
+                       "diagnostics. Exit 0 ok, 2 for a bad window or directory.")
+    p.add_argument("run", metavar="RUN_DIR")
+    p.add_argument("--window", nargs="+", default=None, metavar="T1..T2 [UNIT]",
+                   help="the window, e.g. `0.4..0.6 s` or `400..600 ms` (default: the whole run)")
+    p.add_argument("--format", choices=("text", "csv", "json"), default="text",
+                   help="text (Markdown tables), csv (the table chosen by --by) or json (all tables)")
+    p.add_argument("--by", choices=("element", "category", "component", "source", "two_port", "bearing"),
+                   default="element", help="the table --format csv prints (default: element)")
+    p.add_argument("--min-life", type=float, default=None, metavar="HOURS",
+                   help="warn below this bearing rating life L10h (default: the run's, else 20000 h)")
+    p.add_argument("--min-s0", type=float, default=None, metavar="S0",
+                   help="warn below this bearing static safety (default: the run's, else 1.0)")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full, concise (one line each), json (JSON lines)")
+    p.set_defaults(func=cmd_energy)
+
     p = sub.add_parser("components", help="list component types of a library and the built-in implementations",
                        description="List the component types of a library file (fidelities, ports, signals, "
                        "parameters) and every registered built-in implementation; TYPE shows one of either.")
@@ -152,6 +173,39 @@ def cmd_components(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     print(text, end="" if text.endswith("\n") else "\n")
     return EXIT_MODEL if any(d.is_error for d in diags) else EXIT_OK
+
+
+def cmd_energy(args: argparse.Namespace) -> int:
+    from bgdsl.diagnostics import error, warning
+    from bgdsl.energy.window import WindowError, energy_window, load_run, parse_window
+    from bgdsl.report.bearings import DEFAULT_LIMITS, Limits
+    from bgdsl.report.window import window_json, window_tables, window_text
+
+    try:
+        stored = load_run(args.run)
+        t = stored.table["time"]
+        t1, t2 = parse_window(" ".join(args.window)) if args.window else (float(t.iloc[0]), float(t.iloc[-1]))
+        window = energy_window(stored, t1, t2)
+    except WindowError as exc:
+        emit([error(exc.code, str(exc), help=exc.help)], args.messages)
+        return EXIT_USAGE
+    for value, name in ((args.min_life, "--min-life"), (args.min_s0, "--min-s0")):
+        if value is not None and not value >= 0:
+            raise UsageError(f"{name} takes a number ≥ 0, got {value:g}")
+    stored_limits = stored.summary.get("bearings") or {}
+    limits = Limits(args.min_life if args.min_life is not None else stored_limits.get("min_life_h",
+                                                                                      DEFAULT_LIMITS.min_life_h),
+                    args.min_s0 if args.min_s0 is not None else stored_limits.get("min_s0", DEFAULT_LIMITS.min_s0))
+    emit([warning(code, message) for code, message in window.notes], args.messages)
+    if args.format == "csv":
+        print(window_tables(stored, window, limits)[args.by].to_csv(index=False), end="")
+    elif args.format == "json":
+        import json
+
+        print(json.dumps(window_json(stored, window, limits), indent=2, ensure_ascii=False, allow_nan=False))
+    else:
+        print(window_text(stored, window, limits), end="")
+    return EXIT_OK
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
