@@ -40,7 +40,7 @@ BALANCE_TOL_POSTPROCESS = 1e-3
 #: With co-simulated components the coupling's energy error is part of the residual; 0.5 % is the
 #: bound the mechanism co-simulation is held to at a 1 ms macro step.
 BALANCE_TOL_COSIM = 5e-3
-#: A component whose energy residual exceeds this share of its own throughput (the energy it
-#: handled) is flagged even when the residual is small against the whole machine's: 1 % of what a
-#: component carries is beyond the noise of every ledger kind (the loosest default is 5e-3).
+#: A component whose energy residual exceeds this share of its own net energy (max of supplied and
+#: Δstored + dissipated) is flagged even when the residual is small against the whole machine's:
+#: its loss figure is then uncertain by more than 1 %, beyond what a designer can act on.
 COMPONENT_SELF_TOL = 1e-2

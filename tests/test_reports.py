@@ -234,12 +234,12 @@ def test_summary_json_has_the_documented_keys(rc):
     assert cm.program.root.source.text.replace("\r\n", "\n") == text.replace("\r\n", "\n")
     assert set(s["solver"]) >= {"method", "rtol", "atol", "nfev", "n_steps", "wall_time_s", "status", "failure"}
     assert s["solver"]["method"] == "Radau" and s["solver"]["rtol"] == 1e-10 and s["solver"]["failure"] is None
-    assert s["ledger"] == {"method": "exact", "balance_tol": BALANCE_TOL_EXACT}
+    assert s["ledger"] == {"method": "exact", "kind": "exact", "balance_tol": BALANCE_TOL_EXACT}
     assert set(s["totals"]) == {"supplied_J", "stored_J", "dissipated_J", "activity_J", "duration_s",
                                 "mean_input_power_W"}
     assert s["totals"]["mean_input_power_W"] == pytest.approx(s["totals"]["supplied_J"] / 1.0)
     assert set(s["balance"]["global"]) == {"supplied_J", "stored_J", "dissipated_J", "residual_J", "relative",
-                                           "tolerance", "ok"}
+                                           "relative_to_supplied", "judged_relative", "tolerance", "ok"}
     assert (s["t_start"], s["t_end"]) == (0.0, 1.0)
     assert s["variant"]["name"] == "default" and s["variant"]["definition"] == []
     assert s["files"]["energy"] == "energy.csv" and s["files"]["graph"] == "graph.svg"
@@ -250,7 +250,10 @@ def test_summary_records_the_variant_definition_and_fidelities(drivetrain_all):
     s = json.loads((out / "drivetrain" / "ideal_gear" / "summary.json").read_text(encoding="utf-8"))
     assert s["variant"]["extends"] == ["baseline"]
     assert [d["text"] for d in s["variant"]["definition"]] == ["use gear = lossy", "use Gear = ideal"]
-    assert s["fidelity"]["gear"] == {"type": "Gear", "category": "gears", "fidelity": "ideal", "owner": None}
+    gear = s["fidelity"]["gear"]
+    assert {k: gear[k] for k in ("type", "category", "fidelity", "owner")} == {
+        "type": "Gear", "category": "gears", "fidelity": "ideal", "owner": None}
+    assert gear["builtin"] is None and gear["params"]["eta"] == 0.98  # an inline fragment; its parameters
     base = json.loads((out / "drivetrain" / "baseline" / "summary.json").read_text(encoding="utf-8"))
     assert base["fidelity"]["gear"]["fidelity"] == "lossy"
     assert base["model"]["sha256"] == s["model"]["sha256"]

@@ -74,12 +74,21 @@ def judged_relative(b: Balance, gross_supplied: float, throughput: float) -> flo
     return abs(b.residual_J) / max(scale, 1e-300)
 
 
+def large_against_own(b: Balance, throughput: float) -> bool:
+    """A component's residual is large against its own energy when it exceeds COMPONENT_SELF_TOL
+    of its net energy max(|supplied|, |Δstored| + |dissipated|) — its loss figure is then wrong by
+    that much — and is above what solver error can reach there (the exact ledger's tolerance × the
+    energy it handled, its throughput)."""
+    own = max(abs(b.supplied_J), abs(b.stored_J) + abs(b.dissipated_J))
+    residual = abs(b.residual_J)
+    return residual > COMPONENT_SELF_TOL * own and residual > BALANCE_TOL_EXACT * throughput
+
+
 def _balance_dict(b: Balance, tol: float, abs_tol: float = 0.0, gross: float | None = None,
-                  judged: float | None = None, own_tol: float | None = None) -> dict:
+                  judged: float | None = None, flagged: bool | None = None) -> dict:
     """`judged` (global): the relative residual that decides `ok`; else `relative` or the
-    absolute `abs_tol` decide, and `own_tol` (components: COMPONENT_SELF_TOL × own throughput)
-    flags a residual large against the component's own energy whatever the machine's scale."""
-    flagged = own_tol is not None and abs(b.residual_J) > own_tol
+    absolute `abs_tol` decide, and `flagged` (components: `large_against_own`) fails a residual
+    large against the component's own energy whatever the machine's scale."""
     if judged is not None:
         ok = judged <= tol
     else:
@@ -87,7 +96,7 @@ def _balance_dict(b: Balance, tol: float, abs_tol: float = 0.0, gross: float | N
     out = {"supplied_J": b.supplied_J, "stored_J": b.stored_J, "dissipated_J": b.dissipated_J,
            "residual_J": b.residual_J, "relative": b.relative,
            "relative_to_supplied": abs(b.residual_J) / gross if gross else None, "tolerance": tol, "ok": bool(ok)}
-    if own_tol is not None:
+    if flagged is not None:
         out["large_against_own"] = bool(flagged)
     return out
 
@@ -107,7 +116,7 @@ def balance_section(ledger: Ledger, tol: float) -> dict:
     scale = global_scale(b)
     entered = {f.name: f.in_J for f in component_flows(ledger, min_ends=1)}
     comps = {c.name: _balance_dict(c.balance, tol, tol * scale, entered.get(c.name),
-                                   own_tol=COMPONENT_SELF_TOL * c.throughput_J) for c in ledger.components}
+                                   flagged=large_against_own(c.balance, c.throughput_J)) for c in ledger.components}
     return {"global": glob, "components": comps}
 
 

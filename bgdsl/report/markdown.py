@@ -193,8 +193,9 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
             out += ["", f"{WARN} the balance of {', '.join(f'`{n}`' for n in bad)} exceeds the tolerance."]
         own = [n for n, b in comps.items() if b.get("large_against_own")]
         if own:
-            out += ["", f"{WARN} residual above {num(100 * COMPONENT_SELF_TOL)} % of the component's own throughput "
-                    f"(the energy it handled): {', '.join(f'`{n}`' for n in own)}."]
+            out += ["", f"{WARN} residual above {num(100 * COMPONENT_SELF_TOL)} % of the component's own energy "
+                    f"(max of supplied and Δ stored + dissipated: its loss figure is that uncertain): "
+                    f"{', '.join(f'`{n}`' for n in own)}."]
         out += [""]
 
     # ---------------------------------------------------------------- co-simulation
