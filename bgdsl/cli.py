@@ -366,7 +366,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{label}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, {cm.system.n_states} states, "
               f"{stats.n_steps} steps, {stats.nfev} rhs calls, {stats.wall_time_s:.3f} s → {run.timeseries}")
         print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
-              f"dissipated, {bal.stored_J:.4g} J stored; balance {bal.relative:.2g} "
+              f"dissipated, {bal.stored_J:.4g} J stored; balance {balance['judged_relative']:.2g} "
               f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
               f"→ {run.directory / 'report.md'}")
     if len(summaries) > 1 and model_dir is not None:

@@ -142,3 +142,21 @@ def test_cli_energy(exact_run, capsys):
     assert main(["energy", str(exact_run), "--window", "2..4 s"]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert "error[EX050]" in err and "help:" in err and "Traceback" not in err
+
+
+def test_window_of_a_cosimulated_run_names_what_it_leaves_out(tmp_path):
+    pytest.importorskip("exudyn")
+    model = Path(__file__).parent / "models" / "mechanism" / "cosim_rigid.bg"
+    cm = compile_model(model, "rigid")
+    run = run_variant(cm, tmp_path)
+    ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
+    doc = write_variant_reports(cm, run, ledger, run.directory, draw_graph=False)
+    assert doc["ledger"]["kind"] == "cosim"  # judged at the co-simulation's tolerance: it ran one
+    t0, t1 = doc["t_start"], doc["t_end"]
+    w = energy_window(run.directory, t0, t1)
+    assert [c for c, _m in w.notes] == ["WX051"]
+    units = [e for e in ledger.elements if e.kind == "unit"]
+    assert units and all(e.element in w.notes[0][1] for e in units)
+    # everything else is the run's ledger: the whole-run window differs by the units' rows only
+    rest = [e for e in ledger.elements if e.kind != "unit"]
+    assert w.ledger.balance.dissipated_J == pytest.approx(sum(e.dissipated_J for e in rest), rel=1e-9)

@@ -42,7 +42,7 @@ def comparison_frame(summaries: list[dict]) -> pd.DataFrame:
         t = s["totals"]
         row = {"variant": s["variant"]["name"], "baseline": False, "status": s["status"],
                "ledger_method": s["ledger"]["method"], **{k: t[k] for k in TOTALS},
-               "balance_relative": s["balance"]["global"]["relative"]}
+               "balance_relative": s["balance"]["global"].get("judged_relative", s["balance"]["global"]["relative"])}
         for c in cats:
             v = s["by_category"].get(c, {})
             row[f"{c}.dissipated_J"] = v.get("dissipated_J", 0.0)
