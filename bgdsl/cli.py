@@ -369,6 +369,10 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"dissipated, {bal.stored_J:.4g} J stored; balance {balance['judged_relative']:.2g} "
               f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
               f"→ {run.directory / 'report.md'}")
+        warned = (summaries[-1].get("bearings") or {}).get("warnings") or []
+        if warned:  # WX052/WX053: the details are in report.md and bearings.csv
+            print(f"  ⚠ bearings: {len(warned)} check{'s' if len(warned) != 1 else ''} below the thresholds "
+                  f"(rating life, static safety) → {run.directory / 'bearings.csv'}")
     if len(summaries) > 1 and model_dir is not None:
         _csv, md = write_comparison(model_dir, summaries)
         print(f"comparison of {len(summaries)} variants → {md}")

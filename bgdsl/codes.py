@@ -81,7 +81,7 @@ CODES: dict[str, str] = {
     "WX051": "energy window without the co-simulated units' own energies",
     "WX052": "bearing rating life below the threshold",
     "WX053": "bearing static safety below the threshold",
-    "WX054": "component energy residual large against its own throughput",
+    "WX054": "component energy residual large against its own energy",
 }
 
 
