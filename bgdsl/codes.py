@@ -75,6 +75,11 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    # ---- EX05x: analysis of stored results (bgdsl energy, bearing diagnostics)
+    "EX050": "energy window outside the stored run",
+    "EX051": "empty or reversed energy window",
+    "EX052": "malformed energy window",
+    "EX053": "stored run missing or without the cumulative energy columns",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",
@@ -82,6 +87,11 @@ CODES: dict[str, str] = {
     "WC002": "arbitrary causality choice",
     # ---- N: notes (what the compiler did for the model; not problems)
     "NC001": "dependent storage element merged into the state it is rigidly coupled to",
+    "WX050": "energy window moved to the stored output grid",
+    "WX051": "energy window without the co-simulated units' own energies",
+    "WX052": "bearing rating life below the threshold",
+    "WX053": "bearing static safety below the threshold",
+    "WX054": "component energy residual large against its own energy",
 }
 
 

@@ -86,7 +86,7 @@ import functools
 import math
 import re
 from bisect import bisect_right
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -785,15 +785,28 @@ def _opt(ctx, key: str, unit: str = "1") -> float | None:
     return number(ctx, key, None, _dim(unit), lo=0.0) if key in ctx.params else None
 
 
+def setup_of_args(args: Mapping[str, object]) -> SkfSetup:
+    """The `SkfSetup` of a `bearing.skf` instance from its arguments (SI floats and strings, as
+    the expansion checked them and `bgdsl.ir.bondgraph.Instance.builtin` keeps them; an absent
+    one takes its default). Raises BearingError."""
+    def opt(key: str) -> float | None:
+        value = args.get(key)
+        return None if value is None else float(value)  # type: ignore[arg-type]
+
+    return skf_setup(bearing_data(str(args.get("series") or "")), float(args["nu"]),  # type: ignore[arg-type]
+                     lubrication=str(args.get("lubrication", "grease")), K_rs=opt("K_rs"),
+                     seal=str(args.get("seal", "auto")), d_s=opt("d_s"), oil_level=opt("oil_level") or 0.0,
+                     mu_bl=float(args.get("mu_bl", MU_BL)), mu_EHL=opt("mu_EHL"), K_Z=opt("K_Z"))  # type: ignore[arg-type]
+
+
 def _skf(ctx) -> None:
-    series = text(ctx, "series") or ""
-    lubrication = choice(ctx, "lubrication", "grease", K_RS)
-    seal = choice(ctx, "seal", "auto", SEAL_CHOICES)
+    args = {"series": text(ctx, "series") or "", "lubrication": choice(ctx, "lubrication", "grease", K_RS),
+            "seal": choice(ctx, "seal", "auto", SEAL_CHOICES),
+            "nu": number(ctx, "nu", None, _dim("m^2/s"), lo=0.0, lo_open=True), "K_rs": _opt(ctx, "K_rs"),
+            "d_s": _opt(ctx, "d_s", "m"), "oil_level": _opt(ctx, "oil_level", "m"),
+            "mu_bl": number(ctx, "mu_bl", MU_BL, lo=0.0), "mu_EHL": _opt(ctx, "mu_EHL"), "K_Z": _opt(ctx, "K_Z")}
     try:
-        setup = skf_setup(bearing_data(series), number(ctx, "nu", None, _dim("m^2/s"), lo=0.0, lo_open=True),
-                          lubrication=lubrication, K_rs=_opt(ctx, "K_rs"), seal=seal, d_s=_opt(ctx, "d_s", "m"),
-                          oil_level=_opt(ctx, "oil_level", "m") or 0.0, mu_bl=number(ctx, "mu_bl", MU_BL, lo=0.0),
-                          mu_EHL=_opt(ctx, "mu_EHL"), K_Z=_opt(ctx, "K_Z"))
+        setup = setup_of_args(args)
     except BearingError as exc:
         raise ctx.fail(str(exc), help=exc.help) from None
     law = ctx.ext(f"{_MODULE}:skf_torque", setup.factory_params(_eps(ctx)), ctx.law_var("f"),
