@@ -22,7 +22,6 @@ from bgdsl.report.data import balance_tolerance
 from bgdsl.runner.simulate import run_variant
 
 REPO = Path(__file__).resolve().parents[1]
-MACHINE = (REPO / "models" / "lib" / "machine.bg").as_posix()
 RPM = 2 * math.pi / 60
 
 
@@ -36,8 +35,8 @@ def run(tmp_path: Path, text: str, name: str = "m.bg", variant: str | None = Non
     return doc, r.directory
 
 
-BEARING = f"""model onebearing "A 6205 at constant speed under a constant radial load"
-import "{MACHINE}"
+BEARING = """model onebearing "A 6205 at constant speed under a constant radial load"
+import machine
 w : Sf(1500 rpm)
 shaft : 1
 B : Bearing(series = "6205")
@@ -45,7 +44,7 @@ w -> shaft
 shaft -> B
 signal F_rad = 1000 N
 F_rad -> B.Fr
-simulate {{ t_end = 1 s, output_step = 10 ms, rtol = 1e-10, atol = 1e-12{{extra}} }}
+simulate { t_end = 1 s, output_step = 10 ms, rtol = 1e-10, atol = 1e-12{extra} }
 """
 
 
@@ -93,8 +92,8 @@ def test_iso_281_factors_of_a_deep_groove_bearing():
     assert p0 == pytest.approx([1000.0, 0.6 * 100 + 0.5 * 1000])  # P0 = max(0.6 Fr + 0.5 Fa, Fr)
 
 
-GEAR = f"""model geared "A torque through a gear of constant efficiency into an inertia, a damper and a load"
-import "{MACHINE}"
+GEAR = """model geared "A torque through a gear of constant efficiency into an inertia, a damper and a load"
+import machine
 drive : Se(10 N*m)
 gear : Gear(ratio = 3, eta = 0.95, p_eps = 1e-6 W)
 out : 1
@@ -106,7 +105,7 @@ gear.b -> out
 out -> J
 out -> D
 load -> out
-simulate {{ t_end = 2 s, output_step = 1 ms, rtol = 1e-10, atol = 1e-12 }}
+simulate { t_end = 2 s, output_step = 1 ms, rtol = 1e-10, atol = 1e-12 }
 """
 
 
