@@ -1,21 +1,212 @@
-"""Bounded on-disk caches (generated Python modules, compiled model libraries).
+"""The private on-disk cache (generated Python modules, compiled model libraries, parser tables).
 
-Contract: `prune(directory, pattern, keep)` deletes the least recently used files matching
-`pattern` beyond the newest `keep` (by modification time; `touch` on every use keeps a file
-young). A parameter sweep makes one model text per point, so without a bound a long study would
-fill the disk with one compiled library per point. Deleting is safe for readers on POSIX: a
-process that has a library loaded keeps its mapping; one that finds a file gone rebuilds it.
-Errors (a file removed by another process meanwhile) are ignored.
+Contract:
+- `root()` is `$BGDSL_CACHE` exactly when set, else `$XDG_CACHE_HOME/bgdsl`, else
+  `~/.cache/bgdsl`; `directory(kind)` is `root()/kind` ("codegen", "native", "parser").
+- `directory(kind)` creates missing directories with mode 0700 and returns the directory only if
+  it, and the cache root, are real directories owned by this user and writable by nobody else,
+  and no ancestor can be renamed by another user (writable by group or others without the
+  sticky bit). Otherwise — or when it cannot be created or written — it warns once and returns a
+  private directory for this process (`tempfile.mkdtemp`, 0700, removed at exit): never a shared
+  folder in the temporary directory.
+- `trusted_file(path)` is True only for a regular file (not a symlink) owned by this user and not
+  writable by group or others; nothing in the cache is imported or loaded unless it is.
+- `publish(path, data)` writes `data` under a temporary name and renames it into place (readers
+  never see half a file), with a `.sha256` record beside it; `verified(path)` re-hashes an entry
+  and compares it with that record. A broken or foreign entry is removed with a warning
+  (`reject`) and rebuilt by the caller.
+- `load_module(source)` imports generated Python text as a module. The module is made from the
+  text in memory, never from a file or a `.pyc` (nothing on disk is executed); a copy is kept in
+  the cache (`codegen/bg_<hash>.py`) for tracebacks and inspection, rewritten with a warning if
+  it differs from the text (truncated, altered) or is not a trusted file.
+- `prune(directory, pattern, keep)` deletes the least recently used files matching `pattern`
+  beyond the newest `keep` (by modification time; `touch` on every use keeps a file young). A
+  parameter sweep makes one model text per point, so without a bound a long study would fill the
+  disk. Deleting is safe for readers on POSIX: a process that has a library loaded keeps its
+  mapping; one that finds a file gone rebuilds it. Errors (a file removed by another process
+  meanwhile) are ignored.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import functools
+import hashlib
+import importlib.abc
+import importlib.util
 import os
+import shutil
+import stat
+import sys
+import tempfile
 from pathlib import Path
+from types import ModuleType
+
+from bgdsl.constants import CACHE_DIR_NAME
 
 #: Files kept per cache directory (the loom's libraries are ~160 kB, its modules ~90 kB).
 CACHE_KEEP = 256
+#: Environment variable naming the cache root (used as given, nothing above it is written).
+CACHE_ENV = "BGDSL_CACHE"
+_HASH_SUFFIX = ".sha256"
+_WARNED: set[str] = set()
+
+
+def warn(message: str) -> None:
+    """Tell the user once per process (stderr): the run goes on, the cause should be fixed."""
+    if message not in _WARNED:
+        _WARNED.add(message)
+        print(f"bgdsl: warning: {message}", file=sys.stderr)
+
+
+def root() -> Path:
+    """The cache root as configured (not checked, maybe absent)."""
+    given = os.environ.get(CACHE_ENV)
+    if given:
+        return Path(given)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / CACHE_DIR_NAME
+
+
+def _private_dir(path: Path) -> str | None:
+    """Why `path` is not a directory private to this user (None when it is)."""
+    try:
+        st = os.lstat(path)
+    except OSError as exc:
+        return f"cannot inspect it ({exc.strerror or exc})"
+    if not stat.S_ISDIR(st.st_mode):
+        return "it is not a directory" + (" (a symbolic link)" if stat.S_ISLNK(st.st_mode) else "")
+    if st.st_uid != os.getuid():
+        return f"it belongs to uid {st.st_uid}, not to you (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"it is writable by others (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def _safe_ancestors(path: Path) -> str | None:
+    """Why another user could swap `path` for a directory of theirs (None when nobody can)."""
+    for parent in path.parents:
+        try:
+            st = os.stat(parent)
+        except OSError:
+            continue
+        if st.st_uid not in (0, os.getuid()):
+            return f"{parent} belongs to uid {st.st_uid}"
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+            return f"{parent} is writable by others without the sticky bit"
+    return None
+
+
+def _make_private(path: Path) -> str | None:
+    """Create `path` (and missing parents) as 0700 directories; why it is unusable, or None."""
+    try:
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"cannot create it ({exc.strerror or exc})"
+    return _private_dir(path)
+
+
+@functools.cache
+def _process_dir() -> Path:
+    """A directory private to this process, removed when it exits."""
+    path = Path(tempfile.mkdtemp(prefix="bgdsl-cache-"))  # 0700, a name nobody can predict
+    atexit.register(shutil.rmtree, path, True)
+    return path
+
+
+def fallback(kind: str) -> Path:
+    """`kind`'s directory inside the private directory of this process."""
+    path = _process_dir() / kind
+    path.mkdir(mode=0o700, exist_ok=True)
+    return path
+
+
+def directory(kind: str) -> Path:
+    """The checked cache directory of `kind`, or this process's private one (with a warning)."""
+    base = root().expanduser()
+    base = Path(os.path.realpath(base)) if base.exists() else Path(os.path.abspath(base))
+    problem = _make_private(base)
+    where = base
+    if problem is None:
+        where = base / kind
+        problem = _make_private(where)
+    if problem is None and not os.access(where, os.W_OK | os.X_OK):
+        problem = "it is read-only"
+    if problem is None:
+        ancestors = _safe_ancestors(base)
+        if ancestors is not None:
+            problem = f"another user could replace it ({ancestors})"
+    if problem is None:
+        return where
+    warn(f"not using the cache {where}: {problem}; compiling into a private directory of this "
+         f"process instead (set {CACHE_ENV} to a directory of yours)")
+    return fallback(kind)
+
+
+def trusted_file(path: Path) -> bool:
+    """A regular file (no symlink) of this user that nobody else can write."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    return (stat.S_ISREG(st.st_mode) and st.st_uid == os.getuid()
+            and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH))
+
+
+def digest(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _record(path: Path) -> Path:
+    return path.with_name(path.name + _HASH_SUFFIX)
+
+
+def reject(path: Path, why: str) -> None:
+    """Remove a broken or foreign cache entry (and its record) so that it is rebuilt."""
+    warn(f"cache entry {path} {why}; rebuilding it")
+    for p in (path, _record(path)):
+        with contextlib.suppress(OSError):
+            p.unlink()
+
+
+def verified(path: Path) -> bool:
+    """Whether the entry exists, is trusted and matches its hash record; a present entry that
+    fails is rejected (warned about and removed)."""
+    if not os.path.lexists(path):
+        return False
+    record = _record(path)
+    if not (trusted_file(path) and trusted_file(record)):
+        reject(path, "is not a private file of yours (or its hash record is missing)")
+        return False
+    try:
+        expected = record.read_text(encoding="ascii").strip()
+        actual = digest(path.read_bytes())
+    except (OSError, UnicodeDecodeError):
+        reject(path, "cannot be read")
+        return False
+    if actual != expected:
+        reject(path, "does not match its recorded hash (truncated or altered)")
+        return False
+    return True
+
+
+def _write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # mode 0600
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+def publish(path: Path, data: bytes) -> None:
+    """Write a cache entry atomically, then its hash record (an entry without one is rebuilt).
+    Raises OSError when the directory cannot be written."""
+    _write(path, data)
+    _write(_record(path), (digest(data) + "\n").encode("ascii"))
 
 
 def touch(path: Path) -> None:
@@ -27,6 +218,8 @@ def prune(directory: Path, pattern: str, keep: int = CACHE_KEEP) -> int:
     """Delete all but the `keep` most recently used `pattern` files; returns how many went."""
     entries = []
     for p in directory.glob(pattern):
+        if p.name.endswith(_HASH_SUFFIX):
+            continue
         try:
             entries.append((p.stat().st_mtime, p))
         except OSError:
@@ -39,4 +232,60 @@ def prune(directory: Path, pattern: str, keep: int = CACHE_KEEP) -> int:
         with contextlib.suppress(OSError):
             p.unlink()
             removed += 1
+        with contextlib.suppress(OSError):
+            _record(p).unlink()
     return removed
+
+
+class _TextLoader(importlib.abc.SourceLoader):
+    """Loads a module from text held in memory. Without `path_stats` importlib neither reads nor
+    writes bytecode, so no `.pyc` beside the cached copy is ever trusted."""
+
+    def __init__(self, filename: str, data: bytes):
+        self._filename, self._data = filename, data
+
+    def get_filename(self, fullname: str) -> str:
+        return self._filename
+
+    def get_data(self, path: str) -> bytes:
+        return self._data
+
+
+def _keep_copy(path: Path, data: bytes) -> Path | None:
+    """Make `path` hold exactly `data` (a trusted file of ours); None when it cannot be written."""
+    if os.path.lexists(path):
+        try:
+            same = trusted_file(path) and path.read_bytes() == data
+        except OSError:
+            same = False
+        if same:
+            touch(path)
+            return path
+        reject(path, "differs from the generated code or is not a private file of yours")
+    try:
+        _write(path, data)
+    except OSError:
+        return None
+    prune(path.parent, "bg_*.py")  # a sweep writes one module per point: keep the cache bounded
+    return path
+
+
+def load_module(source: str) -> tuple[ModuleType, Path]:
+    """Import generated Python text (once per process and text); returns the module and the path
+    of its cached copy (under this process's private directory if the cache is unusable)."""
+    data = source.encode("utf-8")
+    key = digest(data)[:24]
+    name = f"bgdsl_generated_{key}"
+    if name in sys.modules:
+        module = sys.modules[name]
+        return module, Path(module.__file__ or "")
+    path = _keep_copy(directory("codegen") / f"bg_{key}.py", data)
+    if path is None:  # read-only or full: the copy goes to this process's private directory
+        path = _keep_copy(fallback("codegen") / f"bg_{key}.py", data) or Path(f"<generated {key}>")
+    loader = _TextLoader(str(path), data)
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
+    assert spec is not None
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    sys.modules[name] = module
+    return module, path

@@ -7,28 +7,22 @@ Contract: `generate_source(system)` returns the text of a Python module with
   `STATES`, `VARIABLES`, `X0`.
 The text is built from a closed set of tokens only — identifiers this module makes, float literals
 and the whitelisted math functions of `bgdsl.compiler.expr.FUNCTIONS` — never from model text, so
-loading it runs nothing a model author wrote. `load(source)` writes it to the cache directory
-(keyed by its hash, so an unchanged model is not written again) and imports it.
+loading it runs nothing a model author wrote. `load(source)` imports it (bgdsl.cache.load_module:
+from the text in memory, with a copy in the private cache for tracebacks and inspection).
 No sympy, no numpy in the per-call arithmetic: scalar Python is fastest for bond graphs of this size.
 """
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
-import os
 import re
-import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-from bgdsl.cache import prune, touch
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
 from bgdsl.compiler.expr import FUNCTIONS
 from bgdsl.compiler.linear import LtiForm, extract_lti
-from bgdsl.constants import CACHE_DIR_NAME, LTI_MIN_STATES
+from bgdsl.constants import LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
 
@@ -261,14 +255,6 @@ def _lti_lines(lti: LtiForm, names: Names, terms, integ) -> list[str]:
     return lines
 
 
-def cache_dir() -> Path:
-    root = os.environ.get("BGDSL_CACHE")
-    if root:
-        return Path(root)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / CACHE_DIR_NAME / "codegen"
-
-
 @dataclass(frozen=True)
 class LoadedCode:
     module: ModuleType
@@ -277,29 +263,9 @@ class LoadedCode:
 
 
 def load(source: str) -> LoadedCode:
-    """Write the generated source to the cache (atomically, once per content) and import it."""
-    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
-    directory = cache_dir()
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        directory = Path(tempfile.gettempdir()) / CACHE_DIR_NAME / "codegen"
-        directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"bg_{digest}.py"
-    if path.exists():
-        touch(path)
-    else:
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-        prune(directory, "bg_*.py")  # a sweep writes one module per point: keep the cache bounded
-    name = f"bgdsl_generated_{digest}"
-    if name in sys.modules:
-        return LoadedCode(sys.modules[name], path, source)
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    sys.modules[name] = module
+    """Import the generated source (bgdsl.cache.load_module: a checked copy in the cache, the
+    module itself made from the text in memory)."""
+    from bgdsl.cache import load_module
+
+    module, path = load_module(source)
     return LoadedCode(module, path, source)

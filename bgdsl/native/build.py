@@ -3,10 +3,13 @@
 Contract: `load_library(source, with_solver)` returns a `ctypes.CDLL` of `source` (linked with
 the RK45 integrator, rk45.c, when asked) or raises `NativeUnavailable` with a message a user can
 act on (no compiler, compiler error). The compiler is `$CC`, else the first of cc, gcc, clang on
-PATH. Libraries are cached under the hash of their sources, compiler and flags, written through
-a temporary file and a rename, so concurrent processes (batch jobs) never load a half-written
-file, and kept up to `bgdsl.cache.CACHE_KEEP`, least recently used out first; the integrator's
-object file is built once per machine. `kernel_source()` is the C
+PATH. Libraries are cached under the hash of their sources, compiler and flags in the private cache
+(`bgdsl.cache.directory("native")`), written through a temporary file and a rename, so concurrent
+processes (batch jobs) never load a half-written file, each with a hash record that is checked
+before the file is linked or loaded (an empty, truncated or foreign library is rebuilt with a
+warning, never silently skipped), and kept up to `bgdsl.cache.CACHE_KEEP`, least recently used out
+first; the integrator's object file is built once per machine. When the cache cannot be written
+the library is built in this process's private directory. `kernel_source()` is the C
 text of every library kernel (bgdsl/native/kernels/*.c, in name order).
 
 Flags (MODEL_FLAGS, SOLVER_FLAGS) without -ffast-math — fast-math would let the compiler reorder
@@ -23,11 +26,11 @@ import os
 import shutil
 import subprocess
 import tempfile
-from functools import cache
+from collections.abc import Callable
+from functools import cache as once
 from pathlib import Path
 
-from bgdsl.cache import prune, touch
-from bgdsl.compiler.codegen import cache_dir
+from bgdsl import cache
 
 NATIVE_DIR = Path(__file__).resolve().parent
 KERNEL_DIR = NATIVE_DIR / "kernels"
@@ -44,7 +47,7 @@ class NativeUnavailable(RuntimeError):
     """The native back end cannot be used here (the message says why)."""
 
 
-@cache
+@once
 def compiler() -> str | None:
     """The C compiler command, or None."""
     env = os.environ.get("CC")
@@ -56,22 +59,12 @@ def compiler() -> str | None:
     return None
 
 
-@cache
+@once
 def kernel_source() -> str:
     parts = []
     for path in sorted(KERNEL_DIR.glob("*.c")):
         parts.append(f"/* ---- {path.name} ---- */\n{path.read_text(encoding='utf-8')}")
     return "\n".join(parts)
-
-
-def _cache_dir() -> Path:
-    directory = cache_dir().parent / "native"
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        directory = Path(tempfile.gettempdir()) / "bgdsl" / "native"
-        directory.mkdir(parents=True, exist_ok=True)
-    return directory
 
 
 def _run(cmd: list[str], what: str) -> None:
@@ -81,12 +74,24 @@ def _run(cmd: list[str], what: str) -> None:
         raise NativeUnavailable(f"C compiler failed on {what} (running in Python):\n{first}")
 
 
-def _publish(built: Path, path: Path) -> None:
-    """Copy into the cache under a temporary name, then rename: never a half-written file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=path.suffix + ".tmp")
-    os.close(fd)
-    shutil.copyfile(built, tmp)
-    os.replace(tmp, path)
+def _cached(name: str, build: Callable[[Path], None]) -> Path:
+    """The verified cache entry `name`, built by `build(out)` in a private temporary directory and
+    published first if it is missing or broken; in this process's private directory when the
+    cache cannot be written."""
+    path = cache.directory("native") / name
+    if cache.verified(path):
+        cache.touch(path)
+        return path
+    with tempfile.TemporaryDirectory() as tmp:
+        built = Path(tmp) / name
+        build(built)
+        data = built.read_bytes()
+    try:
+        cache.publish(path, data)
+    except OSError:  # read-only or full cache: this process keeps its own copy
+        path = cache.fallback("native") / name
+        cache.publish(path, data)
+    return path
 
 
 def _key(cc: str, flags: tuple[str, ...], source: str) -> str:
@@ -102,13 +107,8 @@ def _compile(cc: str, source: str, flags: tuple[str, ...], what: str, out: Path)
 def _solver_object(cc: str) -> Path:
     """The integrator's object file: compiled once per machine (compiler, flags, rk45.c text)."""
     source = SOLVER_SOURCE.read_text(encoding="utf-8")
-    path = _cache_dir() / f"rk45_{_key(cc, SOLVER_FLAGS, source)}.o"
-    if not path.exists():
-        with tempfile.TemporaryDirectory() as tmp:
-            built = Path(tmp) / "rk45.o"
-            _compile(cc, source, SOLVER_FLAGS, "rk45.c", built)
-            _publish(built, path)
-    return path
+    return _cached(f"rk45_{_key(cc, SOLVER_FLAGS, source)}.o",
+                   lambda out: _compile(cc, source, SOLVER_FLAGS, "rk45.c", out))
 
 
 _LOADED: dict[str, ctypes.CDLL] = {}
@@ -125,19 +125,15 @@ def load_library(source: str, with_solver: bool = False) -> ctypes.CDLL:
     key = _key(cc, (*MODEL_FLAGS, *(SOLVER_FLAGS if with_solver else ())), source + "\0" + solver)
     if key in _LOADED:
         return _LOADED[key]
-    directory = _cache_dir()
-    path = directory / f"bg_{key}.so"
-    if path.exists():
-        touch(path)
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            model_o = Path(tmp) / "model.o"
-            _compile(cc, source, MODEL_FLAGS, "the model", model_o)
-            objects = [model_o, _solver_object(cc)] if with_solver else [model_o]
-            out = Path(tmp) / "model.so"
-            _run([cc, "-shared", "-o", str(out), *map(str, objects), "-lm"], "the link")
-            _publish(out, path)
-        prune(directory, "bg_*.so")
+
+    def build(out: Path) -> None:
+        model_o = out.with_name("model.o")
+        _compile(cc, source, MODEL_FLAGS, "the model", model_o)
+        objects = [model_o, _solver_object(cc)] if with_solver else [model_o]
+        _run([cc, "-shared", "-o", str(out), *map(str, objects), "-lm"], "the link")
+
+    path = _cached(f"bg_{key}.so", build)
+    cache.prune(path.parent, "bg_*.so")
     try:
         lib = ctypes.CDLL(str(path))
     except OSError as exc:  # pruned by another process between the check and the load

@@ -68,48 +68,45 @@ def lark_parser() -> Lark:
 
 
 def _cache_path(grammar: str) -> Path:
-    """`~/.cache/bgdsl/lark-<hash>.pickle` (`$BGDSL_CACHE/…` or `$XDG_CACHE_HOME/bgdsl/…` when
-    set, like the generated code's cache), one file per grammar text, lark and Python version.
-    Not lark's own `cache=True`, which writes a pickle into the shared temporary directory, and
-    not atomically."""
+    """`parser/lark-<hash>.pickle` in the private cache (bgdsl.cache), one file per grammar text,
+    lark and Python version. Not lark's own `cache=True`, which writes a pickle into the shared
+    temporary directory, and not atomically: a pickle runs code when loaded, so only a verified
+    entry of the private cache is ever read."""
     import hashlib
-    import os
     import sys
 
     import lark
 
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    directory = Path(os.environ.get("BGDSL_CACHE") or Path(base) / "bgdsl")
+    from bgdsl import cache
+
     key = f"{grammar}\0{lark.__version__}\0{sys.version_info[:2]}"
-    return directory / f"lark-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pickle"
+    return cache.directory("parser") / f"lark-{hashlib.sha256(key.encode()).hexdigest()[:20]}.pickle"
 
 
 def _load_cached(grammar: str) -> Lark | None:
+    from bgdsl import cache
+
     path = _cache_path(grammar)
+    if not cache.verified(path):
+        return None
     try:
         with open(path, "rb") as fh:
             return Lark.load(fh)
-    except Exception:  # absent, unreadable, or from an incompatible lark: build it afresh
+    except Exception:  # from an incompatible lark: build it afresh
         return None
 
 
 def _save_cached(grammar: str, parser: Lark) -> None:
-    import os
-    import tempfile
+    import contextlib
+    import io
 
-    path = _cache_path(grammar)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                parser.save(fh)
-            os.replace(tmp, path)  # atomic: concurrent jobs never read half a file
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    except OSError:  # no writable cache directory: every process builds its own parser
-        pass
+    from bgdsl import cache
+
+    buffer = io.BytesIO()
+    parser.save(buffer)
+    # atomic: concurrent jobs never read half; no writable cache: every process builds its own
+    with contextlib.suppress(OSError):
+        cache.publish(_cache_path(grammar), buffer.getvalue())
 
 
 def _describe(tok: Token) -> str:
