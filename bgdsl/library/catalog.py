@@ -17,7 +17,7 @@ from pathlib import Path
 from bgdsl.compiler.check import check_file
 from bgdsl.diagnostics import Diagnostic
 from bgdsl.ir.program import ComponentType
-from bgdsl.library.registry import Implementation, registry
+from bgdsl.library.registry import Implementation, origins, registry
 from bgdsl.source import SourceFile
 from bgdsl.syntax import ast
 
@@ -65,7 +65,7 @@ def describe_type(ct: ComponentType) -> str:
 
 
 def describe_impl(impl: Implementation) -> str:
-    lines = [f"{impl.name}" + (f" — {impl.doc}" if impl.doc else "")]
+    lines = [f"{impl.name}" + (f" — {impl.doc}" if impl.doc else ""), f"  from:    {origins()[impl.name]}"]
     ports = [f"{n} : {p.domain}" + (f" {p.causality}" if p.causality else "") for n, p in impl.ports.items()]
     lines.append("  ports:   " + (", ".join(ports) or "none"))
     if impl.inputs:

@@ -3,7 +3,11 @@
 Contract: maps dotted names to `Implementation` objects. Built-in ones are registered by bgdsl's
 own library modules; third-party packages add theirs through the entry-point group
 `bgdsl.implementations` (each entry point names a module or callable that returns an iterable of
-`Implementation`), loaded once, on first lookup, the same way as the built-ins. An implementation
+`Implementation`), loaded once, on first lookup, the same way as the built-ins. A name is never
+silently replaced: an implementation of a plug-in whose name is already taken (a built-in, or an
+earlier plug-in) is refused with a warning naming the entry point and its distribution, unless
+`BGDSL_PLUGIN_OVERRIDE` lists that name (comma-separated, or `*` for all). `origins()` says
+where each implementation comes from ("built-in" or the distribution's name). An implementation
 declares its interface — power ports with domain and causality, signal inputs and outputs,
 parameters — and `check_interface` proves that a component's fidelity that uses it keeps the
 component's interface, naming the port that differs.
@@ -12,13 +16,18 @@ component's interface, naming the port that differs.
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 
+from bgdsl.cache import warn
 from bgdsl.diagnostics import Diagnostic, Note, error
 
 ENTRY_POINT_GROUP = "bgdsl.implementations"
+#: Names (comma-separated, or `*`) that plug-ins may take over from a built-in or another plug-in.
+OVERRIDE_ENV = "BGDSL_PLUGIN_OVERRIDE"
+BUILTIN = "built-in"
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,7 @@ _BUILTIN_MODULES: tuple[str, ...] = ("bgdsl.library.gear", "bgdsl.library.bearin
                                      "bgdsl.library.motor", "bgdsl.library.cam", "bgdsl.library.control",
                                      "bgdsl.library.shaft", "bgdsl.library.mechanism")
 _EXTERN_MODULES: set[str] = set()
+_ORIGINS: dict[str, str] = {}
 
 
 def register(impls: Iterable[Implementation], table: dict[str, Implementation]) -> None:
@@ -108,15 +118,49 @@ def register(impls: Iterable[Implementation], table: dict[str, Implementation]) 
         table[impl.name] = impl
 
 
+def _override_allowed(name: str) -> bool:
+    allowed = {n.strip() for n in os.environ.get(OVERRIDE_ENV, "").split(",") if n.strip()}
+    return "*" in allowed or name in allowed
+
+
+def _distribution(ep: metadata.EntryPoint) -> str:
+    dist = getattr(ep, "dist", None)
+    name = getattr(dist, "name", None) or (dist.metadata["Name"] if dist is not None else None)
+    return name or f"the package of {ep.value}"
+
+
+def _register_plugin(ep: metadata.EntryPoint, impls: Iterable[Implementation],
+                     table: dict[str, Implementation]) -> bool:
+    """Add a plug-in's implementations that take no name already given (unless the user allows
+    it); warns about each refused one. True when at least one was added."""
+    dist = _distribution(ep)
+    added = False
+    for impl in impls:
+        taken = _ORIGINS.get(impl.name)
+        if taken is not None and not _override_allowed(impl.name):
+            owner = "is built in" if taken == BUILTIN else f"comes from `{taken}`"
+            warn(f"plug-in entry point `{ep.name} = {ep.value}` of distribution `{dist}` provides "
+                 f"`{impl.name}`, which {owner}; refused (set {OVERRIDE_ENV}={impl.name} to let it "
+                 "replace that one)")
+            continue
+        table[impl.name] = impl
+        _ORIGINS[impl.name] = dist
+        added = True
+    return added
+
+
 @functools.cache
 def registry() -> Mapping[str, Implementation]:
     """All implementations: bgdsl's own, then those of installed plug-ins (a plug-in that fails to
-    load is skipped; `bgdsl components` reports it)."""
+    load is skipped; one that takes a name already given is refused, see the module's contract)."""
     import importlib
 
     table: dict[str, Implementation] = {}
+    _ORIGINS.clear()
     for mod_name in _BUILTIN_MODULES:
-        register(importlib.import_module(mod_name).IMPLEMENTATIONS, table)
+        impls = list(importlib.import_module(mod_name).IMPLEMENTATIONS)
+        register(impls, table)
+        _ORIGINS.update({impl.name: BUILTIN for impl in impls})
         _EXTERN_MODULES.add(mod_name)
     try:
         eps = metadata.entry_points(group=ENTRY_POINT_GROUP)
@@ -125,12 +169,18 @@ def registry() -> Mapping[str, Implementation]:
     for ep in eps:
         try:
             loaded = ep.load()
-            impls = loaded() if callable(loaded) else loaded.IMPLEMENTATIONS
-            register(impls, table)
-            _EXTERN_MODULES.add(ep.value.split(":")[0])
+            impls = list(loaded() if callable(loaded) else loaded.IMPLEMENTATIONS)
         except Exception:
             continue
+        if _register_plugin(ep, impls, table):
+            _EXTERN_MODULES.add(ep.value.split(":")[0])
     return table
+
+
+def origins() -> Mapping[str, str]:
+    """Where each implementation comes from: "built-in" or the plug-in distribution's name."""
+    registry()
+    return dict(_ORIGINS)
 
 
 def extern_allowed(module_name: str) -> bool:

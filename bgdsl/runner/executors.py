@@ -2,8 +2,12 @@
 
 Contract: `run_jobs(jobs, executor, on_event)` runs every job and returns one record per job (the
 worker's `job.json` record, or a failure record made here when the job's process died), in job
-order. Every job runs as `python -m bgdsl.runner.worker JOB.json` — a separate process — so a crash
-in a native solver (Exudyn) fails that job only. Executors:
+order. Every job runs as its own Python process (`job_command`: bgdsl.runner.worker on JOB.json) so
+a crash in a native solver (Exudyn) fails that job only. The process is isolated from the current
+directory: Python starts with `-I` (no current directory, PYTHON* variables or user site on its
+path) and its `sys.path` is set to this interpreter's without the entries that mean the current
+directory ("" and "."), so a `bgdsl/` folder, a `sitecustomize.py` or a plug-in's metadata in the
+working directory is never imported. Executors:
   LocalExecutor(n)     n worker threads, each supervising one job process at a time (default);
   DaskExecutor(addr)   a dask.distributed Client on a scheduler address; each task supervises one job
                        process on its worker. A worker that dies mid-job gives that job a failure
@@ -79,6 +83,23 @@ class _Processes:
 RUNNING = _Processes()
 
 
+#: The job process's first code: the path the supervising interpreter resolved (argv[1], JSON),
+#: then the worker module as `__main__` with the job file as its argument.
+_BOOTSTRAP = ("import json, runpy, sys; sys.path[:] = json.loads(sys.argv.pop(1)); "
+              "runpy.run_module('bgdsl.runner.worker', run_name='__main__', alter_sys=True)")
+
+
+def job_path() -> list[str]:
+    """This interpreter's import path without the entries that mean "the current directory"
+    (absolute entries stay: an editable install or PYTHONPATH put them there on purpose)."""
+    return [p for p in sys.path if p not in ("", ".")]
+
+
+def job_command(job_file: str) -> list[str]:
+    """The command line of a job process (isolated from the current directory)."""
+    return [sys.executable, "-I", "-c", _BOOTSTRAP, json.dumps(job_path()), job_file]
+
+
 def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
     """Run one job as its own Python process and return its record (a failure record if it died,
     or if it ran longer than `timeout` seconds: then it is killed, with its children). Top-level
@@ -90,7 +111,7 @@ def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
     env = {**os.environ, **_JOB_ENV, "BGDSL_SUPERVISOR_PID": str(os.getpid())}  # the job ends if this one dies
     t0 = time.time()
     try:
-        proc = subprocess.Popen([sys.executable, "-m", "bgdsl.runner.worker", path], stdout=subprocess.PIPE,
+        proc = subprocess.Popen(job_command(path), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=env)
         if not RUNNING.add(proc):  # Ctrl-C came while this thread was starting its next job
             proc.terminate()
