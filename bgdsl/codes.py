@@ -25,6 +25,8 @@ CODES: dict[str, str] = {
     "ES010": "keyword used as a name",
     "ES011": "invalid junction (only `0` and `1` are junctions)",
     "ES012": "invalid escape or string",
+    "ES030": "input file is not a regular file (FIFO, device, socket)",
+    "ES031": "input file larger than the limit",
     # ---- ER: names, imports, structure
     "ER001": "undefined name",
     "ER002": "duplicate name",
@@ -44,6 +46,9 @@ CODES: dict[str, str] = {
     "ER016": "invalid simulate setting",
     "ER017": "interface port not connected exactly once inside a fidelity",
     "ER018": "invalid `via` loop-breaker",
+    "ER050": "path leaves the model's directory tree while reads are confined",
+    "ER051": "import of a file that is not a .bg file",
+    "ER052": "data table that is not a .csv file",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
@@ -67,6 +72,8 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    "EX030": "output directory cannot be created or written",
+    "EX031": "batch larger than the limit on jobs",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",

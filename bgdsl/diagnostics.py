@@ -6,6 +6,10 @@ notes that may point elsewhere, a help line) and collect them in a `DiagnosticBa
 cannot go on raises `CompileError` carrying everything collected so far. Only the CLI renders —
 `render_full` (rustc-style with source line and carets), `render_concise` (one line, for grep,
 editors and CI) or `render_json` (one JSON object per line) — and only it decides about colour.
+Rendered text never carries a line break or control character that came from a model: messages,
+labels, notes, help and paths go through `bgdsl.escape.one_line` (a concise diagnostic stays one
+line, a terminal is never sent an escape sequence), and a quoted source line shows U+FFFD for a
+control character (one for one, so the carets stay under their column).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from bgdsl.codes import CODES
+from bgdsl.escape import CONTROL_CHARS, one_line
 from bgdsl.source import Span
 
 
@@ -133,7 +138,7 @@ def _caret_lines(span: Span, label: str | None, color: bool, sev: str) -> list[s
         n = max(1, len(text) - col + 1) if end_line > line else 1
     else:
         n = max(1, end_col - col)
-    shown = text.expandtabs(1)
+    shown = CONTROL_CHARS.sub("\ufffd", text.expandtabs(1))
     marks = " " * (col - 1) + "^" * n + (f" {label}" if label else "")
     return [_paint(gutter, "blue", color),
             _paint(f"{line:>{width}} |", "blue", color) + f" {shown}",
@@ -143,23 +148,23 @@ def _caret_lines(span: Span, label: str | None, color: bool, sev: str) -> list[s
 def render_full(diag: Diagnostic, color: bool = False) -> str:
     """rustc-style: `error[CODE]: message`, `--> file:line:col`, source line, carets, notes, help."""
     sev = diag.severity.value
-    out = [_paint(f"{sev}[{diag.code}]", sev, color) + _paint(f": {diag.message}", "bold", color)]
+    out = [_paint(f"{sev}[{diag.code}]", sev, color) + _paint(f": {one_line(diag.message)}", "bold", color)]
     if diag.span is not None:
-        out.append(_paint("  --> ", "blue", color) + str(diag.span))
-        out.extend(_caret_lines(diag.span, diag.label, color, sev))
+        out.append(_paint("  --> ", "blue", color) + one_line(str(diag.span)))
+        out.extend(_caret_lines(diag.span, one_line(diag.label) if diag.label else None, color, sev))
     for note in diag.notes:
-        where = f" (at {note.span})" if note.span is not None else ""
-        out.append("   = " + _paint("note", "note", color) + f": {note.message}{where}")
+        where = f" (at {one_line(str(note.span))})" if note.span is not None else ""
+        out.append("   = " + _paint("note", "note", color) + f": {one_line(note.message)}{where}")
     if diag.help:
-        out.append("   = " + _paint("help", "help", color) + f": {diag.help}")
+        out.append("   = " + _paint("help", "help", color) + f": {one_line(diag.help)}")
     return "\n".join(out)
 
 
 def render_concise(diag: Diagnostic) -> str:
     """One line: `file:line:col: error[CODE]: message (help: …)`."""
-    where = f"{diag.span}: " if diag.span is not None else ""
-    tail = f" (help: {diag.help})" if diag.help else ""
-    return f"{where}{diag.severity.value}[{diag.code}]: {diag.message}{tail}"
+    where = f"{one_line(str(diag.span))}: " if diag.span is not None else ""
+    tail = f" (help: {one_line(diag.help)})" if diag.help else ""
+    return f"{where}{diag.severity.value}[{diag.code}]: {one_line(diag.message)}{tail}"
 
 
 def to_json(diag: Diagnostic) -> dict:

@@ -17,10 +17,13 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class SourceFile:
-    """One model file: its path as the user gave it (for messages) and its text."""
+    """One model file: its path as the user gave it (for messages) and its text. `root` is the
+    directory of the model tree it belongs to (the folder of the model given to bgdsl; "" for
+    that model itself and for text without a file): confined reads stay inside it."""
 
     path: str
     text: str
+    root: str = ""
     _line_starts: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -138,10 +141,23 @@ def decode_source(path: str, data: bytes) -> SourceFile:
     return SourceFile(path, text.replace("\r\n", "\n"))
 
 
-def read_source(path: str | Path, shown_as: str | None = None) -> SourceFile:
-    """Read and decode a model file; OS errors become SourceReadError (code ES009)."""
+def read_source(path: str | Path, shown_as: str | None = None, root: str | Path = "") -> SourceFile:
+    """Read and decode a model file (a regular file of at most `bgdsl.paths.MAX_MODEL_BYTES`);
+    OS errors become SourceReadError ES009, a FIFO or device ES030, a file too large ES031. The
+    error of a file not named `.bg` quotes none of its text."""
+    from bgdsl.paths import MAX_MODEL_BYTES, InputRefused, read_bounded
+
     try:
-        data = Path(path).read_bytes()
+        data = read_bounded(path, MAX_MODEL_BYTES)
     except OSError as exc:
         raise SourceReadError("ES009", f"cannot read `{path}`: {exc.strerror or exc}") from None
-    return decode_source(shown_as or str(path), data)
+    except InputRefused as exc:
+        raise SourceReadError(exc.code, f"`{path}` is not read: {exc.message}",
+                              hint="a model is a regular .bg text file") from None
+    try:
+        decoded = decode_source(shown_as or str(path), data)
+    except SourceReadError as exc:
+        if not str(path).lower().endswith(".bg"):  # not a model: nothing of it goes into a message
+            exc.text, exc.offset = "", 0
+        raise
+    return SourceFile(decoded.path, decoded.text, str(root))

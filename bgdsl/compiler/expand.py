@@ -51,11 +51,18 @@ class ExpandContext:
         return tuple(dict.fromkeys((self.base_dir, self.component_dir)))
 
     def resolve_path(self, text: str) -> Path | None:
-        """A data file named by an implementation argument: absolute, or relative to `search_dirs`
-        (the first that has it); None when there is none."""
+        """A data table named by an implementation argument: absolute, or relative to `search_dirs`
+        (the first that has it); None when there is none. A name that is not a .csv file, or one
+        outside the model's tree while reads are confined (bgdsl.paths), is refused (ER052/ER050)."""
+        from bgdsl.paths import data_file_refusal
+
         path = Path(text)
         candidates = [path] if path.is_absolute() else [d / path for d in self.search_dirs]
-        return next((c for c in candidates if c.is_file()), None)
+        found = next((c for c in candidates if c.is_file()), None)
+        refused = data_file_refusal(text, found or candidates[0], self.span)
+        if refused is not None:
+            raise CompileError([refused])
+        return found
 
     # ------------------------------------------------------------ values
     def param(self, key: str, default: object = None) -> object:

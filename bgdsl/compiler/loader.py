@@ -17,6 +17,7 @@ from pathlib import Path
 
 from bgdsl.constants import MAX_IMPORT_DEPTH
 from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.paths import CONFINE_HELP, confinement, import_refusal
 from bgdsl.source import SourceFile, SourceReadError, Span, read_source
 from bgdsl.syntax import ast
 from bgdsl.syntax.parser import parse_source
@@ -75,6 +76,7 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
     except SourceReadError as exc:
         result.diagnostics.append(_read_error(exc, str(path)))
         return result
+    tree = str(path.resolve().parent)  # the model's directory tree (confined reads stay inside)
     order: list[str] = []
     stack: list[str] = []
     sources: dict[str, SourceFile] = {_key(path): root_source}
@@ -96,6 +98,11 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
 
     def _follow(stmt: ast.Import, importer: str, importer_path: Path) -> None:
         target = (importer_path.parent / stmt.path)
+        for code, refused, hint in (("ER051", import_refusal(stmt.path), None),
+                                    ("ER050", confinement(stmt.path, target, Path(tree)), CONFINE_HELP)):
+            if refused:  # refused before it is opened: nothing of it is read or quoted
+                result.diagnostics.append(error(code, refused, stmt.path_span, help=hint))
+                return
         tkey = _key(target)
         if tkey in stack:
             cycle = [*stack[stack.index(tkey):], tkey]
@@ -124,7 +131,7 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
                 help=hint or "import paths are relative to the file that imports"))
             return
         try:
-            src = sources.get(tkey) or read_source(target, shown_as=_shown(target))
+            src = sources.get(tkey) or read_source(target, shown_as=_shown(target), root=tree)
         except SourceReadError as exc:
             result.diagnostics.append(_read_error(exc, _shown(target)))
             return

@@ -606,13 +606,14 @@ def load_loss_table(path: str | Path) -> LossTable:
                      under loads |Fr|, |Fa| (≥ 0); no NaN or infinite value.
     """
     from bgdsl.compiler.units import UnitError, parse_unit
+    from bgdsl.paths import MAX_TABLE_BYTES, InputRefused, read_text
 
     try:
-        content = Path(path).read_text(encoding="utf-8")
+        content = read_text(path, MAX_TABLE_BYTES)  # a regular file, bounded, UTF-8
     except OSError as exc:
         raise TableError(f"cannot read the file ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise TableError("the file is not UTF-8 text") from None
+    except InputRefused as exc:
+        raise TableError(f"the file is not read: {exc.message}") from None
     lines = [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 3:
         raise TableError("a loss table needs a header row, a unit row and at least one data row")
@@ -621,7 +622,7 @@ def load_loss_table(path: str | Path) -> LossTable:
     unknown = [c for c in names if c not in _TABLE_COLUMNS]
     if unknown or len(set(names)) != len(names) or "omega" not in names or "T" not in names:
         raise TableError(f"the header must name the columns omega, Fr, Fa, T (omega and T required, "
-                         f"each once); it is `{header.strip()}`", line=hl)
+                         f"each once); it is `{header.strip()[:80]}`", line=hl)
     unit_cells = [c.strip() for c in units.split(",")]
     if len(unit_cells) != len(names):
         raise TableError(f"the unit row has {len(unit_cells)} cells for {len(names)} columns", line=ul)

@@ -318,50 +318,68 @@ class LossMap:
 
 
 class MapError(ValueError):
-    pass
+    """A loss map that cannot be used; `line` is the file line (1-based) when one is at fault."""
+
+    def __init__(self, message: str, line: int | None = None):
+        super().__init__(message if line is None else f"line {line}: {message}")
+        self.message, self.line = message, line
 
 
 def read_loss_map(path: str | Path) -> LossMap:
-    """Read and validate a loss-torque map CSV (SI units):
+    """Read and validate a loss-torque map CSV (SI units; UTF-8 text, a regular file of at most
+    `bgdsl.paths.MAX_TABLE_BYTES`):
 
         # comment lines start with '#'
         speed_rad_s, -40, -20, 0, 20, 40        ← first cell a label, then the torque axis [N·m]
         0,    1.2, 0.8, 0.5, 0.8, 1.2            ← speed [rad/s], then T_loss [N·m] per torque
         100,  ...
 
-    Both axes strictly increasing with at least two points, every value finite and ≥ 0."""
-    try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise MapError(f"cannot read the loss map `{path}`: {exc.strerror}") from None
-    if len(rows) < 3:
-        raise MapError(f"`{path}`: a loss map needs a header row and at least two speed rows")
+    Both axes strictly increasing with at least two points, every value finite and ≥ 0. Raises
+    MapError naming the file line at fault."""
+    from bgdsl.paths import MAX_TABLE_BYTES, InputRefused, read_text
 
-    def num(cell: str, where: str) -> float:
+    try:
+        text = read_text(path, MAX_TABLE_BYTES)
+    except OSError as exc:
+        raise MapError(f"cannot read the file ({exc.strerror or exc})") from None
+    except InputRefused as exc:
+        raise MapError(f"the file is not read: {exc.message}") from None
+    try:
+        rows = [(n, r) for n, line in enumerate(text.split("\n"), start=1)
+                for r in csv.reader([line]) if r and not r[0].lstrip().startswith("#")]
+    except csv.Error as exc:
+        raise MapError(f"not CSV text ({exc})") from None
+    if len(rows) < 3:
+        raise MapError("a loss map needs a header row and at least two speed rows")
+
+    def num(cell: str, line: int, where: str) -> float:
+        shown = cell.strip()[:40]
         try:
             x = float(cell)
         except ValueError:
-            raise MapError(f"`{path}`: {where}: `{cell.strip()}` is not a number") from None
+            raise MapError(f"{where}: `{shown}` is not a number", line) from None
         if not math.isfinite(x):
-            raise MapError(f"`{path}`: {where}: `{cell.strip()}` is not finite (NaN/inf)")
+            raise MapError(f"{where}: `{shown}` is not finite (NaN/inf)", line)
         return x
 
-    torques = [num(c, f"header, column {k + 2}") for k, c in enumerate(rows[0][1:])]
+    head_line, head = rows[0]
+    torques = [num(c, head_line, f"header, column {k + 2}") for k, c in enumerate(head[1:])]
     if len(torques) < 2:
-        raise MapError(f"`{path}`: the torque axis (header row) needs at least two values")
+        raise MapError("the torque axis (header row) needs at least two values", head_line)
     speeds, values = [], []
-    for n, row in enumerate(rows[1:], start=2):
+    for line, row in rows[1:]:
         if len(row) != len(torques) + 1:
-            raise MapError(f"`{path}`: row {n} has {len(row) - 1} values, the header has {len(torques)} torques")
-        speeds.append(num(row[0], f"row {n}, speed"))
-        vals = [num(c, f"row {n}, column {k + 2}") for k, c in enumerate(row[1:])]
+            raise MapError(f"the row has {len(row) - 1} values, the header has {len(torques)} torques", line)
+        speeds.append(num(row[0], line, "speed"))
+        vals = [num(c, line, f"column {k + 2}") for k, c in enumerate(row[1:])]
         if any(v < 0 for v in vals):
-            raise MapError(f"`{path}`: row {n}: a loss torque is negative")
+            raise MapError("a loss torque is negative", line)
         values.append(vals)
-    for name, axis in (("torque", torques), ("speed", speeds)):
-        if any(b <= a for a, b in zip(axis, axis[1:])):
-            raise MapError(f"`{path}`: the {name} axis is not strictly increasing")
+    if any(b <= a for a, b in zip(torques, torques[1:])):
+        raise MapError("the torque axis is not strictly increasing", head_line)
+    for (line, _row), a, b in zip(rows[2:], speeds, speeds[1:]):
+        if b <= a:
+            raise MapError(f"the speed axis is not strictly increasing ({b:g} after {a:g})", line)
     return LossMap(speeds, torques, values)
 
 
@@ -428,13 +446,17 @@ def _map(ctx) -> None:
            "k2": number(ctx, "cdm_k2", 0.0, POWER, lo=0.0)}
     file = text(ctx, "file")
     if file is not None:
-        path = Path(file)
-        if not path.is_absolute() and ctx.span is not None:
-            path = Path(ctx.span.source.path).parent / path
+        path = ctx.resolve_path(file)
+        if path is None:
+            tried = ", ".join(str(d / file) for d in ctx.search_dirs)
+            raise ctx.fail(f"loss map `{file}` not found (looked for {tried})",
+                           help="a relative path starts at the folder of the model file that declares the "
+                                "instance, then at that of the file that declares the component")
         try:
             table = read_loss_map(path)
         except MapError as exc:
-            raise ctx.fail(str(exc), help="see bgdsl.library.motor.read_loss_map for the format") from None
+            raise ctx.fail(f"loss map `{file}`, {exc}" if exc.line else f"loss map `{file}`: {exc}",
+                           help=f"file {path}; format: see bgdsl.library.motor.read_loss_map") from None
         t_n = number(ctx, "T_rated", 0.0, TORQUE, lo=0.0)
         if (cdm["k1"] or cdm["k2"]) and t_n <= 0:
             raise ctx.fail("converter losses k1, k2 need the rated torque `T_rated` with a CSV map")

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections import defaultdict
 
 from bgdsl.energy.ledger import Ledger
+from bgdsl.escape import markdown_text
 from bgdsl.report.fmt import fmt_pct, num
 
 #: Rows shown in the rankings (the rest are counted in a last line; energy.csv has all).
@@ -30,8 +31,8 @@ def _table(header: list[str], rows: list[list[str]], align: str = "") -> list[st
 
 
 def _md(text: str) -> str:
-    """Text safe inside a table cell."""
-    return text.replace("|", "\\|")
+    """Text from a model or a solver shown literally, also inside a table cell (bgdsl.escape)."""
+    return markdown_text(text)
 
 
 def _variant_line(v: dict) -> str:
@@ -65,7 +66,7 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
     tot = s["totals"]
     out: list[str] = [f"# Energy report: {label}", ""]
     if s["model"]["doc"]:
-        out += [f"> {s['model']['doc']}", ""]
+        out += [f"> {_md(s['model']['doc'])}", ""]
     if s["status"] != "ok":
         f = s["solver"]["failure"] or {}
         out += [f"{WARN} **The simulation failed** at t = {num(f.get('t_reached'))} s "

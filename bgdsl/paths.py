@@ -1,0 +1,147 @@
+"""Input files: what may be read, and how much.
+
+Contract:
+- `read_bounded(path, limit)` returns the bytes of a regular file of at most `limit` bytes, or
+  raises `InputRefused` (code ES030 for a FIFO, device, socket …; ES031 for a file over the
+  limit) or OSError (absent, a directory, no permission). A FIFO or a device is never opened for
+  reading (no hang on a pipe without writer, no endless read of /dev/zero), and a file that grows
+  past the limit while it is read (or a /proc file reporting size 0) is cut off at limit + 1 byte.
+- Confined reads (`confined()`: `--confine` or `BGDSL_CONFINE=1`): `confinement(written, target,
+  root)` says why a path written in a model (an import, a data table) may not be read — it is
+  absolute, `..` leads out of the model's directory tree (the folder of the model given to
+  bgdsl), or a symbolic link does — or None when it may. Unconfined, every path may be read.
+- `read_text(path, limit)` is `read_bounded` decoded as UTF-8, naming the line of a bad byte.
+- `import_refusal(written)`: only `.bg` files are imported; `table_refusal(written)`: data tables
+  are `.csv` files. So a diagnostic only ever quotes model and table text, never a file such as
+  the kernel's per-process environment that happened to be named.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from bgdsl.diagnostics import Diagnostic
+    from bgdsl.source import Span
+
+#: Largest model (.bg) file read: far above the largest real model (the loom is ~30 kB), low
+#: enough that a runaway generated file or a wrong path is refused before it fills memory.
+MAX_MODEL_BYTES = 16 * 1024 * 1024
+#: Largest data table (.csv): a 20000-point bearing grid is ~1.5 MB.
+MAX_TABLE_BYTES = 16 * 1024 * 1024
+#: Largest study file (YAML).
+MAX_STUDY_BYTES = 1024 * 1024
+#: Environment variable that turns confinement on (what `--confine` sets, so jobs inherit it).
+CONFINE_ENV = "BGDSL_CONFINE"
+
+
+def read_text(path: str | Path, limit: int) -> str:
+    """A bounded regular file (`read_bounded`) decoded as UTF-8 (a BOM dropped, CRLF → LF);
+    InputRefused ES007 names the line of the first byte that is not UTF-8."""
+    data = read_bounded(path, limit)
+    try:
+        return data.decode("utf-8-sig").replace("\r\n", "\n")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise InputRefused("ES007", f"line {line}: byte 0x{data[exc.start]:02x} is not UTF-8 text "
+                                    "(save the file as UTF-8)") from None
+
+
+class InputRefused(Exception):
+    """A file that is not read: `code` is the diagnostic code, the message says why."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(message)
+        self.code, self.message = code, message
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _refuse_special(st: os.stat_result, limit: int) -> None:
+    if stat.S_ISDIR(st.st_mode):
+        raise IsADirectoryError(21, "Is a directory")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputRefused("ES030", f"it is {_kind(st.st_mode)}, not a regular file")
+    if st.st_size > limit:
+        raise InputRefused("ES031", f"it is {st.st_size} bytes, over the limit of {limit} bytes")
+
+
+def read_bounded(path: str | Path, limit: int) -> bytes:
+    """The bytes of a regular file of at most `limit` bytes (see the module's contract)."""
+    _refuse_special(os.stat(path), limit)  # before opening: opening a FIFO or a tape has effects
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    try:
+        _refuse_special(os.fstat(fd), limit)  # the file may have been swapped since the stat
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise InputRefused("ES031", f"it is over the limit of {limit} bytes")
+    return b"".join(chunks)
+
+
+def confined() -> bool:
+    return os.environ.get(CONFINE_ENV, "").strip().lower() in ("1", "yes", "true", "on")
+
+
+def confinement(written: str, target: Path, root: Path) -> str | None:
+    """Why `target` (the path `written` in a model, resolved against its file) may not be read
+    while reads are confined to `root`; None when it may (or when reads are not confined)."""
+    if not confined():
+        return None
+    if Path(written).is_absolute():
+        return f"`{written}` is an absolute path; with confined reads only files inside {root} are read"
+    top = Path(os.path.realpath(root))
+    lexical = Path(os.path.normpath(Path(os.path.abspath(target))))
+    if not lexical.is_relative_to(Path(os.path.normpath(os.path.abspath(root)))):
+        return f"`{written}` leads out of the model's directory tree {root} (`..`)"
+    if not Path(os.path.realpath(target)).is_relative_to(top):
+        return f"`{written}` is a symbolic link (or passes through one) that leads out of {root}"
+    return None
+
+
+CONFINE_HELP = (f"reads are confined to the model's directory (--confine or {CONFINE_ENV}=1): copy the "
+                "file into the model's folder and name it by a relative path")
+
+
+def import_refusal(written: str) -> str | None:
+    if not written.lower().endswith(".bg"):
+        return f"`{written}` is not a .bg file; only models and libraries (.bg) can be imported"
+    return None
+
+
+def table_refusal(written: str) -> str | None:
+    if not written.lower().endswith(".csv"):
+        return f"`{written}` is not a .csv file; data tables are CSV text files named *.csv"
+    return None
+
+
+def data_file_refusal(written: str, target: Path, span: Span | None) -> Diagnostic | None:
+    """The diagnostic (at `span`, the implementation's line) refusing a data table `written` in a
+    model and found at `target`, or None when it may be read."""
+    from bgdsl.diagnostics import error
+
+    refused = table_refusal(written)
+    if refused is not None:
+        return error("ER052", refused, span, help="save the table as CSV text with a .csv name")
+    source = span.source if span is not None else None
+    if source is None or not source.path or source.path.startswith("<"):
+        return None
+    root = Path(source.root) if source.root else Path(source.path).resolve().parent
+    refused = confinement(written, target, root)
+    return error("ER050", refused, span, help=CONFINE_HELP) if refused is not None else None
