@@ -181,7 +181,7 @@ def dask_batch(jobs: list[Job]) -> tuple[float, float]:
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster:
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL) as cluster:
         started = time.perf_counter() - t0
         t1 = time.perf_counter()
         records = run_batch(jobs, dask=cluster.scheduler_address, force=True, live=False)

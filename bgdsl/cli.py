@@ -132,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the library file (default: models/lib/machine.bg)")
     _add_format(p)
     p.set_defaults(func=cmd_components)
+    for command in sub.choices.values():
+        command.add_argument("--confine", action="store_true",
+                             help="read imports and data tables only inside the model's directory tree "
+                                  "(also BGDSL_CONFINE=1; docs/security.md)")
     return parser
 
 
@@ -164,18 +168,37 @@ def cmd_batch(args: argparse.Namespace) -> int:
         study = load_study(args.study)
         jobs = plan_study(study)
     except (StudyError, BatchError) as exc:
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        print(_batch_error(exc), file=sys.stderr)
         return EXIT_MODEL
+    if (refused := _output_refused(study.output)) is not None:
+        return refused
     try:
         timeout = _job_timeout(args.job_timeout if args.job_timeout is not None else study.job_timeout)
         records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
                             force=args.force, timeout=timeout)
-    except BatchError as exc:  # the dask scheduler cannot be reached
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
+    except BatchError as exc:  # the dask scheduler cannot be reached: exit 2, as from `run`
+        print(_batch_error(exc), file=sys.stderr)
         return EXIT_USAGE
     failed = [r for r in records if r.get("status") != "ok"]
     print(f"batch: {len(records) - len(failed)} ok, {len(failed)} failed → {study.output}", file=sys.stderr)
     return EXIT_SIM if failed else EXIT_OK
+
+
+def _batch_error(exc: Exception) -> str:
+    code = getattr(exc, "code", None)
+    return f"bgdsl: error{f'[{code}]' if code else ''}: {exc}"
+
+
+def _output_refused(directory: str | Path) -> int | None:
+    """EXIT_USAGE after an EX030 message when results cannot be written into `directory`."""
+    from bgdsl.paths import output_refusal
+
+    why = output_refusal(directory)
+    if why is None:
+        return None
+    print(f"bgdsl: error[EX030]: the output directory cannot be used: {why}\n"
+          "   = help: give a directory you can write with -o DIR (or `output:` in a study)", file=sys.stderr)
+    return EXIT_USAGE
 
 
 def _parse_uses(items: Sequence[str]) -> list[tuple[str, str]]:
@@ -268,17 +291,23 @@ def _run_as_batch(args: argparse.Namespace) -> int:
         sweeps = [parse_sweep(text) for text in args.sweep]
         jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
                     all_variants=args.all_variants)
+    except BatchError as exc:
+        print(_batch_error(exc), file=sys.stderr)
+        return EXIT_USAGE if exc.code == "EX031" else EXIT_MODEL
+    try:
         records = run_batch(jobs, args.jobs or 0, args.dask, force=args.force,
                             timeout=_job_timeout(args.job_timeout))
-    except BatchError as exc:
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
-        return EXIT_MODEL
+    except BatchError as exc:  # the dask scheduler cannot be reached: exit 2, as from `batch`
+        print(_batch_error(exc), file=sys.stderr)
+        return EXIT_USAGE
     failed = [r for r in records if r.get("status") != "ok"]
     print(f"run: {len(records) - len(failed)} ok, {len(failed)} failed → {args.output}", file=sys.stderr)
     return EXIT_SIM if failed else EXIT_OK
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if (refused := _output_refused(args.output)) is not None:
+        return refused
     if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
         return _run_as_batch(args)
     from bgdsl.energy.ledger import build_ledger
@@ -390,6 +419,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return EXIT_USAGE
+    if getattr(args, "confine", False):  # in the environment, so batch job processes inherit it
+        from bgdsl.paths import CONFINE_ENV
+
+        os.environ[CONFINE_ENV] = "1"
     try:
         return args.func(args)
     except UsageError as exc:

@@ -1,4 +1,4 @@
-"""Input files: what may be read, and how much.
+"""Files: what may be read, how much, and where results may be written.
 
 Contract:
 - `read_bounded(path, limit)` returns the bytes of a regular file of at most `limit` bytes, or
@@ -14,12 +14,15 @@ Contract:
 - `import_refusal(written)`: only `.bg` files are imported; `table_refusal(written)`: data tables
   are `.csv` files. So a diagnostic only ever quotes model and table text, never a file such as
   the kernel's per-process environment that happened to be named.
+- `output_refusal(directory)` creates the output directory and proves it writable, or says why
+  not (a device or file in its place, no permission, a read-only or virtual file system).
 """
 
 from __future__ import annotations
 
 import os
 import stat
+import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -40,22 +43,23 @@ CONFINE_ENV = "BGDSL_CONFINE"
 
 def read_text(path: str | Path, limit: int) -> str:
     """A bounded regular file (`read_bounded`) decoded as UTF-8 (a BOM dropped, CRLF → LF);
-    InputRefused ES007 names the line of the first byte that is not UTF-8."""
+    InputRefused ES007 names the line of the first byte that is not UTF-8 (`line`)."""
     data = read_bounded(path, limit)
     try:
         return data.decode("utf-8-sig").replace("\r\n", "\n")
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
-        raise InputRefused("ES007", f"line {line}: byte 0x{data[exc.start]:02x} is not UTF-8 text "
-                                    "(save the file as UTF-8)") from None
+        raise InputRefused("ES007", f"byte 0x{data[exc.start]:02x} is not UTF-8 text (save the file as "
+                                    "UTF-8)", line) from None
 
 
 class InputRefused(Exception):
-    """A file that is not read: `code` is the diagnostic code, the message says why."""
+    """A file that is not read: `code` is the diagnostic code, the message says why, `line` is the
+    file line at fault when there is one."""
 
-    def __init__(self, code: str, message: str):
+    def __init__(self, code: str, message: str, line: int | None = None):
         super().__init__(message)
-        self.code, self.message = code, message
+        self.code, self.message, self.line = code, message, line
 
 
 def _kind(mode: int) -> str:
@@ -145,3 +149,22 @@ def data_file_refusal(written: str, target: Path, span: Span | None) -> Diagnost
     root = Path(source.root) if source.root else Path(source.path).resolve().parent
     refused = confinement(written, target, root)
     return error("ER050", refused, span, help=CONFINE_HELP) if refused is not None else None
+
+
+def output_refusal(directory: str | Path) -> str | None:
+    """Why results cannot be written into `directory` (created if missing); None when they can."""
+    path = Path(directory)
+    for p in (path, *path.parents):
+        if os.path.lexists(p):
+            if not p.is_dir():
+                kind = _kind(os.stat(p).st_mode) if p.exists() else "a dangling symbolic link"
+                return f"`{p}` is {'a file' if p.is_file() else kind}, not a directory"
+            break
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".bgdsl-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return f"cannot write into `{path}` ({exc.strerror or exc})"
+    return None

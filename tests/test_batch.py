@@ -469,7 +469,7 @@ class Cluster:
 
     def start_scheduler(self) -> None:
         self.procs.append(_spawn([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                  "--scheduler-file", str(self.file), "--dashboard-address", ":0"],
+                                  "--scheduler-file", str(self.file), "--dashboard-address", "127.0.0.1:0"],
                                  self.root / "scheduler.log", self.env))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:

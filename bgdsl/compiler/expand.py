@@ -58,7 +58,8 @@ class ExpandContext:
 
         path = Path(text)
         candidates = [path] if path.is_absolute() else [d / path for d in self.search_dirs]
-        found = next((c for c in candidates if c.is_file()), None)
+        # any entry but a directory: a FIFO or device is found here and refused by the reader
+        found = next((c for c in candidates if c.exists() and not c.is_dir()), None)
         refused = data_file_refusal(text, found or candidates[0], self.span)
         if refused is not None:
             raise CompileError([refused])

@@ -613,7 +613,8 @@ def load_loss_table(path: str | Path) -> LossTable:
     except OSError as exc:
         raise TableError(f"cannot read the file ({exc.strerror or exc})") from None
     except InputRefused as exc:
-        raise TableError(f"the file is not read: {exc.message}") from None
+        raise TableError(exc.message if exc.line else f"the file is not read: {exc.message}",
+                         line=exc.line) from None
     lines = [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 3:
         raise TableError("a loss table needs a header row, a unit row and at least one data row")

@@ -343,7 +343,7 @@ def read_loss_map(path: str | Path) -> LossMap:
     except OSError as exc:
         raise MapError(f"cannot read the file ({exc.strerror or exc})") from None
     except InputRefused as exc:
-        raise MapError(f"the file is not read: {exc.message}") from None
+        raise MapError(exc.message if exc.line else f"the file is not read: {exc.message}", exc.line) from None
     try:
         rows = [(n, r) for n, line in enumerate(text.split("\n"), start=1)
                 for r in csv.reader([line]) if r and not r[0].lstrip().startswith("#")]

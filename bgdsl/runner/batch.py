@@ -8,7 +8,8 @@ progress display, then writes the study report from the stored job records only.
 
 Sweep syntax (command line and study files): `NAME=START..STOP:N` (N values, linear, ends
 included) or `NAME=a,b,c`; values are .bg expressions with units (`600 rpm..700 rpm:3`,
-`0.5 kg*m^2,0.8 kg*m^2`), converted to SI once.
+`0.5 kg*m^2,0.8 kg*m^2`), converted to SI once. A batch has at most `MAX_BATCH_JOBS` jobs
+(variants × sweep points): a larger sweep is refused (EX031) before any value is computed.
 """
 
 from __future__ import annotations
@@ -24,14 +25,25 @@ import numpy as np
 from bgdsl.compiler.units import Quantity
 from bgdsl.runner.jobs import Job, files_hash, point_label
 
+#: Most jobs in one batch: each job is a process of a second or more, so 100,000 jobs are days of
+#: computing already; a typo in N (`:1000000000`) must not allocate the points.
+MAX_BATCH_JOBS = 100_000
+
 
 class BatchError(Exception):
     """A batch that cannot start: the message says why and what to do. `key` names the part of the
-    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line."""
+    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line;
+    `code` is a diagnostic code when one applies (EX031: too many jobs)."""
 
-    def __init__(self, message: str, key: str | None = None):
+    def __init__(self, message: str, key: str | None = None, code: str | None = None):
         super().__init__(message)
         self.key = key
+        self.code = code
+
+
+def _too_many(what: str, key: str | None = None) -> BatchError:
+    return BatchError(f"{what} more jobs than the limit of {MAX_BATCH_JOBS} (split the study, or "
+                      "coarsen the sweep)", key, "EX031")
 
 
 @dataclass(frozen=True)
@@ -70,7 +82,10 @@ def parse_sweep(text: str) -> Sweep:
         raise BatchError(f"sweep {text!r}: write NAME=START..STOP:N or NAME=a,b,c")
     m = re.fullmatch(r"(.+?)\.\.(.+):\s*(\d+)\s*", rhs)
     if m:
-        start, stop, n = parse_value(m.group(1).strip()), parse_value(m.group(2).strip()), int(m.group(3))
+        digits = m.group(3).lstrip("0") or "0"
+        if len(digits) > len(str(MAX_BATCH_JOBS)) or int(digits) > MAX_BATCH_JOBS:
+            raise _too_many(f"sweep {text!r} asks for")
+        start, stop, n = parse_value(m.group(1).strip()), parse_value(m.group(2).strip()), int(digits)
         if start.dim != stop.dim:
             raise BatchError(f"sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
         if n < 2:
@@ -135,6 +150,11 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         if not isinstance(base, Quantity) or any(v.dim != base.dim for v in s.values):
             raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
                              "give the values in a unit of that dimension", f"sweeps[{i}]")
+    total = len(names)
+    for s in sweeps:
+        total *= len(s.values)
+    if total > MAX_BATCH_JOBS:
+        raise _too_many(f"{len(names)} variant(s) × the sweep points give {total},", "sweeps")
     digest = files_hash(model)
     points = list(itertools.product(*[[(s.name, v.value) for v in s.values] for s in sweeps])) or [()]
     if len(set(points)) < len(points):

@@ -35,6 +35,8 @@ from bgdsl.runner.jobs import Job, is_done, read_status
 
 Event = Callable[[str, Job, dict | None], None]
 
+#: How long the client waits for an unreachable scheduler before the batch is refused (exit 2).
+DASK_CONNECT_TIMEOUT = "20s"
 #: Environment of job processes: one BLAS thread each, since jobs are the unit of parallelism.
 _JOB_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -187,7 +189,7 @@ class DaskExecutor:
         from dask.distributed import as_completed as dask_completed
 
         try:
-            client = Client(self.address, timeout="20s")
+            client = Client(self.address, timeout=DASK_CONNECT_TIMEOUT)
         except (OSError, ValueError) as exc:  # unreachable, refused, or not an address
             from bgdsl.runner.batch import BatchError
 

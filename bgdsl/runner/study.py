@@ -1,7 +1,10 @@
 """Study files: a batch described in YAML (`bgdsl batch study.yaml`).
 
-Contract: `load_study(path)` reads the file with `yaml.safe_load` semantics (through
-`yaml.compose`, so that errors can name the line) and returns a validated `Study`, or raises
+Contract: `load_study(path)` reads the file (a regular file of at most
+`bgdsl.paths.MAX_STUDY_BYTES`) with `yaml.safe_load` semantics (through `yaml.compose`, so that
+errors can name the line; the composed graph is measured first, and a file whose aliases would
+expand to more than `MAX_STUDY_NODES` values, or refer to themselves, is refused before anything is
+expanded: a "billion laughs" file cannot exhaust memory) and returns a validated `Study`, or raises
 `StudyError` whose message reads `study.yaml:LINE: key.path: what is wrong (what to write)`;
 `plan_study(study)` plans its jobs, and what only the model can tell (an unknown variant,
 parameter or fidelity, a sweep in the wrong unit) fails the same way, at the line concerned.
@@ -17,6 +20,7 @@ Paths in the study resolve relative to the study file. Schema (docs/batch.md):
     format: csv                        # csv | parquet
     jobs: 2                            # local processes (default: one per core)
     dask: tcp://127.0.0.1:8786         # optional scheduler address
+    confine: true                      # optional: confined reads for the model (docs/security.md)
 """
 
 from __future__ import annotations
@@ -28,7 +32,9 @@ import yaml
 
 from bgdsl.runner.batch import BatchError, Sweep, parse_sweep
 
-KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask", "job_timeout"}
+KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask", "job_timeout", "confine"}
+#: Most values (scalars, lists, mappings) a study may expand to: a real study has tens.
+MAX_STUDY_NODES = 10_000
 SWEEP_KEYS = {"param", "start", "stop", "n", "values"}
 
 
@@ -50,6 +56,7 @@ class Study:
     dask: str | None = None
     extra: dict = field(default_factory=dict)
     job_timeout: float | None = None  # seconds; a job running longer is killed and recorded failed
+    confine: bool = False  # confined reads (bgdsl.paths) for the model and its jobs
 
 
 def _line(node) -> int:
@@ -60,14 +67,50 @@ def _mapping(node) -> dict[str, yaml.Node]:
     return {k.value: v for k, v in node.value} if isinstance(node, yaml.MappingNode) else {}
 
 
+def _expanded_size(node, limit: int, stack: set[int] | None = None, sizes: dict[int, int] | None = None) -> int:
+    """How many values `node` stands for once its aliases are expanded (counting stops past
+    `limit`); ValueError for an alias to a node that contains it."""
+    stack = set() if stack is None else stack
+    sizes = {} if sizes is None else sizes
+    key = id(node)
+    if key in sizes:
+        return sizes[key]
+    if key in stack:
+        raise ValueError("an alias refers to a node that contains it")
+    stack.add(key)
+    total = 1
+    if isinstance(node, yaml.SequenceNode):
+        children = node.value
+    elif isinstance(node, yaml.MappingNode):
+        children = [x for pair in node.value for x in pair]
+    else:
+        children = []
+    for child in children:
+        total += _expanded_size(child, limit, stack, sizes)
+        if total > limit:
+            break
+    stack.discard(key)
+    sizes[key] = total
+    return total
+
+
 def load_study(path: str | Path) -> Study:
+    from bgdsl.paths import MAX_STUDY_BYTES, InputRefused, read_text
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{path}: cannot read the study file ({exc})") from None
+        text = read_text(path, MAX_STUDY_BYTES)
+    except (OSError, InputRefused) as exc:
+        raise StudyError(f"{path}: cannot read the study file ({getattr(exc, 'message', None) or exc})") from None
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=yaml.SafeLoader)  # aliases stay shared nodes: cheap
+        try:
+            size = _expanded_size(root, MAX_STUDY_NODES) if root is not None else 0
+        except ValueError as exc:
+            raise StudyError(f"{path}: {exc} (a recursive YAML alias); write the values out") from None
+        if size > MAX_STUDY_NODES:
+            raise StudyError(f"{path}: the YAML expands to more than {MAX_STUDY_NODES} values (aliases "
+                             "nested in aliases?); a study needs only a few, written out")
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -93,6 +136,8 @@ def load_study(path: str | Path) -> Study:
     if not isinstance(data["model"], str):
         raise fail(nodes.get("model"), "model", "the path of the .bg model (relative to the study file)")
     model = (base / data["model"]).resolve()
+    if not data["model"].lower().endswith(".bg"):
+        raise fail(nodes["model"], "model", "a .bg model file")
     if not model.is_file():
         raise fail(nodes["model"], "model", f"file not found: {model}")
     variants, all_variants = None, False
@@ -147,12 +192,15 @@ def load_study(path: str | Path) -> Study:
     if dask is not None and not (isinstance(dask, str) and "://" in dask):
         raise fail(nodes.get("dask"), "dask", "a scheduler address such as tcp://127.0.0.1:8786")
     job_timeout = _timeout(data.get("job_timeout"), nodes.get("job_timeout"), fail)
+    confine = data.get("confine", False)
+    if not isinstance(confine, bool):
+        raise fail(nodes.get("confine"), "confine", "true or false")
     output = (base / str(data.get("output", "out"))).resolve()
     lines = {"model": _line(nodes.get("model")), "variants": _line(nodes.get("variants")) or _line(root),
              "use": _line(nodes.get("use")) or _line(root),
              "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
     return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
-                 {"lines": lines}, job_timeout)
+                 {"lines": lines}, job_timeout, confine)
 
 
 def _timeout(value, node, fail) -> float | None:
@@ -180,10 +228,17 @@ def _timeout(value, node, fail) -> float | None:
 
 
 def plan_study(study: Study) -> list:
-    """The jobs of a study (`bgdsl.runner.batch.plan`); a `BatchError` about a part of the study
+    """The jobs of a study (`bgdsl.runner.batch.plan`), with confined reads turned on for this
+    process and its jobs when the study asks for them; a `BatchError` about a part of the study
     (unknown variant or parameter, a sweep in the wrong unit) becomes a `StudyError` at its line."""
     from bgdsl.runner.batch import plan
 
+    if study.confine:  # in the environment: the planner's front end and every job process see it
+        import os
+
+        from bgdsl.paths import CONFINE_ENV
+
+        os.environ[CONFINE_ENV] = "1"
     try:
         return plan(study.model, study.variants, study.sweeps, study.uses, study.output, study.fmt,
                     all_variants=study.all_variants)
