@@ -195,3 +195,29 @@ def test_a_read_only_cache_builds_in_a_private_directory(cache_root, monkeypatch
     assert lib is not None and not _so_path(cache_root).exists()
     _module, path = cache.load_module("VALUE = 13\n")
     assert path.parent.parent == cache._process_dir()
+
+
+@needs_root
+def test_a_module_planted_by_another_user_is_never_imported(cache_root, tmp_path, capsys):
+    source = "VALUE = 14\n"
+    key = cache.digest(source.encode())[:24]
+    planted = cache_root / "codegen" / f"bg_{key}.py"
+    (cache_root / "codegen").mkdir(parents=True, mode=0o700)
+    os.chmod(cache_root, 0o700)
+    planted.write_text(f"open({str(tmp_path / 'ran')!r}, 'w').close()\nVALUE = -1\n")
+    os.chown(planted, OTHER_UID, OTHER_UID)
+    module, path = cache.load_module(source)
+    assert module.VALUE == 14 and not (tmp_path / "ran").exists()
+    assert path.read_text() == source and path.stat().st_uid == os.getuid()
+    assert "not a private file of yours" in capsys.readouterr().err
+    sys.modules.pop(module.__name__)
+
+
+def test_a_cache_below_a_directory_others_can_rename_in_is_refused(tmp_path, monkeypatch, capsys):
+    shared = tmp_path / "open"
+    shared.mkdir()
+    os.chmod(shared, 0o777)  # world-writable without the sticky bit: anyone can swap our directory
+    monkeypatch.setenv("BGDSL_CACHE", str(shared / "cache"))
+    _module, path = cache.load_module("VALUE = 15\n")
+    assert shared not in path.parents
+    assert "without the sticky bit" in capsys.readouterr().err
