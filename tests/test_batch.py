@@ -1,7 +1,7 @@
 """The batch runner with real processes: study files, sweeps, the local and the dask executor,
 failing and crashing jobs, a killed dask worker, resume, Ctrl-C and the progress lines.
 
-Every job runs as its own `python -m bgdsl.runner.worker` process, as in production; the dask
+Every job runs as its own isolated bgdsl.runner.worker process, as in production; the dask
 tests start a real scheduler and workers as separate processes on loopback (127.0.0.1, ephemeral
 ports, no dashboard). Everything is bounded in time (subprocess timeouts, deadlines on polls) and
 torn down by the fixtures. Most jobs run a copy of models/examples/drivetrain.bg shortened to

@@ -86,9 +86,10 @@ RUNNING = _Processes()
 
 
 #: The job process's first code: the path the supervising interpreter resolved (argv[1], JSON),
-#: then the worker module as `__main__` with the job file as its argument.
+#: then the module named by argv[2] (the worker) as `__main__` with the job file as its argument.
 _BOOTSTRAP = ("import json, runpy, sys; sys.path[:] = json.loads(sys.argv.pop(1)); "
-              "runpy.run_module('bgdsl.runner.worker', run_name='__main__', alter_sys=True)")
+              "runpy.run_module(sys.argv.pop(1), run_name='__main__', alter_sys=True)")
+WORKER_MODULE = "bgdsl.runner.worker"
 
 
 def job_path() -> list[str]:
@@ -99,7 +100,7 @@ def job_path() -> list[str]:
 
 def job_command(job_file: str) -> list[str]:
     """The command line of a job process (isolated from the current directory)."""
-    return [sys.executable, "-I", "-c", _BOOTSTRAP, json.dumps(job_path()), job_file]
+    return [sys.executable, "-I", "-c", _BOOTSTRAP, json.dumps(job_path()), WORKER_MODULE, job_file]
 
 
 def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
