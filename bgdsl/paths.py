@@ -14,8 +14,8 @@ Contract:
 - `import_refusal(written)`: only `.bg` files are imported; `table_refusal(written)`: data tables
   are `.csv` files. So a diagnostic only ever quotes model and table text, never a file such as
   the kernel's per-process environment that happened to be named.
-- `output_refusal(directory)` creates the output directory and proves it writable, or says why
-  not (a device or file in its place, no permission, a read-only or virtual file system).
+- `output_refusal(directory)` proves that the output directory can be written (or created), or
+  says why not (a device or file in its place, no permission, a read-only or virtual file system).
 """
 
 from __future__ import annotations
@@ -152,19 +152,21 @@ def data_file_refusal(written: str, target: Path, span: Span | None) -> Diagnost
 
 
 def output_refusal(directory: str | Path) -> str | None:
-    """Why results cannot be written into `directory` (created if missing); None when they can."""
-    path = Path(directory)
+    """Why results cannot be written into `directory`; None when they can. Nothing is left
+    behind: the nearest existing directory on the way (the directory itself, or the one it would
+    be created in) must be a directory in which a file can be created (and is removed again)."""
+    path = Path(os.path.abspath(directory))
     for p in (path, *path.parents):
-        if os.path.lexists(p):
-            if not p.is_dir():
-                kind = _kind(os.stat(p).st_mode) if p.exists() else "a dangling symbolic link"
-                return f"`{p}` is {'a file' if p.is_file() else kind}, not a directory"
-            break
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=path, prefix=".bgdsl-probe-")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        return f"cannot write into `{path}` ({exc.strerror or exc})"
+        if not os.path.lexists(p):
+            continue
+        if not p.is_dir():
+            kind = _kind(os.stat(p).st_mode) if p.exists() else "a dangling symbolic link"
+            return f"`{p}` is {'a file' if p.is_file() else kind}, not a directory"
+        try:
+            fd, probe = tempfile.mkstemp(dir=p, prefix=".bgdsl-probe-")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            return f"cannot write into `{p}` ({exc.strerror or exc})"
+        return None
     return None

@@ -173,6 +173,7 @@ def test_a_truncated_module_copy_is_rewritten(cache_root, capsys):
 def test_an_empty_library_is_rebuilt_not_dropped_to_python(cache_root, capsys):
     build.load_library(C_SOURCE)
     target = _so_path(cache_root)
+    target.unlink()  # not truncated in place: this process has the library mapped
     target.write_bytes(b"")  # a crash or a full disk left an empty file
     build._LOADED.clear()
     lib = build.load_library(C_SOURCE)
