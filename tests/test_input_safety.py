@@ -247,3 +247,11 @@ def test_run_and_batch_exit_alike_for_an_unreachable_scheduler(tmp_path, monkeyp
              main(["batch", str(tmp_path / "s.yaml"), "--dask", unreachable])]
     assert codes == [EXIT_USAGE, EXIT_USAGE]
     assert capsys.readouterr().err.count("cannot reach the dask scheduler") == 2
+
+
+def test_the_shipped_models_check_with_confined_reads():
+    """Confinement refuses only what leaves the tree: the loom (libraries in lib/, tables in data/
+    reached as lib/../data/…) and every example pass."""
+    models = [REPO / "models" / "loom.bg", *sorted((REPO / "models" / "examples").glob("*.bg"))]
+    r = run("check", "--confine", *models, timeout=300)
+    assert r.returncode == EXIT_OK, r.stderr
