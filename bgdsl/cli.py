@@ -185,8 +185,13 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def _batch_error(exc: Exception) -> str:
+    """`bgdsl: error[CODE]: …` for a study or batch that cannot run. Its lines may quote a study
+    file's strings: control characters in them are shown as escapes (bgdsl.escape)."""
+    from bgdsl.escape import one_line
+
     code = getattr(exc, "code", None)
-    return f"bgdsl: error{f'[{code}]' if code else ''}: {exc}"
+    text = "\n".join(one_line(line) for line in str(exc).split("\n"))
+    return f"bgdsl: error{f'[{code}]' if code else ''}: {text}"
 
 
 def _output_refused(directory: str | Path) -> int | None:

@@ -255,3 +255,10 @@ def test_the_shipped_models_check_with_confined_reads():
     models = [REPO / "models" / "loom.bg", *sorted((REPO / "models" / "examples").glob("*.bg"))]
     r = run("check", "--confine", *models, timeout=300)
     assert r.returncode == EXIT_OK, r.stderr
+
+
+def test_a_study_string_cannot_send_escape_sequences_to_the_terminal(tmp_path):
+    (tmp_path / "rc.bg").write_text(RC.read_text(encoding="utf-8"), encoding="utf-8")
+    (tmp_path / "s.yaml").write_text('model: rc.bg\nvariants: ["\\e[2Jgone"]\n', encoding="utf-8")
+    r = run("batch", tmp_path / "s.yaml")
+    assert r.returncode == EXIT_MODEL and "\x1b" not in r.stderr and "\\x1b[2Jgone" in r.stderr, r.stderr
