@@ -6,9 +6,10 @@ Contract:
 - `directory(kind)` creates missing directories with mode 0700 and returns the directory only if
   it, and the cache root, are real directories owned by this user and writable by nobody else,
   and no ancestor can be renamed by another user (writable by group or others without the
-  sticky bit). Otherwise — or when it cannot be created or written — it warns once and returns a
-  private directory for this process (`tempfile.mkdtemp`, 0700, removed at exit): never a shared
-  folder in the temporary directory.
+  sticky bit). Otherwise — or when it cannot be created — it warns once and returns a private
+  directory for this process (`tempfile.mkdtemp`, 0700, removed at exit): never a shared folder
+  in the temporary directory. A read-only cache is still read; what cannot be written into it
+  goes to that private directory (`unwritable`).
 - `trusted_file(path)` is True only for a regular file (not a symlink) owned by this user and not
   writable by group or others; nothing in the cache is imported or loaded unless it is.
 - `publish(path, data)` writes `data` under a temporary name and renames it into place (readers
@@ -131,8 +132,6 @@ def directory(kind: str) -> Path:
     if problem is None:
         where = base / kind
         problem = _make_private(where)
-    if problem is None and not os.access(where, os.W_OK | os.X_OK):
-        problem = "it is read-only"
     if problem is None:
         ancestors = _safe_ancestors(base)
         if ancestors is not None:
@@ -142,6 +141,14 @@ def directory(kind: str) -> Path:
     warn(f"not using the cache {where}: {problem}; compiling into a private directory of this "
          f"process instead (set {CACHE_ENV} to a directory of yours)")
     return fallback(kind)
+
+
+def unwritable(path: Path, exc: OSError, kind: str) -> Path:
+    """Where an entry goes that cannot be written at `path` (a read-only or full cache): the same
+    name in this process's private directory, with a warning."""
+    warn(f"cannot write into the cache {path.parent} ({exc.strerror or exc}); keeping new entries in a "
+         "private directory of this process")
+    return fallback(kind) / path.name
 
 
 def trusted_file(path: Path) -> bool:
@@ -251,8 +258,8 @@ class _TextLoader(importlib.abc.SourceLoader):
         return self._data
 
 
-def _keep_copy(path: Path, data: bytes) -> Path | None:
-    """Make `path` hold exactly `data` (a trusted file of ours); None when it cannot be written."""
+def _keep_copy(path: Path, data: bytes) -> Path | OSError:
+    """Make `path` hold exactly `data` (a trusted file of ours); the error when it cannot be written."""
     if os.path.lexists(path):
         try:
             same = trusted_file(path) and path.read_bytes() == data
@@ -264,8 +271,8 @@ def _keep_copy(path: Path, data: bytes) -> Path | None:
         reject(path, "differs from the generated code or is not a private file of yours")
     try:
         _write(path, data)
-    except OSError:
-        return None
+    except OSError as exc:
+        return exc
     prune(path.parent, "bg_*.py")  # a sweep writes one module per point: keep the cache bounded
     return path
 
@@ -279,9 +286,11 @@ def load_module(source: str) -> tuple[ModuleType, Path]:
     if name in sys.modules:
         module = sys.modules[name]
         return module, Path(module.__file__ or "")
-    path = _keep_copy(directory("codegen") / f"bg_{key}.py", data)
-    if path is None:  # read-only or full: the copy goes to this process's private directory
-        path = _keep_copy(fallback("codegen") / f"bg_{key}.py", data) or Path(f"<generated {key}>")
+    path = directory("codegen") / f"bg_{key}.py"
+    kept = _keep_copy(path, data)
+    if isinstance(kept, OSError):  # read-only or full: the copy goes to this process's private directory
+        kept = _keep_copy(unwritable(path, kept, "codegen"), data)
+    path = kept if isinstance(kept, Path) else Path(f"<generated {key}>")
     loader = _TextLoader(str(path), data)
     spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
     assert spec is not None

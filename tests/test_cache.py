@@ -182,7 +182,7 @@ def test_an_empty_library_is_rebuilt_not_dropped_to_python(cache_root, capsys):
 
 
 @needs_cc
-def test_a_read_only_cache_builds_in_a_private_directory(cache_root, monkeypatch):
+def test_a_read_only_cache_builds_in_a_private_directory(cache_root, monkeypatch, capsys):
     cache.load_module("VALUE = 12\n")  # the directories exist
     real_write = cache._write
 
@@ -196,6 +196,11 @@ def test_a_read_only_cache_builds_in_a_private_directory(cache_root, monkeypatch
     assert lib is not None and not _so_path(cache_root).exists()
     _module, path = cache.load_module("VALUE = 13\n")
     assert path.parent.parent == cache._process_dir()
+    assert "cannot write into the cache" in capsys.readouterr().err
+    build._LOADED.clear()
+    monkeypatch.setattr(cache, "_write", real_write)
+    assert build.load_library(C_SOURCE) is not None  # a later, writable run builds into the cache
+    assert _so_path(cache_root).is_file()
 
 
 @needs_root

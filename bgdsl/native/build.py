@@ -88,8 +88,8 @@ def _cached(name: str, build: Callable[[Path], None]) -> Path:
         data = built.read_bytes()
     try:
         cache.publish(path, data)
-    except OSError:  # read-only or full cache: this process keeps its own copy
-        path = cache.fallback("native") / name
+    except OSError as exc:  # read-only or full cache: this process keeps its own copy
+        path = cache.unwritable(path, exc, "native")
         cache.publish(path, data)
     return path
 
