@@ -194,15 +194,17 @@ def _batch_error(exc: Exception) -> str:
     return f"bgdsl: error{f'[{code}]' if code else ''}: {text}"
 
 
-def _output_refused(directory: str | Path) -> int | None:
-    """EXIT_USAGE after an EX030 message when results cannot be written into `directory`."""
-    from bgdsl.paths import output_refusal
+def _output_refused(directory: str | Path, file: bool = False) -> int | None:
+    """EXIT_USAGE after an EX030 message when results cannot be written into `directory` (or, with
+    `file`, as that one file)."""
+    from bgdsl.paths import output_file_refusal, output_refusal
 
-    why = output_refusal(directory)
+    why = output_file_refusal(directory) if file else output_refusal(directory)
     if why is None:
         return None
-    print(f"bgdsl: error[EX030]: the output directory cannot be used: {why}\n"
-          "   = help: give a directory you can write with -o DIR (or `output:` in a study)", file=sys.stderr)
+    what, give = ("file", "-o FILE") if file else ("directory", "-o DIR (or `output:` in a study)")
+    print(f"bgdsl: error[EX030]: the output {what} cannot be used: {why}\n"
+          f"   = help: give a {what} you can write with {give}", file=sys.stderr)
     return EXIT_USAGE
 
 
@@ -363,6 +365,8 @@ def cmd_draw(args: argparse.Namespace) -> int:
     from bgdsl.diagnostics import CompileError
     from bgdsl.report.draw import draw
 
+    if (refused := _output_refused(args.output, file=True)) is not None:
+        return refused
     uses = _parse_uses(args.use)
     try:
         program, warnings = front_end(args.model, args.variant)

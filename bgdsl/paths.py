@@ -15,7 +15,9 @@ Contract:
   are `.csv` files. So a diagnostic only ever quotes model and table text, never a file such as
   the kernel's per-process environment that happened to be named.
 - `output_refusal(directory)` proves that the output directory can be written (or created), or
-  says why not (a device or file in its place, no permission, a read-only or virtual file system).
+  says why not (a device or file in its place, no permission, a read-only or virtual file system);
+  `output_file_refusal(path)` the same for one output file, which must not exist as anything but a
+  regular file: results are written through a rename, which would replace a device node.
 """
 
 from __future__ import annotations
@@ -170,3 +172,14 @@ def output_refusal(directory: str | Path) -> str | None:
             return f"cannot write into `{p}` ({exc.strerror or exc})"
         return None
     return None
+
+
+def output_file_refusal(path: str | Path) -> str | None:
+    """Why an output file cannot be written at `path`; None when it can (see the module's contract).
+    A symbolic link is fine: the rename replaces the link, not what it points to."""
+    target = Path(os.path.abspath(path))
+    if os.path.lexists(target) and not target.is_symlink():
+        mode = os.lstat(target).st_mode
+        if not stat.S_ISREG(mode):
+            return f"`{target}` is {'a directory' if stat.S_ISDIR(mode) else _kind(mode)}, not a regular file"
+    return output_refusal(target.parent)

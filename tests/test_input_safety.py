@@ -5,6 +5,7 @@ that is not a model or a table. Real CLI processes unless the test needs to patc
 from __future__ import annotations
 
 import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -262,3 +263,16 @@ def test_a_study_string_cannot_send_escape_sequences_to_the_terminal(tmp_path):
     (tmp_path / "s.yaml").write_text('model: rc.bg\nvariants: ["\\e[2Jgone"]\n', encoding="utf-8")
     r = run("batch", tmp_path / "s.yaml")
     assert r.returncode == EXIT_MODEL and "\x1b" not in r.stderr and "\\x1b[2Jgone" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("where", ["fifo", "directory", "proc"])
+def test_draw_never_replaces_a_device_or_writes_where_it_cannot(tmp_path, where):
+    """`draw -o` writes through a rename: onto a device node (as root) it would replace the device.
+    A FIFO stands for the device here, so that a regression cannot damage the machine."""
+    target = {"fifo": tmp_path / "g.svg", "directory": tmp_path, "proc": Path("/proc/bgdsl-graph.svg")}[where]
+    if where == "fifo":
+        os.mkfifo(target)
+    r = run("draw", RC, "-o", target, timeout=30)
+    assert r.returncode == EXIT_USAGE and "error[EX030]" in r.stderr, r.stderr
+    if where == "fifo":
+        assert stat.S_ISFIFO(os.lstat(target).st_mode)
