@@ -216,6 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "Fr=3 kN, Fa=0.5 kN, nu=20 mm^2/s\" (Bearing, Seal)")
     _add_lib_path(p)
     p.set_defaults(func=cmd_components)
+    for command in sub.choices.values():
+        command.add_argument("--confine", action="store_true",
+                             help="read imports and data tables only inside the model's directory tree "
+                                  "(also BGDSL_CONFINE=1; docs/security.md)")
     return parser
 
 
@@ -327,18 +331,44 @@ def cmd_batch(args: argparse.Namespace) -> int:
         study = load_study(args.study)
         jobs = plan_study(study)
     except (StudyError, BatchError) as exc:
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
+        print(_batch_error(exc), file=sys.stderr)
         return EXIT_MODEL
+    if (refused := _output_refused(study.output)) is not None:
+        return refused
     try:
         timeout = _job_timeout(args.job_timeout if args.job_timeout is not None else study.job_timeout)
         records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
                             force=args.force, timeout=timeout)
-    except BatchError as exc:  # the dask scheduler cannot be reached
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
+    except BatchError as exc:  # the dask scheduler cannot be reached: exit 2, as from `run`
+        print(_batch_error(exc), file=sys.stderr)
         return EXIT_USAGE
     failed = [r for r in records if r.get("status") != "ok"]
     print(f"batch: {len(records) - len(failed)} ok, {len(failed)} failed → {study.output}", file=sys.stderr)
     return EXIT_SIM if failed else EXIT_OK
+
+
+def _batch_error(exc: Exception) -> str:
+    """`bgdsl: error[CODE]: …` for a study or batch that cannot run. Its lines may quote a study
+    file's strings: control characters in them are shown as escapes (bgdsl.escape)."""
+    from bgdsl.escape import one_line
+
+    code = getattr(exc, "code", None)
+    text = "\n".join(one_line(line) for line in str(exc).split("\n"))
+    return f"bgdsl: error{f'[{code}]' if code else ''}: {text}"
+
+
+def _output_refused(directory: str | Path, file: bool = False) -> int | None:
+    """EXIT_USAGE after an EX030 message when results cannot be written into `directory` (or, with
+    `file`, as that one file)."""
+    from bgdsl.paths import output_file_refusal, output_refusal
+
+    why = output_file_refusal(directory) if file else output_refusal(directory)
+    if why is None:
+        return None
+    what, give = ("file", "-o FILE") if file else ("directory", "-o DIR (or `output:` in a study)")
+    print(f"bgdsl: error[EX030]: the output {what} cannot be used: {why}\n"
+          f"   = help: give a {what} you can write with {give}", file=sys.stderr)
+    return EXIT_USAGE
 
 
 def _parse_uses(items: Sequence[str]) -> list[tuple[str, str]]:
@@ -532,17 +562,23 @@ def _run_as_batch(args: argparse.Namespace) -> int:
         sweeps = [parse_sweep(text) for text in args.sweep]
         jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
                     all_variants=args.all_variants)
+    except BatchError as exc:
+        print(_batch_error(exc), file=sys.stderr)
+        return EXIT_USAGE if exc.code == "EX031" else EXIT_MODEL
+    try:
         records = run_batch(jobs, args.jobs or 0, args.dask, force=args.force,
                             timeout=_job_timeout(args.job_timeout))
-    except BatchError as exc:
-        print(f"bgdsl: error: {exc}", file=sys.stderr)
-        return EXIT_MODEL
+    except BatchError as exc:  # the dask scheduler cannot be reached: exit 2, as from `batch`
+        print(_batch_error(exc), file=sys.stderr)
+        return EXIT_USAGE
     failed = [r for r in records if r.get("status") != "ok"]
     print(f"run: {len(records) - len(failed)} ok, {len(failed)} failed → {args.output}", file=sys.stderr)
     return EXIT_SIM if failed else EXIT_OK
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if (refused := _output_refused(args.output)) is not None:
+        return refused
     if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
         return _run_as_batch(args)
     from bgdsl.energy.ledger import build_ledger
@@ -597,6 +633,8 @@ def cmd_draw(args: argparse.Namespace) -> int:
     from bgdsl.diagnostics import CompileError
     from bgdsl.report.draw import draw
 
+    if (refused := _output_refused(args.output, file=True)) is not None:
+        return refused
     uses = _parse_uses(args.use)
     try:
         program, warnings = front_end(args.model, args.variant)
@@ -658,6 +696,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return EXIT_USAGE
+    if getattr(args, "confine", False):  # in the environment, so batch job processes inherit it
+        from bgdsl.paths import CONFINE_ENV
+
+        os.environ[CONFINE_ENV] = "1"
     try:
         _apply_lib_path(args)
         return args.func(args)

@@ -26,6 +26,8 @@ CODES: dict[str, str] = {
     "ES011": "invalid junction (only `0` and `1` are junctions)",
     "ES012": "invalid escape or string",
     "ES020": "an unquoted import is not a library name (a path needs quotes)",
+    "ES030": "input file is not a regular file (FIFO, device, socket)",
+    "ES031": "input file larger than the limit",
     # ---- ER: names, imports, structure
     "ER001": "undefined name",
     "ER002": "duplicate name",
@@ -51,6 +53,9 @@ CODES: dict[str, str] = {
     "ER032": "no evaluable loss law for this component type (`--at`)",
     "ER033": "malformed operating point (`--at`): an item is not `key = value`",
     "ER034": "the loss law refuses the operating point (unknown designation, missing catalogue data)",
+    "ER050": "path leaves the model's directory tree while reads are confined",
+    "ER051": "import of a file that is not a .bg file",
+    "ER052": "data table that is not a .csv file",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
@@ -80,6 +85,8 @@ CODES: dict[str, str] = {
     "EX051": "empty or reversed energy window",
     "EX052": "malformed energy window",
     "EX053": "stored run missing or without the cumulative energy columns",
+    "EX030": "output directory cannot be created or written",
+    "EX031": "batch larger than the limit on jobs",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",

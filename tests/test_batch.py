@@ -1,7 +1,7 @@
 """The batch runner with real processes: study files, sweeps, the local and the dask executor,
 failing and crashing jobs, a killed dask worker, resume, Ctrl-C and the progress lines.
 
-Every job runs as its own `python -m bgdsl.runner.worker` process, as in production; the dask
+Every job runs as its own isolated bgdsl.runner.worker process, as in production; the dask
 tests start a real scheduler and workers as separate processes on loopback (127.0.0.1, ephemeral
 ports, no dashboard). Everything is bounded in time (subprocess timeouts, deadlines on polls) and
 torn down by the fixtures. Most jobs run a copy of models/examples/drivetrain.bg shortened to
@@ -499,7 +499,7 @@ class Cluster:
 
     def start_scheduler(self) -> None:
         self.procs.append(_spawn([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                  "--scheduler-file", str(self.file), "--dashboard-address", ":0"],
+                                  "--scheduler-file", str(self.file), "--dashboard-address", "127.0.0.1:0"],
                                  self.root / "scheduler.log", self.env))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:

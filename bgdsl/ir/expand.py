@@ -18,8 +18,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from bgdsl.diagnostics import CompileError, error
+from bgdsl.diagnostics import CompileError, Diagnostic, error
 from bgdsl.ir import bondgraph as bg
+from bgdsl.paths import CONFINE_HELP, confinement, table_refusal
 from bgdsl.source import Span
 from bgdsl.units import Quantity
 
@@ -51,11 +52,17 @@ class ExpandContext:
         return tuple(dict.fromkeys((self.base_dir, self.component_dir)))
 
     def resolve_path(self, text: str) -> Path | None:
-        """A data file named by an implementation argument: absolute, or relative to `search_dirs`
-        (the first that has it); None when there is none."""
+        """A data table named by an implementation argument: absolute, or relative to `search_dirs`
+        (the first that has it); None when there is none. A name that is not a .csv file, or one
+        outside the model's tree while reads are confined (bgdsl.paths), is refused (ER052/ER050)."""
         path = Path(text)
         candidates = [path] if path.is_absolute() else [d / path for d in self.search_dirs]
-        return next((c for c in candidates if c.is_file()), None)
+        # any entry but a directory: a FIFO or device is found here and refused by the reader
+        found = next((c for c in candidates if c.exists() and not c.is_dir()), None)
+        refused = _data_file_refusal(text, found or candidates[0], self.span)
+        if refused is not None:
+            raise CompileError([refused])
+        return found
 
     # ------------------------------------------------------------ values
     def param(self, key: str, default: object = None) -> object:
@@ -174,3 +181,17 @@ def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> Compi
 
     return ctx.fail(f"unknown {what} `{value}`", did_you_mean(str(value), choices)
                     or f"choose one of {', '.join(sorted(choices))}")
+
+
+def _data_file_refusal(written: str, target: Path, span: Span | None) -> Diagnostic | None:
+    """The diagnostic (at `span`, the implementation's line) refusing a data table `written` in a
+    model and found at `target`, or None when it may be read."""
+    refused = table_refusal(written)
+    if refused is not None:
+        return error("ER052", refused, span, help="save the table as CSV text with a .csv name")
+    source = span.source if span is not None else None
+    if source is None or not source.path or source.path.startswith("<"):
+        return None
+    root = Path(source.root) if source.root else Path(source.path).resolve().parent
+    refused = confinement(written, target, root)
+    return error("ER050", refused, span, help=CONFINE_HELP) if refused is not None else None

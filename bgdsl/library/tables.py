@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from bgdsl.ir.program import ComponentType
-from bgdsl.ir.registry import Implementation
+from bgdsl.ir.registry import Implementation, origins
 from bgdsl.syntax import ast
 
 STYLES = ("plain", "rich", "markdown")
@@ -91,7 +91,8 @@ def impl_sheet(impl: Implementation) -> Sheet:
                     for s in impl.specs.values())),
     ]
     power = f" [power: {', '.join(impl.power_terms)}]" if impl.power_terms else ""
-    return Sheet(impl.name, (impl.doc + power).strip(), tuple(t for t in tables if t.rows))
+    origin = f" [from: {origins().get(impl.name, 'built-in')}]"
+    return Sheet(impl.name, (impl.doc + power + origin).strip(), tuple(t for t in tables if t.rows))
 
 
 # ---------------------------------------------------------------- rendering

@@ -57,7 +57,7 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
     tot = s["totals"]
     out: list[str] = [f"# Energy report: {label}", ""]
     if s["model"]["doc"]:
-        out += [f"> {s['model']['doc']}", ""]
+        out += [f"> {_md(s['model']['doc'])}", ""]
     if s["status"] != "ok":
         f = s["solver"]["failure"] or {}
         out += [f"{WARN} **The simulation failed** at t = {num(f.get('t_reached'))} s "

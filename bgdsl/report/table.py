@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bgdsl.escape import markdown_text
+
 
 def md_table(header: list[str], rows: list[list[str]], align: str = "") -> list[str]:
     """A Markdown table; `align`: one letter per column, l(eft), r(ight) or c(entre) (default:
@@ -13,5 +15,5 @@ def md_table(header: list[str], rows: list[list[str]], align: str = "") -> list[
 
 
 def md_cell(text: str) -> str:
-    """Text safe inside a table cell."""
-    return text.replace("|", "\\|")
+    """Text from a model or a solver, shown literally and safe inside a table cell (bgdsl.escape)."""
+    return markdown_text(text)

@@ -2,8 +2,12 @@
 
 Contract: `run_jobs(jobs, executor, on_event)` runs every job and returns one record per job (the
 worker's `job.json` record, or a failure record made here when the job's process died), in job
-order. Every job runs as `python -m bgdsl.runner.worker JOB.json` — a separate process — so a crash
-in a native solver (Exudyn) fails that job only. Executors:
+order. Every job runs as its own Python process (`job_command`: bgdsl.runner.worker on JOB.json) so
+a crash in a native solver (Exudyn) fails that job only. The process is isolated from the current
+directory: Python starts with `-I` (no current directory, PYTHON* variables or user site on its
+path) and its `sys.path` is set to this interpreter's without the entries that mean the current
+directory ("" and "."), so a `bgdsl/` folder, a `sitecustomize.py` or a plug-in's metadata in the
+working directory is never imported. Executors:
   LocalExecutor(n)     n worker threads, each supervising one job process at a time (default);
   DaskExecutor(addr)   a dask.distributed Client on a scheduler address; each task supervises one job
                        process on its worker. A worker that dies mid-job gives that job a failure
@@ -31,6 +35,8 @@ from bgdsl.runner.jobs import BatchError, Job, is_done, read_status
 
 Event = Callable[[str, Job, dict | None], None]
 
+#: How long the client waits for an unreachable scheduler before the batch is refused (exit 2).
+DASK_CONNECT_TIMEOUT = "20s"
 #: Environment of job processes: one BLAS thread each, since jobs are the unit of parallelism.
 _JOB_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -79,6 +85,24 @@ class _Processes:
 RUNNING = _Processes()
 
 
+#: The job process's first code: the path the supervising interpreter resolved (argv[1], JSON),
+#: then the module named by argv[2] (the worker) as `__main__` with the job file as its argument.
+_BOOTSTRAP = ("import json, runpy, sys; sys.path[:] = json.loads(sys.argv.pop(1)); "
+              "runpy.run_module(sys.argv.pop(1), run_name='__main__', alter_sys=True)")
+WORKER_MODULE = "bgdsl.runner.worker"
+
+
+def job_path() -> list[str]:
+    """This interpreter's import path without the entries that mean "the current directory"
+    (absolute entries stay: an editable install or PYTHONPATH put them there on purpose)."""
+    return [p for p in sys.path if p not in ("", ".")]
+
+
+def job_command(job_file: str) -> list[str]:
+    """The command line of a job process (isolated from the current directory)."""
+    return [sys.executable, "-I", "-c", _BOOTSTRAP, json.dumps(job_path()), WORKER_MODULE, job_file]
+
+
 def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
     """Run one job as its own Python process and return its record (a failure record if it died,
     or if it ran longer than `timeout` seconds: then it is killed, with its children). Top-level
@@ -90,7 +114,7 @@ def run_in_subprocess(job_json: str, timeout: float | None = None) -> dict:
     env = {**os.environ, **_JOB_ENV, "BGDSL_SUPERVISOR_PID": str(os.getpid())}  # the job ends if this one dies
     t0 = time.time()
     try:
-        proc = subprocess.Popen([sys.executable, "-m", "bgdsl.runner.worker", path], stdout=subprocess.PIPE,
+        proc = subprocess.Popen(job_command(path), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, env=env)
         if not RUNNING.add(proc):  # Ctrl-C came while this thread was starting its next job
             proc.terminate()
@@ -166,7 +190,7 @@ class DaskExecutor:
         from dask.distributed import as_completed as dask_completed
 
         try:
-            client = Client(self.address, timeout="20s")
+            client = Client(self.address, timeout=DASK_CONNECT_TIMEOUT)
         except (OSError, ValueError) as exc:  # unreachable, refused, or not an address
             raise BatchError(f"cannot reach the dask scheduler at {self.address} ({exc}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS` (docs/batch.md)") from None
