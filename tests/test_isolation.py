@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bgdsl.library import registry as reg
+from bgdsl.ir import registry as reg
 from bgdsl.runner.batch import plan
 from bgdsl.runner.executors import job_command, run_in_subprocess
 
@@ -85,8 +85,8 @@ def test_the_user_can_let_a_plugin_replace_a_builtin(plugin, monkeypatch):
 def test_components_shows_where_an_implementation_comes_from(plugin):
     from bgdsl.library.catalog import catalog
 
-    text, _diags, found = catalog(REPO / "models" / "lib" / "machine.bg", "acme.brake")
-    assert found and "from:    acme-gears" in text
-    text, _diags, _found = catalog(REPO / "models" / "lib" / "machine.bg", "gear.mesh")
-    assert "from:    built-in" in text
+    text, _diags, found = catalog(["machine"], "acme.brake")
+    assert found and "[from: acme-gears]" in text
+    text, _diags, _found = catalog(["machine"], "gear.mesh")
+    assert "[from: built-in]" in text
 

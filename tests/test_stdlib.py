@@ -363,8 +363,8 @@ def test_spec_defaults_are_the_defaults_the_code_uses():
 
 def test_unquoted_path_and_quoted_name_are_explained(tmp_path):
     """`import lib/parts.bg` (a path without quotes) is ES020 at the first character that no name
-    has, with both spellings in the help; `import "machine"` (a name in quotes) is ER003 telling to
-    import the library by name."""
+    has, with both spellings in the help; `import "machine"` (a name in quotes: not a .bg file, so
+    not opened) is ER051 telling to import the library by name."""
     model = tmp_path / "m.bg"
     model.write_text("model m\nimport lib/parts.bg  # the drive's parts\n", encoding="utf-8")
     _, diags = check_file(model)
@@ -374,4 +374,4 @@ def test_unquoted_path_and_quoted_name_are_explained(tmp_path):
     model.write_text('model m\nimport "machine"\n', encoding="utf-8")
     _, diags = check_file(model)
     (d,) = diags
-    assert d.code == "ER003" and "`import machine`" in d.help
+    assert d.code == "ER051" and "`import machine`" in d.help

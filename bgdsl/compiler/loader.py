@@ -116,7 +116,9 @@ def _load(path: str | Path, source: SourceFile | None) -> LoadResult:
             target = found
         else:
             target = importer_path.parent / stmt.path
-            for code, refused, hint in (("ER051", import_refusal(stmt.path), None),
+            bare = "/" not in stmt.path and "." not in stmt.path  # `import "machine"`: a name in quotes
+            by_name = f"a library is imported by name, without quotes: `import {stmt.path}`" if bare else None
+            for code, refused, hint in (("ER051", import_refusal(stmt.path), by_name),
                                         ("ER050", confinement(stmt.path, target, Path(tree)), CONFINE_HELP)):
                 if refused:  # refused before it is opened: nothing of it is read or quoted
                     result.diagnostics.append(error(code, refused, stmt.path_span, help=hint))

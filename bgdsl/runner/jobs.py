@@ -20,11 +20,13 @@ from bgdsl import __version__
 
 class BatchError(Exception):
     """A batch that cannot start: the message says why and what to do. `key` names the part of the
-    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line."""
+    request at fault ("model", "variants", "sweeps[1]") so that a study file can point at its line;
+    `code` is a diagnostic code when one applies (EX031: too many jobs)."""
 
-    def __init__(self, message: str, key: str | None = None):
+    def __init__(self, message: str, key: str | None = None, code: str | None = None):
         super().__init__(message)
         self.key = key
+        self.code = code
 
 
 @dataclass(frozen=True)
