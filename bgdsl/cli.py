@@ -76,8 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Compile and simulate each variant; writes DIR/<model>/<variant>/ with the "
                        "time series, energy.csv, summary.json, report.md, figures and graph.svg, and "
                        "DIR/<model>/comparison.md/.csv when several variants ran (see docs/outputs.md). "
-                       "A failing variant does not stop the others. Exit 0 ok, 1 model errors, 2 usage, "
-                       "3 simulation failure of any variant.")
+                       "A failing variant does not stop the others; Ctrl-C or SIGTERM stops the run. "
+                       "Exit 0 ok, 1 model errors, 2 usage (or an output directory locked by another run), "
+                       "3 simulation failure of any variant, 130 Ctrl-C, 143 SIGTERM.")
     p.add_argument("model", metavar="MODEL.bg")
     p.add_argument("--variant", action="append", default=None, metavar="NAME",
                    help="a variant to run (repeatable; default: the model as written, named `default`)")
@@ -98,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="batch: rerun jobs whose inputs are unchanged too")
     p.add_argument("--job-timeout", type=float, default=None, metavar="SECONDS",
                    help="batch: kill a job that runs longer and record it as failed (default: no limit)")
+    p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="wall-time budget of each variant's integration: a variant that runs longer stops "
+                   "(partial results, exit 3, the simulated time reached is named; default: no limit)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
@@ -248,13 +252,18 @@ def _run_variants(args: argparse.Namespace) -> list[str | None] | None:
     return names or [None]
 
 
-def _job_timeout(value: float | None) -> float | None:
-    """A positive number of seconds, or None (no limit)."""
+def _seconds(value: float | None, option: str) -> float | None:
+    """A positive, finite number of seconds, or None (no limit)."""
     if value is None:
         return None
     if not value > 0 or value != value or value == float("inf"):
-        raise UsageError(f"--job-timeout takes a positive number of seconds, got {value:g}")
+        raise UsageError(f"{option} takes a positive number of seconds, got {value:g}")
     return float(value)
+
+
+def _job_timeout(value: float | None) -> float | None:
+    """A positive number of seconds, or None (no limit)."""
+    return _seconds(value, "--job-timeout")
 
 
 def _run_as_batch(args: argparse.Namespace) -> int:
@@ -281,14 +290,21 @@ def _run_as_batch(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
         return _run_as_batch(args)
-    from bgdsl.energy.ledger import build_ledger
-    from bgdsl.report import write_comparison, write_variant_reports
-    from bgdsl.runner.simulate import run_variant
+    from bgdsl.runner.interrupt import stop_on_signals
 
+    timeout = _seconds(args.timeout, "--timeout")
     variants = _run_variants(args)
     if variants is None:
         return EXIT_MODEL
-    uses = _parse_uses(args.use)
+    with stop_on_signals():  # Ctrl-C / SIGTERM: the variant running is marked, the run ends
+        return _run_all(args, variants, timeout)
+
+
+def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: float | None) -> int:
+    from bgdsl.report import write_comparison
+    from bgdsl.runner.outdir import new_run_id
+
+    run_id = new_run_id()
     code, summaries, seen = EXIT_OK, [], set()
     model_dir = None
     for variant in variants:
@@ -296,29 +312,95 @@ def cmd_run(args: argparse.Namespace) -> int:
         if cm is None:
             code = EXIT_MODEL
             continue
-        run = run_variant(cm, args.output, fmt=args.format)
-        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
-        summaries.append(write_variant_reports(cm, run, ledger, run.directory, uses))
-        model_dir = run.directory.parent
-        stats, bal = run.ode.stats, ledger.balance
-        label = f"{cm.graph.model}/{cm.graph.variant}"
-        if not run.ok:
-            print(f"bgdsl: simulation of {label} failed: {run.failure_text()}", file=sys.stderr)
-            print(f"partial results up to t = {run.ode.failure.t_reached:.9g} s in {run.timeseries}",
-                  file=sys.stderr)
-            code = code if code == EXIT_MODEL else EXIT_SIM
+        from bgdsl.runner.budget import budget_diagnostics
+
+        problems = budget_diagnostics(cm.program, variant, cm.system)  # refused before it can eat the memory
+        if problems:
+            emit(problems, args.messages)
+            code = EXIT_MODEL
             continue
-        balance = summaries[-1]["balance"]["global"]
-        print(f"{label}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, {cm.system.n_states} states, "
-              f"{stats.n_steps} steps, {stats.nfev} rhs calls, {stats.wall_time_s:.3f} s → {run.timeseries}")
-        print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
-              f"dissipated, {bal.stored_J:.4g} J stored; balance {bal.relative:.2g} "
-              f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
-              f"→ {run.directory / 'report.md'}")
+        outcome, doc = _run_one(args, cm, run_id, timeout)
+        if doc is not None:
+            summaries.append(doc)
+        if outcome >= 128:  # a signal: the whole run ends here
+            return outcome
+        if outcome == EXIT_USAGE:
+            code = code if code == EXIT_MODEL else EXIT_USAGE
+            continue
+        from bgdsl.runner.simulate import variant_directory
+
+        model_dir = variant_directory(cm, args.output).parent
+        if outcome == EXIT_SIM:
+            code = code if code in (EXIT_MODEL, EXIT_USAGE) else EXIT_SIM
     if len(summaries) > 1 and model_dir is not None:
         _csv, md = write_comparison(model_dir, summaries)
         print(f"comparison of {len(summaries)} variants → {md}")
     return code
+
+
+def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:
+    """Simulate one compiled variant into its locked directory and write its reports and, last, its
+    manifest; returns (exit code for this variant, its summary or None)."""
+    from bgdsl.energy.ledger import build_ledger
+    from bgdsl.report import write_variant_reports
+    from bgdsl.runner import diagnose
+    from bgdsl.runner.interrupt import RunStopped
+    from bgdsl.runner.outdir import OutputLocked, claim
+    from bgdsl.runner.simulate import VariantInterrupted, run_variant, variant_directory
+
+    uses = _parse_uses(args.use)
+    directory = variant_directory(cm, args.output)
+    label = f"{cm.graph.model}/{cm.graph.variant}"
+    try:
+        with claim(directory, run_id) as owned:
+            if owned.previous:
+                emit([diagnose.replaced_warning(directory)], args.messages)
+            run = None
+            try:
+                run = run_variant(cm, None, fmt=args.format, directory=directory, timeout=timeout)
+                ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
+                doc = write_variant_reports(cm, run, ledger, directory, uses)
+            except (VariantInterrupted, RunStopped) as exc:
+                if isinstance(exc, RunStopped):  # after the integration: while writing the results
+                    t = float(run.ode.t[-1]) if run is not None else float(cm.graph.settings.get("t_start", 0.0))
+                    wall = run.ode.stats.wall_time_s if run is not None else 0.0
+                    exc = VariantInterrupted(exc.stop, t, wall)
+                return _stopped(args, cm, owned, exc, uses), None
+            files = {**doc["files"], "columns": "columns.csv"}
+            partial = [] if run.ok else [files.get("timeseries", "")]
+            owned.finish(files, "ok" if run.ok else "failed", partial)
+    except OutputLocked as exc:
+        emit([diagnose.locked_diagnostic(directory, str(exc))], args.messages)
+        return EXIT_USAGE, None
+    stats, bal = run.ode.stats, ledger.balance
+    if not run.ok:
+        emit([diagnose.failure_diagnostic(cm, run, timeout)], args.messages)
+        return EXIT_SIM, doc
+    balance = doc["balance"]["global"]
+    print(f"{label}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, {cm.system.n_states} states, "
+          f"{stats.n_steps} steps, {stats.nfev} rhs calls, {stats.wall_time_s:.3f} s → {run.timeseries}")
+    print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
+          f"dissipated, {bal.stored_J:.4g} J stored; balance {bal.relative:.2g} "
+          f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
+          f"→ {run.directory / 'report.md'}")
+    return EXIT_OK, doc
+
+
+def _stopped(args: argparse.Namespace, cm, owned, exc, uses) -> int:
+    """Mark a variant stopped by a signal (summary.json, report.md, manifest: status interrupted),
+    say so, and return the signal's exit code."""
+    from bgdsl.report import write_stopped_reports
+    from bgdsl.report.data import stopped_summary
+    from bgdsl.runner import diagnose
+    from bgdsl.runner.simulate import solver_settings
+
+    settings = solver_settings(dict(cm.graph.settings))
+    doc = stopped_summary(cm, settings, "interrupted", f"stopped by {exc.stop.name}", exc.t_reached,
+                          exc.wall_time_s, uses)
+    write_stopped_reports(doc, owned.directory)
+    owned.finish(doc["files"], "interrupted")
+    emit([diagnose.interrupted_diagnostic(cm, exc)], args.messages)
+    return exc.stop.exit_code
 
 
 def cmd_draw(args: argparse.Namespace) -> int:
@@ -395,9 +477,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("bgdsl: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # bgdsl.runner.interrupt.RunStopped knows which signal
+        stop = getattr(exc, "stop", None)
+        print(f"bgdsl: interrupted{f' by {stop.name}' if stop else ''}", file=sys.stderr)
+        return stop.exit_code if stop is not None else 130
     except BrokenPipeError:  # `bgdsl … | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK

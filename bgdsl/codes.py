@@ -67,11 +67,18 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    "EX010": "output too large (estimated time-series size over the limit)",
+    "EX011": "invalid step budget (`max_steps` not a whole number ≥ 1)",
+    "EX012": "step budget exhausted",
+    "EX013": "wall-time budget exceeded (`run --timeout`)",
+    "EX014": "run interrupted (Ctrl-C, SIGTERM)",
+    "EX015": "output directory locked by another run",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",
     "WC001": "algebraic loop solved numerically",
     "WC002": "arbitrary causality choice",
+    "WX001": "incomplete earlier result replaced",
 }
 
 

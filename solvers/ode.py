@@ -41,6 +41,7 @@ Failures (reported in ``OdeResult.failure``, never raised)
       ``t + h == t``): reason ``"step size too small"`` or ``"solver failed"``; ``bad_states`` = the
       states changing fastest relative to their tolerance at the last good step (what drove the step
       size down, e.g. a state in finite-time blow-up).
+    - ``max_steps`` accepted steps taken short of ``t_end``: reason ``"step budget exhausted"``.
     - ``KeyboardInterrupt``: reason ``"interrupted"``; the partial result is returned and the caller
       decides whether to stop.
 
@@ -156,6 +157,7 @@ class SolverSettings:
     t_start: float = 0.0
     t_end: float = 1.0
     output_step: float | None = None  # output grid spacing; None → the solver's own steps
+    max_steps: int | None = None  # step budget: at most this many accepted steps; None → no limit
 
     def __post_init__(self) -> None:
         resolve_method(self.method)  # raises ValueError listing the valid names
@@ -190,6 +192,10 @@ class SolverSettings:
             not _is_real(self.output_step) or not (self.output_step > 0 and math.isfinite(self.output_step))
         ):
             raise ValueError(f"output_step must be > 0, got {self.output_step!r}")
+        if self.max_steps is not None:
+            if not _is_real(self.max_steps) or self.max_steps != int(self.max_steps) or not self.max_steps >= 1:
+                raise ValueError(f"max_steps must be a whole number >= 1, got {self.max_steps!r}")
+            object.__setattr__(self, "max_steps", int(self.max_steps))
 
     @property
     def solver_class(self) -> type[OdeSolver]:
@@ -426,6 +432,10 @@ def integrate(
                         counts[0] += n_calls - calls_before  # the half-built solver's evaluations
                         raise
                 if solver.status != "running":
+                    break
+                if settings.max_steps is not None and n_steps >= settings.max_steps:
+                    msg = f"max_steps = {settings.max_steps} steps taken, t = {t_good:.9g} s reached"
+                    failure = SolverFailure(t_good, msg, (), "step budget exhausted")
                     break
                 message = solver.step()
                 if solver.status == "failed":

@@ -74,12 +74,15 @@ def check_variants(program: Program, variants: Sequence[str | None] | None = Non
     """Elaborate, assign causality and generate equations (no code) for each variant: what `bgdsl
     check` adds to the front end, so that a fidelity swap that breaks causality shows at check time.
     `variants` None means the model as written and every declared variant."""
+    from bgdsl.runner.budget import budget_diagnostics
+
     names: list[str | None] = list(variants) if variants is not None else [None, *program.variants]
     out: list[Diagnostic] = []
     for name in names:
         try:
             system = generate_equations(assign_causality(elaborate(program, name)))
             out.extend(system.warnings)
+            out.extend(budget_diagnostics(program, name, system))  # output size, step budget
         except CompileError as exc:
             for d in exc.diagnostics:
                 if name is not None and d.is_error:

@@ -34,7 +34,7 @@ VIA_KINDS: dict[str, dict[str, object]] = {
 SIMULATE_KEYS: dict[str, str] = {
     "t_start": "time", "t_end": "time", "output_step": "time", "max_step": "time", "first_step": "time",
     "method": "method", "rtol": "number", "atol": "number", "ledger": "name:exact|postprocess",
-    "balance_tol": "number", "cosim": "block",
+    "balance_tol": "number", "cosim": "block", "max_steps": "number",
 }
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":

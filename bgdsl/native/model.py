@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import signal
 import time
 
 import numpy as np
@@ -24,7 +25,9 @@ from bgdsl.native.build import NativeUnavailable, kernel_source, load_library
 from bgdsl.native.cgen import NativeUnsupported, generate_c
 from bgdsl.native.registry import packed
 
-_STATUS = {1: "step size too small", 2: "non-finite rhs", 3: "non-finite state"}
+_STATUS = {1: "step size too small", 2: "non-finite rhs", 3: "non-finite state", 4: "interrupted",
+           5: "step budget exhausted"}
+INTERRUPTED, STEP_BUDGET = 4, 5
 
 
 def failure_reason(code: int) -> str:
@@ -35,7 +38,16 @@ def failure_reason(code: int) -> str:
 class _Stats(ctypes.Structure):
     _fields_ = [("nfev", ctypes.c_long), ("n_steps", ctypes.c_long), ("n_rejected", ctypes.c_long),
                 ("h_last", ctypes.c_double), ("h_next", ctypes.c_double), ("t", ctypes.c_double),
-                ("bad", ctypes.c_long)]
+                ("bad", ctypes.c_long), ("signo", ctypes.c_long)]
+
+
+def deliver_signal(st: _Stats) -> None:
+    """Raise, on the Python side, the signal the C loop caught (the integrator traps SIGINT, SIGTERM
+    and SIGALRM while it runs, rk45.c): the handler in force decides — a KeyboardInterrupt from the
+    default SIGINT handler or from bgdsl.runner.interrupt, or the default action (SIGTERM ends the
+    process) — as if the signal had arrived just after the call."""
+    if st.signo > 0:
+        signal.raise_signal(int(st.signo))
 
 
 _P = ctypes.c_void_p
@@ -80,7 +92,7 @@ class NativeModel:
         self._integrate = lib.bg_integrate
         self._integrate.restype = ctypes.c_int
         self._integrate.argtypes = [_P, _L, _L, _L, _P, _P, _P, _P, _D, _D, _P, _D, _P, _D, _D, _P, _L, _P, _P,
-                                    ctypes.POINTER(_Stats)]
+                                    _L, ctypes.POINTER(_Stats)]
         self.n_selected = len(selected_variables(compiled))
         self._vars = lib.bg_model_vars
         self._vars.restype = ctypes.c_int
@@ -108,12 +120,15 @@ class NativeModel:
         self._vars(ctypes.addressof(ctx), t, x.ctypes.data, out.ctypes.data)
         return out[: self.n_selected]
 
-    def _call(self, t0, t_end, y, rtol, atol, max_step, h_first, grid, y_grid, c0, c1, c2) -> tuple[int, _Stats]:
+    def _call(self, t0, t_end, y, rtol, atol, max_step, h_first, grid, y_grid, c0, c1, c2,
+              max_steps: int = 0) -> tuple[int, _Stats]:
+        """One bg_integrate call (a signal caught in C is in st.signo: the caller delivers it)."""
         st = _Stats()
         code = self._integrate(self._ptrs, self.n, self.n_read, self.n_u, c0.ctypes.data, c1.ctypes.data,
                                c2.ctypes.data, self._u.ctypes.data, t0, t_end, y.ctypes.data, rtol,
                                atol.ctypes.data, max_step, h_first, grid.ctypes.data, grid.size,
-                               y_grid.ctypes.data, self._work.ctypes.data, ctypes.byref(st))
+                               y_grid.ctypes.data, self._work.ctypes.data, int(max_steps or 0),
+                               ctypes.byref(st))
         return code, st
 
     def _atol(self, atol) -> np.ndarray:
@@ -134,7 +149,11 @@ class NativeModel:
         inner = np.ascontiguousarray(grid[1:])
         y_grid = np.empty((inner.size, self.n))
         code, st = self._call(settings.t_start, settings.t_end, y, settings.rtol, atol, settings.max_step,
-                              first, inner, y_grid, zeros, zeros, zeros)
+                              first, inner, y_grid, zeros, zeros, zeros, getattr(settings, "max_steps", None))
+        try:
+            deliver_signal(st)
+        except KeyboardInterrupt:  # as solvers.ode.integrate: the partial result, the caller decides
+            code = INTERRUPTED
         n_out = 1 + int(np.searchsorted(inner, st.t, side="right"))
         t_out = grid[:n_out]
         y_out = np.concatenate([np.array(y0, dtype=float)[None, :], y_grid[: n_out - 1]]).T
@@ -144,7 +163,10 @@ class NativeModel:
             reason = failure_reason(code)
             bad = (int(st.bad),) if st.bad >= 0 else ()
             where = f" ({self.state_names[st.bad]})" if 0 <= st.bad < len(self.state_names) else ""
-            failure = SolverFailure(float(st.t), f"native RK45: {reason} at t = {st.t:.9g}{where}", bad, reason)
+            message = f"native RK45: {reason} at t = {st.t:.9g}{where}"
+            if code == STEP_BUDGET:
+                message = f"native RK45: max_steps = {settings.max_steps} steps taken, t = {st.t:.9g} s reached"
+            failure = SolverFailure(float(st.t), message, bad if code != INTERRUPTED else (), reason)
         stats = SolverStats(nfev=int(st.nfev), njev=0, nlu=0, n_steps=int(st.n_steps),
                             status=0 if failure is None else -1,
                             message="native RK45 (C)" if failure is None else failure.message, wall_time_s=wall)
@@ -152,11 +174,14 @@ class NativeModel:
 
     def advance(self, t0: float, h: float, x: np.ndarray, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray,
                 rtol: float, atol, max_step: float, h_first: float) -> tuple[int, _Stats]:
-        """Integrate x in place from t0 to t0 + h with inputs u(τ) = c0 + c1·τ + c2·τ²."""
+        """Integrate x in place from t0 to t0 + h with inputs u(τ) = c0 + c1·τ + c2·τ² (no step
+        budget: a macro step is short; a signal caught during the step is raised here)."""
         empty = np.empty(0)
-        return self._call(t0, t0 + h, x, rtol, self._atol(atol), max_step, h_first, empty, empty,
-                          np.ascontiguousarray(c0, dtype=float), np.ascontiguousarray(c1, dtype=float),
-                          np.ascontiguousarray(c2, dtype=float))
+        code, st = self._call(t0, t0 + h, x, rtol, self._atol(atol), max_step, h_first, empty, empty,
+                              np.ascontiguousarray(c0, dtype=float), np.ascontiguousarray(c1, dtype=float),
+                              np.ascontiguousarray(c2, dtype=float))
+        deliver_signal(st)  # a KeyboardInterrupt here reaches the co-simulation master's interrupt path
+        return code, st
 
 
 def enabled() -> bool:

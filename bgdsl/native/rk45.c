@@ -13,8 +13,17 @@
  *
  * Inputs of a co-simulated model: u(τ) = c0 + c1·τ + c2·τ², τ = t − t0, evaluated at every stage
  * (the master's input polynomial over the macro step, see solvers/cosim/unit.py).
+ *
+ * Interrupts: Python runs its signal handlers only between bytecodes, never inside this call, so
+ * for the duration of bg_integrate SIGINT, SIGTERM and SIGALRM (the wall-time budget) are caught
+ * here (unless ignored): the handler only sets a flag, which the loop reads once per step and
+ * returns status 4 with the signal in st->signo; the caller's handlers are restored before the
+ * return and the caller re-raises the signal on its side (bgdsl/native/model.py). A step budget
+ * (max_steps > 0) ends the run with status 5.
  */
+#define _POSIX_C_SOURCE 200809L /* sigaction under -std=c99 */
 #include <math.h>
+#include <signal.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -26,7 +35,37 @@ typedef struct {
     double h_next;  /* the step the controller proposes next (scipy's h_abs after the step) */
     double t;       /* time reached (last accepted step) */
     long bad;       /* index of a non-finite derivative or state, else -1 */
+    long signo;     /* the signal that stopped the run (status 4), else 0 */
 } bg_stats;
+
+/* Set by the signal handler, read by the integration loop: the only state shared with it. */
+static volatile sig_atomic_t bg_stop_signal = 0;
+
+static void bg_on_signal(int signo) { bg_stop_signal = (sig_atomic_t)signo; }
+
+#if defined(__unix__) || defined(__APPLE__)
+#define BG_N_TRAPPED 3
+static const int BG_TRAPPED[BG_N_TRAPPED] = {SIGINT, SIGTERM, SIGALRM};
+
+/* Catch the trapped signals (those not ignored), saving the caller's actions in `saved`. */
+static void bg_trap_signals(struct sigaction *saved, int *armed) {
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = bg_on_signal;
+    sigemptyset(&sa.sa_mask);
+    for (int i = 0; i < BG_N_TRAPPED; i++) {
+        armed[i] = 0;
+        if (sigaction(BG_TRAPPED[i], NULL, &saved[i]) != 0) continue;
+        if (!(saved[i].sa_flags & SA_SIGINFO) && saved[i].sa_handler == SIG_IGN) continue;  /* nohup & co. */
+        armed[i] = sigaction(BG_TRAPPED[i], &sa, NULL) == 0;
+    }
+}
+
+static void bg_restore_signals(const struct sigaction *saved, const int *armed) {
+    for (int i = 0; i < BG_N_TRAPPED; i++)
+        if (armed[i]) sigaction(BG_TRAPPED[i], &saved[i], NULL);
+}
+#endif
 
 #define BG_SAFETY 0.9
 #define BG_MIN_FACTOR 0.2
@@ -151,11 +190,12 @@ static double bg_initial_step(bg_run *run, long n, double t0, const double *y0, 
  * The RHS reads only x[0..n_read) (the physical states; the ledger's come after them), so the
  * intermediate stages are formed for those alone — the same numbers, a tenth of the work for the
  * loom. Returns 0 (reached t_end), 1 (step size too small), 2 (non-finite derivative), 3 (non-finite
- * state); y and st->t hold the last accepted point. */
+ * state), 4 (a signal arrived: st->signo), 5 (max_steps > 0 accepted steps taken short of t_end);
+ * y and st->t hold the last accepted point. */
 static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const double *c0, const double *c1, const double *c2,
                    double *u, double t0, double t_end, double *y, double rtol, const double *atol,
                    double max_step, double h_first, const double *grid, long n_grid, double *y_grid,
-                   double *work, bg_stats *st) {
+                   double *work, long max_steps, bg_stats *st) {
     bg_run run = {p, u, c0, c1, c2, n_u, t0};
     double *K = work;              /* 7 stages × n */
     double *y_new = work + 7 * n, *tmp = work + 8 * n, *w3 = work + 9 * n;  /* w3: 3n */
@@ -169,6 +209,8 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
     if (bad >= 0) { st->bad = bad; return 2; }
     h_abs = h_first > 0 ? h_first : bg_initial_step(&run, n, t, y, t_end, max_step, f, rtol, atol, w3, &st->nfev);
     while (t < t_end) {
+        if (bg_stop_signal) { st->t = t; st->h_next = h_abs; st->signo = bg_stop_signal; return 4; }
+        if (max_steps > 0 && st->n_steps >= max_steps) { st->t = t; st->h_next = h_abs; return 5; }
         double min_step = 10.0 * fabs(nextafter(t, INFINITY) - t);
         if (h_abs > max_step) h_abs = max_step;
         else if (h_abs < min_step) h_abs = min_step;
@@ -266,12 +308,27 @@ static int bg_rk45(const double *const *p, long n, long n_read, long n_u, const 
 }
 
 /* The exported entry point (ctypes): arguments as in bg_rk45, the parameter blocks as an array
- * of pointers. */
+ * of pointers; the signals are trapped for the duration of the call (see the header). */
 int bg_integrate(const double *const *p, long n, long n_read, long n_u, const double *c0, const double *c1, const double *c2,
                  double *u, double t0, double t_end, double *y, double rtol, const double *atol, double max_step,
-                 double h_first, const double *grid, long n_grid, double *y_grid, double *work, bg_stats *st) {
-    return bg_rk45(p, n, n_read, n_u, c0, c1, c2, u, t0, t_end, y, rtol, atol, max_step, h_first, grid, n_grid, y_grid,
-                   work, st);
+                 double h_first, const double *grid, long n_grid, double *y_grid, double *work, long max_steps,
+                 bg_stats *st) {
+    bg_stop_signal = 0;
+    st->signo = 0;
+#if defined(__unix__) || defined(__APPLE__)
+    struct sigaction saved[BG_N_TRAPPED];
+    int armed[BG_N_TRAPPED];
+    bg_trap_signals(saved, armed);
+#endif
+    int code = bg_rk45(p, n, n_read, n_u, c0, c1, c2, u, t0, t_end, y, rtol, atol, max_step, h_first, grid, n_grid,
+                       y_grid, work, max_steps, st);
+#if defined(__unix__) || defined(__APPLE__)
+    bg_restore_signals(saved, armed);
+#endif
+    /* a signal during the last step or the failing one: still reported (st->signo), never lost */
+    if (bg_stop_signal && code != 4) st->signo = bg_stop_signal;
+    bg_stop_signal = 0;
+    return code;
 }
 
 /* One evaluation of the right-hand side (tests, and the Python side's checks). */

@@ -40,9 +40,12 @@ def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Se
     doc = summary(run, ledger, uses)
     label = f"{compiled.graph.model} / {compiled.graph.variant}"
     cats, totals = doc["by_category"], doc["totals"]
-    fig.energy_share_png(directory / FIGURES["energy_share"], cats, totals, label)
-    fig.power_png(directory / FIGURES["power"], ledger, run.table, cats, label)
-    fig.sankey_png(directory / FIGURES["sankey"], ledger, cats, label)
+    failure = doc["failure"]
+    note = None if failure is None else (f"run failed at t = {failure['t_reached']:.6g} s ({failure['reason']}): "
+                                         "partial results")
+    fig.energy_share_png(directory / FIGURES["energy_share"], cats, totals, label, note)
+    fig.power_png(directory / FIGURES["power"], ledger, run.table, cats, label, note)
+    fig.sankey_png(directory / FIGURES["sankey"], ledger, cats, label, note)
     files.update(FIGURES)
     drawing_note = None
     if draw_graph:
@@ -64,5 +67,18 @@ def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Se
     return doc
 
 
+def write_stopped_reports(doc: dict, directory: str | Path) -> dict:
+    """summary.json and report.md of a variant stopped before its results were written
+    (`bgdsl.report.data.stopped_summary`); returns `doc`."""
+    from bgdsl.report.markdown import stopped_md
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(json_safe(doc), indent=2, ensure_ascii=False, allow_nan=False)
+    write_text(text + "\n", directory / "summary.json")
+    write_text(stopped_md(doc), directory / "report.md")
+    return doc
+
+
 __all__ = ["ENERGY_COLUMNS", "SUMMARY_KEYS", "comparison_frame", "energy_frame", "summary", "write_comparison",
-           "write_variant_reports"]
+           "write_stopped_reports", "write_variant_reports"]

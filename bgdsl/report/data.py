@@ -12,6 +12,7 @@ import hashlib
 import math
 from collections import defaultdict
 from collections.abc import Sequence
+from pathlib import Path
 
 import pandas as pd
 
@@ -35,7 +36,7 @@ ENERGY_COLUMNS = (
     "mean_power_W",   # the element's main energy (per its role) divided by the duration
 )
 
-SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "t_start", "t_end", "ledger",
+SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "failure", "t_start", "t_end", "ledger",
                 "solver", "totals", "by_category", "balance", "files", "cosim", "loop_breakers", "postprocessed_losses")
 
 
@@ -158,6 +159,7 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
         "fidelity": {name: {"type": inst.type_name, "category": inst.category, "fidelity": inst.fidelity,
                             "owner": inst.owner} for name, inst in graph.instances.items()},
         "status": "ok" if run.ok else "failed",
+        "failure": failure_dict(run.ode, partial=[Path(run.timeseries).name] if run.timeseries else []),
         "t_start": ledger.t_start,
         "t_end": ledger.t_end,
         "ledger": {"method": ledger.method, "balance_tol": tol},
@@ -174,6 +176,40 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
         "loop_breakers": list(graph.loop_breakers),
         "postprocessed_losses": _postprocessed(ledger),
     }
+
+
+def failure_dict(ode, partial: Sequence[str] = ()) -> dict | None:
+    """Why a run stopped short (None when it reached t_end): the failure class, the readable
+    message, the simulated time reached, the wall time, and the files that hold a partial result."""
+    f = ode.failure
+    if f is None:
+        return None
+    return {"reason": f.reason, "message": f.message, "t_reached": f.t_reached,
+            "wall_time_s": ode.stats.wall_time_s, "partial_files": list(partial)}
+
+
+def stopped_summary(cm, settings, reason: str, message: str, t_reached: float, wall_time_s: float,
+                    uses: Sequence[tuple[str, str]] = ()) -> dict:
+    """The summary.json of a variant whose run was stopped before any result was written (an
+    interrupt): status "interrupted", what stopped it and when; the keys without data are null."""
+    graph, program = cm.graph, cm.program
+    combined, hashes = file_hashes(program)
+    doc = dict.fromkeys(SUMMARY_KEYS)
+    doc.update({
+        "bgdsl_version": bgdsl.__version__,
+        "model": {"name": graph.model, "doc": program.root.doc, "path": program.root.source.path,
+                  "sha256": combined, "files": hashes},
+        "variant": variant_definition(program, graph.variant, uses),
+        "status": "interrupted",
+        "failure": {"reason": reason, "message": message, "t_reached": t_reached, "wall_time_s": wall_time_s,
+                    "partial_files": []},
+        "t_start": settings.t_start, "t_end": t_reached,
+        "solver": {"t_start": settings.t_start, "t_end": settings.t_end, "method": str(settings.method),
+                   "backend": backend(cm, settings.method)},
+        "files": {"summary": "summary.json", "report": "report.md"},
+        "loop_breakers": list(graph.loop_breakers),
+    })
+    return doc
 
 
 def _postprocessed(ledger: Ledger) -> dict | None:

@@ -5,6 +5,10 @@ series) and writes one PNG atomically:
   energy_share_png  relative dissipation per category (the seed paper's fig. 11), horizontal bars
   power_png         dissipated power per category (stacked) and supplied power over time
   sankey_png        energy from the sources through the categories to losses and net storage
+Non-finite data (a run that blew up) never reach matplotlib: non-finite samples are left out of
+the curves, non-finite energies out of the bars and bands, and the figure says what was left out;
+`note` (a failed run: where it stopped) is printed on every figure. A figure whose data leave
+nothing to draw still gets a PNG that says why (`placeholder_png`).
 """
 
 from __future__ import annotations
@@ -42,10 +46,54 @@ def category_colors(categories) -> dict[str, str]:
     return out
 
 
+def _note(fig: Figure, note: str | None) -> None:
+    """A red line at the foot of the figure (a failed run, data left out)."""
+    if note:
+        fig.text(0.98, 0.012, note, fontsize=8.5, color="#b00020", ha="right", va="bottom")
+
+
+#: Larger magnitudes are a blow-up, not a machine's power or energy, and beyond what matplotlib's
+#: axis arithmetic survives (tick spacing over a 1e300 range overflows): drawn as left out.
+PLOT_LIMIT = 1e100
+
+
+def plottable(a) -> np.ndarray:
+    """Which samples of `a` can be drawn: finite and within ±PLOT_LIMIT."""
+    a = np.asarray(a, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(a) & (np.abs(a) <= PLOT_LIMIT)
+
+
+def finite_or_nan(a) -> np.ndarray:
+    """A float copy of `a` with undrawable samples (`plottable`) as NaN: matplotlib leaves NaN
+    samples out of a line."""
+    a = np.array(a, dtype=float)
+    a[~plottable(a)] = np.nan
+    return a
+
+
+def placeholder_png(path: Path, label: str, title: str, message: str, note: str | None = None) -> None:
+    """A figure that only says why there is nothing to draw."""
+    fig = Figure(figsize=(8.5, 2.6))
+    fig._bgdsl_placeholder = True  # type: ignore[attr-defined]  # _save must not recurse on it
+    _title(fig, f"{title} — {label}" if label else title, "")
+    fig.text(0.5, 0.45, message, ha="center", va="center", fontsize=11, wrap=True)
+    _note(fig, note)
+    _save(fig, path)
+
+
 def _save(fig: Figure, path: Path) -> None:
     FigureCanvasAgg(fig)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=DPI)
+    except (ValueError, OverflowError, FloatingPointError) as exc:
+        # matplotlib's layout arithmetic on values the masks above let through: the report must
+        # still be written, so the figure says it could not be drawn instead
+        if getattr(fig, "_bgdsl_placeholder", False):
+            raise
+        title = fig.texts[0].get_text() if fig.texts else path.stem
+        placeholder_png(path, "", title, f"this figure could not be drawn from these data ({exc})")
 
 
 def _title(fig: Figure, title: str, subtitle: str) -> None:
@@ -58,8 +106,18 @@ def _title(fig: Figure, title: str, subtitle: str) -> None:
 # ------------------------------------------------------------------ energy share
 
 
-def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str) -> None:
-    items = [(c, v["dissipated_J"], v["dissipated_share"]) for c, v in cats.items() if v["dissipated_J"] > 0]
+def _finite_number(x) -> bool:
+    return isinstance(x, int | float) and bool(plottable(x))
+
+
+def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str, note: str | None = None) -> None:
+    left_out = [c for c, v in cats.items()
+                if not (_finite_number(v["dissipated_J"]) and (v["dissipated_share"] is None
+                                                               or _finite_number(v["dissipated_share"])))]
+    items = [(c, v["dissipated_J"], v["dissipated_share"]) for c, v in cats.items()
+             if c not in left_out and v["dissipated_J"] > 0 and v["dissipated_share"] is not None]
+    if left_out:
+        note = "; ".join(filter(None, [note, f"not finite, left out: {', '.join(left_out)}"]))
     colors = category_colors(cats)
     n = max(len(items), 1)
     top, bottom = 1.0, 0.6  # inches above and below the bars
@@ -69,9 +127,11 @@ def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str
            f"{fmt_J(totals['dissipated_J'])} dissipated of {fmt_J(totals['supplied_J'])} supplied; "
            f"net change of stored energy {fmt_J(totals['stored_J'])}")
     ax = fig.add_axes((0.22, bottom / h, 0.64, 1 - (top + bottom) / h))
+    _note(fig, note)
     if not items:
         ax.set_axis_off()
-        ax.text(0.5, 0.5, "no energy was dissipated", ha="center", va="center", fontsize=12, transform=ax.transAxes)
+        text = "no finite dissipated energy to show" if left_out else "no energy was dissipated"
+        ax.text(0.5, 0.5, text, ha="center", va="center", fontsize=12, transform=ax.transAxes)
         _save(fig, path)
         return
     items.reverse()  # largest on top
@@ -112,10 +172,25 @@ def power_series(ledger, table) -> tuple[np.ndarray, dict[str, np.ndarray], np.n
     return t, per_cat, supplied, stored
 
 
-def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str) -> None:
+def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str, note: str | None = None) -> None:
     t, per_cat, supplied, stored = power_series(ledger, table)
     step = max(1, len(t) // MAX_POINTS)
     sl = slice(None, None, step)
+    # stacking sums the categories: a sum that overflows is as unusable as a non-finite sample
+    with np.errstate(over="ignore", invalid="ignore"):
+        stack_ok = plottable(np.sum([per_cat[c] for c in per_cat], axis=0)) if per_cat else np.ones(len(t), bool)
+        for v in per_cat.values():
+            stack_ok &= plottable(v)
+    bad = ~stack_ok | ~plottable(supplied) | ~plottable(stored) | ~plottable(t)
+    if bad.any():
+        t = np.where(np.isfinite(t), t, np.nan)
+        per_cat = {c: np.where(stack_ok, finite_or_nan(v), np.nan) for c, v in per_cat.items()}
+        supplied, stored = finite_or_nan(supplied), finite_or_nan(stored)
+        note = "; ".join(filter(None, [note, f"{int(bad.sum())} of {len(bad)} samples not finite or "
+                                              f"beyond ±{PLOT_LIMIT:.0e}, left out"]))
+        if not np.isfinite(t).any() or np.all(bad):
+            placeholder_png(path, label, "Power over time", "no finite power samples to draw", note)
+            return
     colors = category_colors(cats)
     order = [c for c in cats if c in per_cat]
     fig = Figure(figsize=(9, 5))
@@ -132,7 +207,9 @@ def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str) -> N
         ax.plot(t[sl], stored[sl], color=STORE_COLOR, linewidth=1.0, linestyle="--", label="into storage (net)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("power [W]")
-    ax.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1)
+    t_lo, t_hi = float(np.nanmin(t)), float(np.nanmax(t))
+    ax.set_xlim(t_lo, t_hi if t_hi > t_lo else t_lo + 1)
+    _note(fig, note)
     ax.grid(color="#dddddd", linewidth=0.6)
     ax.set_axisbelow(True)
     ax.spines[["top", "right"]].set_visible(False)
@@ -198,9 +275,14 @@ def _band(x0: float, y0: tuple[float, float], x1: float, y1: tuple[float, float]
     return MPath(verts, codes)
 
 
-def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str) -> None:
+def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str | None = None) -> None:
     left, middle, right, flows = sankey_flows(ledger, cats)
     total = sum(e for _n, e, _c in left)
+    energies = [e for col in (left, middle, right) for _n, e, _c in col] + [f[2] for f in flows] + [total]
+    if not all(plottable(e) for e in energies):
+        placeholder_png(path, label, "Energy flow", "energies are not finite (the run blew up): no flows to draw",
+                        note)
+        return
     n = max(len(left), len(middle), len(right), 1)
     fig = Figure(figsize=(11, max(5.2, 1.8 + 0.75 * n)))
     _title(fig, f"Energy flow — {label}", f"{fmt_J(total)} in; band widths ∝ energy; % of the energy in")
@@ -208,6 +290,7 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str) -> None:
         fig.text(0.02, 0.015, "With several sources, each feeds every category in proportion (the ledger does not "
                  "record which source feeds which).", fontsize=8, color="#666666")
     ax = fig.add_axes((0.0, 0.05, 1.0, 0.8))
+    _note(fig, note)
     ax.set_axis_off()
     ax.set_xlim(-0.42, 1.42)
     ax.set_ylim(-0.02, 1.09)

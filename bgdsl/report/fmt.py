@@ -13,7 +13,9 @@ def num(x: float | None, digits: int = 4) -> str:
 
 
 def fmt_J(x: float) -> str:
-    """Energy with an SI prefix and 3 significant digits."""
+    """Energy with an SI prefix and 3 significant digits ("not finite" for inf/NaN)."""
+    if x != x or x in (float("inf"), float("-inf")):
+        return "not finite"
     ax = abs(x)
     for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k"), (1, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n")):
         if ax >= factor:

@@ -59,6 +59,17 @@ def _solver_line(s: dict) -> str:
     return text + _md(s["message"])
 
 
+def stopped_md(summary: dict) -> str:
+    """report.md of a run stopped before its results were written (see `stopped_summary`)."""
+    s, f = summary, summary["failure"]
+    label = f"{s['model']['name']} / {s['variant']['name']}"
+    return "\n".join([
+        f"# Energy report: {label}", "",
+        f"{WARN} **The run was {_md(s['status'])}** at t = {num(f['t_reached'])} s of "
+        f"{num(s['solver']['t_end'])} s, after {f['wall_time_s']:.3g} s wall time ({_md(f['reason'])}: "
+        f"{_md(f['message'])}). No results were written for this variant; run it again to get them.", ""])
+
+
 def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
     s = summary
     label = f"{s['model']['name']} / {s['variant']['name']}"
@@ -67,8 +78,9 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
     if s["model"]["doc"]:
         out += [f"> {s['model']['doc']}", ""]
     if s["status"] != "ok":
-        f = s["solver"]["failure"] or {}
-        out += [f"{WARN} **The simulation failed** at t = {num(f.get('t_reached'))} s "
+        f = s.get("failure") or s["solver"]["failure"] or {}
+        wall = f" after {f['wall_time_s']:.3g} s wall time" if f.get("wall_time_s") is not None else ""
+        out += [f"{WARN} **The simulation failed** at t = {num(f.get('t_reached'))} s{wall} "
                 f"({_md(str(f.get('reason', '')))}): every number below covers the partial run "
                 f"{num(s['t_start'])} … {num(s['t_end'])} s only.", ""]
     method_text = {"exact": "exact (energies integrated with the model as extra states)",

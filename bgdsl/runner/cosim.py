@@ -235,7 +235,9 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     steps = int(result.stats.macro_steps)
     failure = None
     if result.failure is not None:
-        failure = SolverFailure(float(t[-1]), str(result.failure.message), (), "co-simulation failed")
+        # an interrupt (a signal, the wall-time budget) keeps its reason: the runner decides what it means
+        reason = "interrupted" if result.failure.reason == "interrupted" else "co-simulation failed"
+        failure = SolverFailure(float(t[-1]), str(result.failure.message), (), reason)
     stats = SolverStats(nfev=0, njev=0, nlu=0, n_steps=steps, status=0 if failure is None else -1,
                         message="co-simulation " + ("ok" if failure is None else "failed"), wall_time_s=wall)
     ode = OdeResult(t, y, stats, failure)

@@ -5,23 +5,41 @@ its `simulate` block (overridable), evaluates every recorded quantity on the out
 `<out_root>/<model>/<variant>/timeseries.csv` (or `timeseries.parquet` with `fmt="parquet"`, the
 column units in its schema metadata under `bgdsl.units`) and `columns.csv` (name, unit, quantity,
 element, component) atomically (bgdsl.atomic: a reader never sees half a file). A solver failure
-keeps the partial results (written too) and is returned as data, never raised.
+keeps the partial results (written too) and is returned as data, never raised; so is the end of
+the wall-time budget (`timeout`, reason "wall-time budget exceeded") and of the step budget
+(`simulate { max_steps = … }`, default `DEFAULTS["max_steps"]`, reason "step budget exhausted").
+A stop signal (bgdsl.runner.interrupt: Ctrl-C, SIGTERM) raises `VariantInterrupted` at once,
+before anything is written: an interrupt ends the whole run.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from bgdsl.atomic import write_csv, write_parquet
+from bgdsl.runner.budget import DEFAULT_MAX_STEPS, DEFAULT_OUTPUT_INTERVALS
 from bgdsl.runner.columns import Column, columns
-from solvers.ode import OdeResult, SolverSettings, integrate, state_report
+from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats, integrate, state_report
 
-DEFAULTS = {"t_start": 0.0, "t_end": 1.0, "method": "LSODA", "rtol": 1e-6, "atol": 1e-9}
+DEFAULTS = {"t_start": 0.0, "t_end": 1.0, "method": "LSODA", "rtol": 1e-6, "atol": 1e-9,
+            "max_steps": DEFAULT_MAX_STEPS}
+TIMEOUT_REASON = "wall-time budget exceeded"
+
+
+class VariantInterrupted(Exception):
+    """A stop signal ended the integration of a variant (nothing of it was written)."""
+
+    def __init__(self, stop, t_reached: float, wall_time_s: float) -> None:
+        super().__init__(f"interrupted by {stop.name} at t = {t_reached:.9g} s")
+        self.stop = stop
+        self.t_reached = t_reached
+        self.wall_time_s = wall_time_s
 
 
 def solver_settings(settings: dict, overrides: dict | None = None) -> SolverSettings:
@@ -29,11 +47,12 @@ def solver_settings(settings: dict, overrides: dict | None = None) -> SolverSett
     s = {**DEFAULTS, **{k: v for k, v in settings.items() if k in SolverSettings.__dataclass_fields__},
          **(overrides or {})}
     if s.get("output_step") is None:
-        s["output_step"] = (s["t_end"] - s["t_start"]) / 1000
+        s["output_step"] = (s["t_end"] - s["t_start"]) / DEFAULT_OUTPUT_INTERVALS
     return SolverSettings(method=str(s["method"]), rtol=float(s["rtol"]), atol=float(s["atol"]),
                           max_step=float(s.get("max_step", np.inf)), first_step=s.get("first_step"),
                           t_start=float(s["t_start"]), t_end=float(s["t_end"]),
-                          output_step=float(s["output_step"]))
+                          output_step=float(s["output_step"]),
+                          max_steps=None if s.get("max_steps") is None else float(s["max_steps"]))
 
 
 @dataclass(frozen=True)
@@ -132,30 +151,65 @@ def _output_points(t: np.ndarray, settings: SolverSettings) -> np.ndarray:
 TIMESERIES_FORMATS = ("csv", "parquet")
 
 
-def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = None,
-                fmt: str = "csv", directory: str | Path | None = None) -> VariantRun:
-    """Simulate and write `<out_root>/<model>/<variant>/` (or exactly `directory`, for batch jobs)."""
-    if fmt not in TIMESERIES_FORMATS:
-        raise ValueError(f"time-series format must be one of {TIMESERIES_FORMATS}, got {fmt!r}")
-    crun = ext = None
-    if compiled.graph.cosim:  # components in their own solvers: the co-simulation master runs it
-        from bgdsl.runner.cosim import received_values, run_cosim
+def variant_directory(compiled, out_root: str | Path) -> Path:
+    """`<out_root>/<model>/<variant>`: where `run_variant` writes a variant's results."""
+    return Path(out_root) / compiled.graph.model / compiled.graph.variant
 
-        settings = solver_settings(dict(compiled.graph.settings), overrides)
-        crun = run_cosim(compiled, settings)
-        ode = crun.ode
+
+def _integrate(compiled, overrides: dict | None, timeout: float | None):
+    """(settings, ode, co-simulation run or None, received inputs or None) within the budgets."""
+    from bgdsl.runner.interrupt import RunStopped, pending_signal, take_timeout, wall_budget
+
+    settings = solver_settings(dict(compiled.graph.settings), overrides)
+    crun = ext = None
+    wall0 = time.perf_counter()
+    try:
+        with wall_budget(timeout):
+            if compiled.graph.cosim:  # components in their own solvers: the co-simulation master runs it
+                from bgdsl.runner.cosim import run_cosim
+
+                crun = run_cosim(compiled, settings)
+                ode = crun.ode
+            else:
+                settings, ode = simulate(compiled, overrides)
+    except RunStopped:  # the stop came outside the integrator's own interrupt path: nothing computed
+        x0 = np.asarray(compiled.x0, dtype=float)
+        stats = SolverStats(0, 0, 0, 0, -1, "stopped", time.perf_counter() - wall0)
+        ode = OdeResult(np.array([settings.t_start]), x0[:, None],  stats,
+                        SolverFailure(settings.t_start, "stopped", (), "interrupted"))
+    stop, timed_out = pending_signal(), take_timeout()
+    if stop is not None:
+        t = ode.failure.t_reached if ode.failure is not None else settings.t_end
+        raise VariantInterrupted(stop, t, time.perf_counter() - wall0)
+    if timed_out is not None and ode.failure is not None and ode.failure.reason == "interrupted":
+        t = ode.failure.t_reached
+        msg = (f"the wall-time budget of {timeout:g} s (--timeout) ran out at t = {t:.9g} s "
+               f"of {settings.t_end:g} s")
+        ode = OdeResult(ode.t, ode.y, replace(ode.stats, message=msg), SolverFailure(t, msg, (), TIMEOUT_REASON))
+    if crun is not None:
+        from bgdsl.runner.cosim import CosimRun, received_values
+
+        crun = CosimRun(ode, crun.master, crun.units, crun.settings) if ode is not crun.ode else crun
         ext = received_values(compiled, crun)
         keep = _output_points(ode.t, settings)  # the communication grid thinned to the output grid
         ode = OdeResult(ode.t[keep], ode.y[:, keep], ode.stats, ode.failure)
         ext = ext[keep]
-    else:
-        settings, ode = simulate(compiled, overrides)
+    return settings, ode, crun, ext
+
+
+def run_variant(compiled, out_root: str | Path | None, overrides: dict | None = None,
+                fmt: str = "csv", directory: str | Path | None = None, timeout: float | None = None) -> VariantRun:
+    """Simulate and write `<out_root>/<model>/<variant>/` (or exactly `directory`, for batch jobs);
+    `timeout`: the wall-time budget of the integration in seconds (None: none)."""
+    if fmt not in TIMESERIES_FORMATS:
+        raise ValueError(f"time-series format must be one of {TIMESERIES_FORMATS}, got {fmt!r}")
+    settings, ode, crun, ext = _integrate(compiled, overrides, timeout)
     df, cols = table(compiled, ode, ext)
     timeseries = None
     if directory is not None:
         directory = Path(directory)
     elif out_root is not None:
-        directory = Path(out_root) / compiled.graph.model / compiled.graph.variant
+        directory = variant_directory(compiled, out_root)
     if directory is not None:
         directory.mkdir(parents=True, exist_ok=True)
         timeseries = directory / f"timeseries.{fmt}"
