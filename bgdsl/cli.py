@@ -101,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch: kill a job that runs longer and record it as failed (default: no limit)")
     p.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
                    help="wall-time budget of each variant's integration: a variant that runs longer stops "
-                   "(partial results, exit 3, the simulated time reached is named; default: no limit)")
+                   "(partial results, exit 3, the simulated time reached is named; default: no limit); "
+                   "as a batch, the same as --job-timeout")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
@@ -171,9 +172,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_MODEL
     try:
+        from bgdsl.runner.interrupt import stop_on_signals
+
         timeout = _job_timeout(args.job_timeout if args.job_timeout is not None else study.job_timeout)
-        records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
-                            force=args.force, timeout=timeout)
+        with stop_on_signals():  # SIGTERM as Ctrl-C: the jobs are ended, exit 143
+            records = run_batch(jobs, args.jobs if args.jobs is not None else study.jobs, args.dask or study.dask,
+                                force=args.force, timeout=timeout)
     except BatchError as exc:  # the dask scheduler cannot be reached
         print(f"bgdsl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -288,11 +292,14 @@ def _run_as_batch(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
-        return _run_as_batch(args)
     from bgdsl.runner.interrupt import stop_on_signals
 
     timeout = _seconds(args.timeout, "--timeout")
+    if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
+        if timeout is not None and args.job_timeout is None:  # a batch job's budget is its time limit
+            args.job_timeout = timeout
+        with stop_on_signals():  # SIGTERM as Ctrl-C: the jobs are ended, exit 143
+            return _run_as_batch(args)
     variants = _run_variants(args)
     if variants is None:
         return EXIT_MODEL

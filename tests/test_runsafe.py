@@ -255,3 +255,25 @@ def test_concurrent_run_into_the_same_directory_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "error[EX015]" in err and "pid 1, run other" in err
     assert not (d / "summary.json").exists()
+
+
+def test_sigterm_ends_a_batch_and_its_jobs(tmp_path):
+    text = LONG.format(method="RK45").replace("M : I(1 kg, p0 = 1 N*s)", "param m = 1 kg\nM : I(m, p0 = 1 N*s)")
+    model = _write(tmp_path, "long.bg", text)
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "bgdsl.cli", "run", str(model), "-o", str(out), "--sweep",
+                             "m=1 kg..2 kg:2", "--jobs", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    while not any(out.rglob("m=*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # the job process is integrating
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _out, err = proc.communicate(timeout=HANG_BOUND_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"the batch did not stop within {HANG_BOUND_S} s of SIGTERM")
+    assert proc.returncode == 143, err
+    assert not list(out.rglob("job.json"))  # no job published a result it did not finish
+    assert not _tmp_files(tmp_path)
