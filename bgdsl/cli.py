@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
@@ -309,9 +310,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: float | None) -> int:
     from bgdsl.report import write_comparison
-    from bgdsl.runner.outdir import new_run_id
+    from bgdsl.runner.outdir import new_run_id, remove_stale_tmp
 
-    run_id = new_run_id()
+    run_id, started = new_run_id(), time.time()
     code, summaries, seen = EXIT_OK, [], set()
     model_dir = None
     for variant in variants:
@@ -340,6 +341,7 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
         if outcome == EXIT_SIM:
             code = code if code in (EXIT_MODEL, EXIT_USAGE) else EXIT_SIM
     if len(summaries) > 1 and model_dir is not None:
+        remove_stale_tmp(model_dir, started)  # a comparison whose write was killed
         _csv, md = write_comparison(model_dir, summaries)
         print(f"comparison of {len(summaries)} variants → {md}")
     return code
@@ -361,7 +363,7 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     try:
         with claim(directory, run_id) as owned:
             if owned.previous:
-                emit([diagnose.replaced_warning(directory)], args.messages)
+                emit([diagnose.replaced_warning(directory, owned.previous)], args.messages)
             run = None
             try:
                 run = run_variant(cm, None, fmt=args.format, directory=directory, timeout=timeout)

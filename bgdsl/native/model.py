@@ -45,7 +45,8 @@ def deliver_signal(st: _Stats) -> None:
     """Raise, on the Python side, the signal the C loop caught (the integrator traps SIGINT, SIGTERM
     and SIGALRM while it runs, rk45.c): the handler in force decides — a KeyboardInterrupt from the
     default SIGINT handler or from bgdsl.runner.interrupt, or the default action (SIGTERM ends the
-    process) — as if the signal had arrived just after the call."""
+    process) — as if the signal had arrived just after the call. The integration has stopped
+    either way (status interrupted) unless the signal came after it reached its end."""
     if st.signo > 0:
         signal.raise_signal(int(st.signo))
 

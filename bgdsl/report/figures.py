@@ -280,8 +280,8 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str 
     total = sum(e for _n, e, _c in left)
     energies = [e for col in (left, middle, right) for _n, e, _c in col] + [f[2] for f in flows] + [total]
     if not all(plottable(e) for e in energies):
-        placeholder_png(path, label, "Energy flow", "energies are not finite (the run blew up): no flows to draw",
-                        note)
+        placeholder_png(path, label, "Energy flow",
+                        f"energies not finite or beyond ±{PLOT_LIMIT:.0e} (the run blew up): no flows to draw", note)
         return
     n = max(len(left), len(middle), len(right), 1)
     fig = Figure(figsize=(11, max(5.2, 1.8 + 0.75 * n)))

@@ -62,7 +62,9 @@ def locked_diagnostic(directory: Path, message: str) -> Diagnostic:
                  help="wait for that run to end, or give another output directory with -o")
 
 
-def replaced_warning(directory: Path) -> Diagnostic:
-    """WX001: what an earlier, unfinished run left in `directory` is being replaced."""
-    return warning("WX001", f"{directory} held an incomplete result (no complete manifest.json: a killed or "
-                   "failed earlier run); replacing it", None)
+def replaced_warning(directory: Path, previous: str) -> Diagnostic:
+    """WX001: what an earlier run left in `directory` (`previous`: "incomplete" or "changed", see
+    bgdsl.runner.outdir.Claim) is being replaced."""
+    why = ("no manifest.json: a killed earlier run, or one still writing without a lock"
+           if previous == "incomplete" else "its files differ from its manifest.json: written by two runs")
+    return warning("WX001", f"{directory} held an incomplete result ({why}); replacing it", None)

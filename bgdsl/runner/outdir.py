@@ -4,7 +4,8 @@ Contract: `claim(directory, run_id)` (a context manager) creates the directory, 
 lock on it for the life of the block (`.bgdsl.lock`, an advisory `flock`: the system releases it
 when the process dies, so a killed run never blocks the next one) and raises `OutputLocked` when
 another live run holds it. Holding the lock it inspects what an earlier run left: a directory with
-result files but without a complete `manifest.json` is reported as incomplete (`Claim.previous`);
+result files but without a `manifest.json` is reported as incomplete, one whose files no longer
+have the sizes its manifest lists as changed (`Claim.previous`);
 then the earlier run's files are removed (the names bgdsl writes and whatever the old manifest
 listed, never other files), and so are stale hidden temporary files (`.NAME.XXXX.tmp` from
 bgdsl.atomic, left by a killed write, older than this run's start). `Claim.finish(files, status)`
@@ -84,7 +85,7 @@ class Claim:
     directory: Path
     run_id: str
     started: float
-    previous: str | None = None  # "incomplete" when an unfinished earlier result was found
+    previous: str | None = None  # "incomplete" (no manifest) or "changed" (files differ from it), else None
     removed_tmp: list[str] = field(default_factory=list)
 
     def finish(self, files: Mapping[str, str], status: str, partial: Sequence[str] = ()) -> Path:
@@ -132,19 +133,32 @@ def _clean(directory: Path, started: float) -> tuple[str | None, list[str]]:
     old = read_manifest(directory)
     names = set(RESULT_FILES) | {str(e.get("name")) for e in (old or {}).get("files", []) if e.get("name")}
     present = [n for n in sorted(names) if "/" not in n and (directory / n).is_file()]
-    previous = "incomplete" if present and (old is None or old.get("status") is None) else None
+    previous = None
+    if present and old is None:
+        previous = "incomplete"
+    elif old is not None and any(not (directory / str(e.get("name"))).is_file()
+                                 or (directory / str(e.get("name"))).stat().st_size != e.get("bytes")
+                                 for e in old["files"]):
+        previous = "changed"  # files missing or rewritten since (sizes only: hashing a big series is slow)
     (directory / MANIFEST).unlink(missing_ok=True)  # first: from here the directory reads incomplete
     for name in present:
         (directory / name).unlink(missing_ok=True)
+    return previous, remove_stale_tmp(directory, started)
+
+
+def remove_stale_tmp(directory: Path, before: float) -> list[str]:
+    """Remove the hidden temporary files of bgdsl.atomic (`.NAME.XXXX.tmp`) in `directory` last
+    changed before `before` (a write that was killed; a live write's file is younger than the
+    run that looks); returns their names."""
     removed = []
-    for path in directory.glob(".*.tmp"):
+    for path in Path(directory).glob(".*.tmp"):
         try:
-            if path.is_file() and path.stat().st_mtime < started:
+            if path.is_file() and path.stat().st_mtime < before:
                 path.unlink()
                 removed.append(path.name)
         except OSError:  # gone meanwhile, or not ours to remove: not this run's business
             continue
-    return previous, removed
+    return removed
 
 
 @contextmanager

@@ -175,7 +175,7 @@ def _integrate(compiled, overrides: dict | None, timeout: float | None):
     except RunStopped:  # the stop came outside the integrator's own interrupt path: nothing computed
         x0 = np.asarray(compiled.x0, dtype=float)
         stats = SolverStats(0, 0, 0, 0, -1, "stopped", time.perf_counter() - wall0)
-        ode = OdeResult(np.array([settings.t_start]), x0[:, None],  stats,
+        ode = OdeResult(np.array([settings.t_start]), x0[:, None], stats,
                         SolverFailure(settings.t_start, "stopped", (), "interrupted"))
     stop, timed_out = pending_signal(), take_timeout()
     if stop is not None:
