@@ -348,68 +348,37 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
 
 
 def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:
-    """Simulate one compiled variant into its locked directory and write its reports and, last, its
-    manifest; returns (exit code for this variant, its summary or None)."""
-    from bgdsl.energy.ledger import build_ledger
-    from bgdsl.report import write_variant_reports
+    """Simulate one compiled variant into its directory (bgdsl.runner.publish) and say how it went;
+    returns (exit code for this variant, its summary or None)."""
     from bgdsl.runner import diagnose
-    from bgdsl.runner.interrupt import RunStopped
-    from bgdsl.runner.outdir import OutputLocked, claim
-    from bgdsl.runner.simulate import VariantInterrupted, run_variant, variant_directory
+    from bgdsl.runner.outdir import OutputLocked
+    from bgdsl.runner.publish import run_and_report
+    from bgdsl.runner.simulate import VariantInterrupted, variant_directory
 
-    uses = _parse_uses(args.use)
     directory = variant_directory(cm, args.output)
-    label = f"{cm.graph.model}/{cm.graph.variant}"
     try:
-        with claim(directory, run_id) as owned:
-            if owned.previous:
-                emit([diagnose.replaced_warning(directory, owned.previous)], args.messages)
-            run = None
-            try:
-                run = run_variant(cm, None, fmt=args.format, directory=directory, timeout=timeout)
-                ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
-                doc = write_variant_reports(cm, run, ledger, directory, uses)
-            except (VariantInterrupted, RunStopped) as exc:
-                if isinstance(exc, RunStopped):  # after the integration: while writing the results
-                    t = float(run.ode.t[-1]) if run is not None else float(cm.graph.settings.get("t_start", 0.0))
-                    wall = run.ode.stats.wall_time_s if run is not None else 0.0
-                    exc = VariantInterrupted(exc.stop, t, wall)
-                return _stopped(args, cm, owned, exc, uses), None
-            files = {**doc["files"], "columns": "columns.csv"}
-            partial = [] if run.ok else [files.get("timeseries", "")]
-            owned.finish(files, "ok" if run.ok else "failed", partial)
+        run, ledger, doc = run_and_report(
+            cm, directory, run_id, fmt=args.format, uses=_parse_uses(args.use), timeout=timeout,
+            on_previous=lambda owned: emit([diagnose.replaced_warning(directory, owned.previous)], args.messages))
     except OutputLocked as exc:
         emit([diagnose.locked_diagnostic(directory, str(exc))], args.messages)
         return EXIT_USAGE, None
-    stats, bal = run.ode.stats, ledger.balance
+    except VariantInterrupted as exc:
+        emit([diagnose.interrupted_diagnostic(cm, exc)], args.messages)
+        return exc.stop.exit_code, None
     if not run.ok:
         emit([diagnose.failure_diagnostic(cm, run, timeout)], args.messages)
         return EXIT_SIM, doc
+    stats, bal = run.ode.stats, ledger.balance
     balance = doc["balance"]["global"]
-    print(f"{label}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, {cm.system.n_states} states, "
-          f"{stats.n_steps} steps, {stats.nfev} rhs calls, {stats.wall_time_s:.3f} s → {run.timeseries}")
+    print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
+          f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "
+          f"{stats.wall_time_s:.3f} s → {run.timeseries}")
     print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
           f"dissipated, {bal.stored_J:.4g} J stored; balance {bal.relative:.2g} "
           f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
           f"→ {run.directory / 'report.md'}")
     return EXIT_OK, doc
-
-
-def _stopped(args: argparse.Namespace, cm, owned, exc, uses) -> int:
-    """Mark a variant stopped by a signal (summary.json, report.md, manifest: status interrupted),
-    say so, and return the signal's exit code."""
-    from bgdsl.report import write_stopped_reports
-    from bgdsl.report.data import stopped_summary
-    from bgdsl.runner import diagnose
-    from bgdsl.runner.simulate import solver_settings
-
-    settings = solver_settings(dict(cm.graph.settings))
-    doc = stopped_summary(cm, settings, "interrupted", f"stopped by {exc.stop.name}", exc.t_reached,
-                          exc.wall_time_s, uses)
-    write_stopped_reports(doc, owned.directory)
-    owned.finish(doc["files"], "interrupted")
-    emit([diagnose.interrupted_diagnostic(cm, exc)], args.messages)
-    return exc.stop.exit_code
 
 
 def cmd_draw(args: argparse.Namespace) -> int:

@@ -2,10 +2,11 @@
 
 Contract: `execute_job(job)` compiles the model variant with the job's fidelity choices and
 parameter values, simulates it, builds the energy ledger, writes the results and reports into the
-job's directory, and finally `job.json` (status, key, timings, error, headline numbers), always
-atomically. It returns that record and never raises for model or solver problems (status
-"model-error" / "failed"). As a process it reads the job (JSON) from the file named on the command
-line, prints the record as one JSON line and exits 0; a native crash (segfault in a solver) shows
+job's directory (bgdsl.runner.publish: locked, with its manifest), and finally `job.json` (status,
+key, timings, error, headline numbers), always atomically. It returns that record and never
+raises for model or solver problems (status "model-error" / "failed"). As a process it reads the
+job (JSON) from the file named on the command line, prints the record as one JSON line and exits
+0; a native crash (segfault in a solver) shows
 as a non-zero exit to the executor, which records the job as failed — the batch goes on.
 Publishing: an earlier `job.json` is removed before anything in the directory changes, so an
 interrupted job (Ctrl-C, SIGTERM, or its supervising process dying — the worker then stops itself)
@@ -33,8 +34,9 @@ def _headline(ledger) -> dict:
 def execute_job(job: Job) -> dict:
     from bgdsl.compiler.pipeline import compile_model
     from bgdsl.diagnostics import CompileError, render_concise
-    from bgdsl.energy.ledger import build_ledger
-    from bgdsl.runner.simulate import run_variant
+    from bgdsl.runner.budget import budget_diagnostics
+    from bgdsl.runner.outdir import OutputLocked
+    from bgdsl.runner.publish import run_and_report
 
     started = time.time()
     record: dict = {"key": job.key(), "job": json.loads(job.to_json()), "started": started}
@@ -53,13 +55,14 @@ def execute_job(job: Job) -> dict:
             problems = check_cli_uses(cm.program, cm.graph.instances, job.uses)
             if problems:
                 raise CompileError(problems)
+        problems = budget_diagnostics(cm.program, None if job.variant == "default" else job.variant, cm.system)
+        if problems:  # an output that would not fit: refused before it eats the memory
+            raise CompileError(problems)
         record["compile_s"] = time.perf_counter() - t0
-        run = run_variant(cm, None, fmt=job.ts_format, directory=directory)
+        run, ledger, _doc = run_and_report(cm, directory, job.key()[:16], fmt=job.ts_format, uses=job.uses)
         if run.ode.failure is not None and run.ode.failure.reason == "interrupted":
             raise KeyboardInterrupt  # the solver returns partial results on Ctrl-C: not a result of this job
         record["simulate_s"] = run.ode.stats.wall_time_s
-        ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
-        write_reports(cm, run, ledger, directory, job.uses)
         record.update(_headline(ledger))
         if run.ok:
             record["status"] = "ok"
@@ -69,6 +72,9 @@ def execute_job(job: Job) -> dict:
     except CompileError as exc:
         record["status"] = "model-error"
         record["error"] = "\n".join(render_concise(d) for d in exc.diagnostics if d.is_error)
+    except OutputLocked as exc:  # another batch or run is writing this job's directory
+        record["status"] = "failed"
+        record["error"] = f"output directory locked: {exc}"
     except Exception as exc:  # a bgdsl bug inside one job must not stop the batch
         record["status"] = "failed"
         record["error"] = f"internal error: {type(exc).__name__}: {exc}"
@@ -76,15 +82,6 @@ def execute_job(job: Job) -> dict:
     record["wall_s"] = time.time() - started
     write_json_atomic(directory / "job.json", record)
     return record
-
-
-def write_reports(cm, run, ledger, directory: Path, uses=()) -> None:
-    """The per-variant reports (bgdsl.report), written atomically next to the time series."""
-    try:
-        from bgdsl.report import write_variant_reports
-    except ImportError:  # reports land with the report package; the time series is the result
-        return
-    write_variant_reports(cm, run, ledger, directory, uses)
 
 
 def _exit_with_parent() -> None:
