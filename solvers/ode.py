@@ -193,7 +193,8 @@ class SolverSettings:
         ):
             raise ValueError(f"output_step must be > 0, got {self.output_step!r}")
         if self.max_steps is not None:
-            if not _is_real(self.max_steps) or self.max_steps != int(self.max_steps) or not self.max_steps >= 1:
+            if (not _is_real(self.max_steps) or not math.isfinite(self.max_steps)
+                    or self.max_steps != int(self.max_steps) or not self.max_steps >= 1):
                 raise ValueError(f"max_steps must be a whole number >= 1, got {self.max_steps!r}")
             object.__setattr__(self, "max_steps", int(self.max_steps))
 

@@ -277,3 +277,28 @@ def test_sigterm_ends_a_batch_and_its_jobs(tmp_path):
     assert proc.returncode == 143, err
     assert not list(out.rglob("job.json"))  # no job published a result it did not finish
     assert not _tmp_files(tmp_path)
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, float("nan"), True])
+def test_solver_settings_refuse_a_bad_step_budget(bad):
+    from solvers.ode import SolverSettings
+
+    with pytest.raises(ValueError, match="max_steps"):
+        SolverSettings(max_steps=bad)
+
+
+def test_step_budget_is_exact_in_the_adapter():
+    """A budget of exactly the steps a run needs lets it finish; one fewer stops it one step short."""
+    import numpy as np
+
+    from solvers.ode import SolverSettings, integrate
+
+    def rhs(t, y):
+        return -y
+
+    free = integrate(rhs, [1.0], SolverSettings(method="RK45", t_end=5.0))
+    n = free.stats.n_steps
+    assert integrate(rhs, [1.0], SolverSettings(method="RK45", t_end=5.0, max_steps=n)).ok
+    short = integrate(rhs, [1.0], SolverSettings(method="RK45", t_end=5.0, max_steps=n - 1))
+    assert short.failure.reason == "step budget exhausted" and short.stats.n_steps == n - 1
+    assert np.isclose(short.t[-1], short.failure.t_reached)
