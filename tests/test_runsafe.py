@@ -111,7 +111,7 @@ def test_output_size_refused_at_check(tmp_path, capsys):
     assert main(["check", str(model), "--format", "concise"]) == 1
     err = capsys.readouterr().err
     assert "big.bg:7:39: error[EX010]" in err and "output_step" in err
-    # 1e9 points × 7 columns (time, M.e/f/P, K.e/f/P… at least) is far over 2 GiB; so is run, before integrating
+    # 1e9 points × 7 columns (time, M.e/f/P, K.e/f/P… at least) is far over the limit; so is run, before integrating
     assert main(["run", str(model), "-o", str(tmp_path / "o"), "--messages", "concise"]) == 1
     assert not (tmp_path / "o").exists()
 
@@ -302,3 +302,17 @@ def test_step_budget_is_exact_in_the_adapter():
     short = integrate(rhs, [1.0], SolverSettings(method="RK45", t_end=5.0, max_steps=n - 1))
     assert short.failure.reason == "step budget exhausted" and short.stats.n_steps == n - 1
     assert np.isclose(short.t[-1], short.failure.t_reached)
+
+
+def test_output_limit_follows_the_environment_and_the_hint_fits(tmp_path, monkeypatch, capsys):
+    import re
+
+    text = GROWING.replace("-1000", "2").replace("10 s", "1 s")  # 1001 points × 8 columns ≈ 160 kB
+    model = _write(tmp_path, "g.bg", text)
+    monkeypatch.setenv("BGDSL_MAX_OUTPUT_MB", "0.05")
+    assert main(["check", str(model), "--format", "concise"]) == 1
+    hint = re.search(r"output_step` of at least ([0-9.e+-]+) s", capsys.readouterr().err)
+    assert hint, "the help names the smallest output step that fits"
+    step = float(hint.group(1)) * 1.01  # printed to 3 digits: a hair above it
+    _write(tmp_path, "g.bg", text.replace("output_step = 1 ms", f"output_step = {step:.6g} s"))
+    assert main(["check", str(model), "--format", "concise"]) == 0

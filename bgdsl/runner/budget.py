@@ -28,9 +28,10 @@ DEFAULT_OUTPUT_INTERVALS = 1000
 DEFAULT_MAX_STEPS = 10_000_000
 #: Bytes per value in timeseries.csv at most: 12 significant digits, sign, point, `e-308`, comma.
 BYTES_PER_VALUE = 20
-#: The largest time series a run may write unless BGDSL_MAX_OUTPUT_MB says otherwise (the table is
-#: also held in memory, at 8 bytes a value, while it is written).
-DEFAULT_MAX_OUTPUT_MB = 2048
+#: The largest time series a run may write unless BGDSL_MAX_OUTPUT_MB says otherwise. The limit
+#: guards memory more than disk: the outputs are evaluated row by row as Python floats (tens of
+#: bytes a value) before they become the table that is written.
+DEFAULT_MAX_OUTPUT_MB = 512
 
 
 def max_output_bytes() -> int:
