@@ -310,7 +310,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: float | None) -> int:
     from bgdsl.report import write_comparison
+    from bgdsl.runner.budget import budget_diagnostics
     from bgdsl.runner.outdir import new_run_id, remove_stale_tmp
+    from bgdsl.runner.simulate import variant_directory
 
     run_id, started = new_run_id(), time.time()
     code, summaries, seen = EXIT_OK, [], set()
@@ -320,8 +322,6 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
         if cm is None:
             code = EXIT_MODEL
             continue
-        from bgdsl.runner.budget import budget_diagnostics
-
         problems = budget_diagnostics(cm.program, variant, cm.system)  # refused before it can eat the memory
         if problems:
             emit(problems, args.messages)
@@ -335,8 +335,6 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
         if outcome == EXIT_USAGE:
             code = code if code == EXIT_MODEL else EXIT_USAGE
             continue
-        from bgdsl.runner.simulate import variant_directory
-
         model_dir = variant_directory(cm, args.output).parent
         if outcome == EXIT_SIM:
             code = code if code in (EXIT_MODEL, EXIT_USAGE) else EXIT_SIM

@@ -1,11 +1,11 @@
 """Runs that stop short: failures, budgets, interrupts, output size, output directories (issue 21).
 
 Each test starts from the issue's reproducer. The signal tests run `bgdsl run` as a subprocess on
-a model that would integrate for minutes (a stiff-free oscillator at tight tolerances over 1e5 s),
+a model that would integrate for minutes (an undamped oscillator at tight tolerances over 1e5 s),
 wait until it is integrating, send the signal and bound the wait: the process must end with
-130 / 143 and leave no temporary file. The bound (10 s from the signal) is a hang detector for a
-shared, loaded machine, not a timing assertion; the issue's "within a second" is what an idle
-machine shows (the C loop reads the flag every step).
+130 / 143 and leave no temporary file. The bound (10 s from the signal) only detects a hang on a
+shared, loaded machine; it is not a timing assertion (the C loop reads its flag every step, the
+Python integrators stop at the next bytecode).
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@ from bgdsl.syntax import ast
 
 #: Without `output_step`, the output grid has this many intervals.
 DEFAULT_OUTPUT_INTERVALS = 1000
-#: The default step budget: far above what a model at a sensible step takes (the loom: a few
-#: thousand steps), low enough that a stiff model under an explicit method stops in minutes.
+#: The default step budget: orders of magnitude above what a machine model at a sensible step
+#: takes, low enough that a stiff model under an explicit method stops in minutes, not hours.
 DEFAULT_MAX_STEPS = 10_000_000
 #: Bytes per value in timeseries.csv at most: 12 significant digits, sign, point, `e-308`, comma.
 BYTES_PER_VALUE = 20
