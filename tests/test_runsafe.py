@@ -316,3 +316,29 @@ def test_output_limit_follows_the_environment_and_the_hint_fits(tmp_path, monkey
     step = float(hint.group(1)) * 1.01  # printed to 3 digits: a hair above it
     _write(tmp_path, "g.bg", text.replace("output_step = 1 ms", f"output_step = {step:.6g} s"))
     assert main(["check", str(model), "--format", "concise"]) == 0
+
+
+def test_ctrl_c_stops_a_co_simulation(tmp_path):
+    """The loom's `flexible` variant co-simulates the rapier drives in Exudyn for several seconds."""
+    pytest.importorskip("exudyn")
+    model = Path(__file__).resolve().parents[1] / "models" / "loom.bg"
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "bgdsl.cli", "run", str(model), "--variant", "flexible", "-o",
+                             str(out), "--messages", "concise"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    lock = out / "loom" / "flexible" / ".bgdsl.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.5)  # the master is stepping
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    try:
+        _out, err = proc.communicate(timeout=HANG_BOUND_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"the co-simulation did not stop within {HANG_BOUND_S} s of SIGINT")
+    assert proc.returncode == 130, err
+    d = out / "loom" / "flexible"
+    assert json.loads((d / "manifest.json").read_text())["status"] == "interrupted"
+    assert sorted(p.name for p in d.iterdir()) == [".bgdsl.lock", "manifest.json", "report.md", "summary.json"]

@@ -88,6 +88,11 @@ class Claim:
     previous: str | None = None  # "incomplete" (no manifest) or "changed" (files differ from it), else None
     removed_tmp: list[str] = field(default_factory=list)
 
+    def discard_results(self) -> None:
+        """Remove what this run has written so far (an interrupted variant: a part of a result set
+        must not pass for one)."""
+        remove_results(self.directory)
+
     def finish(self, files: Mapping[str, str], status: str, partial: Sequence[str] = ()) -> Path:
         """Write the manifest (last): `files` role → file name (those that exist are listed)."""
         entries = []
@@ -141,9 +146,14 @@ def _clean(directory: Path, started: float) -> tuple[str | None, list[str]]:
                                  for e in old["files"]):
         previous = "changed"  # files missing or rewritten since (sizes only: hashing a big series is slow)
     (directory / MANIFEST).unlink(missing_ok=True)  # first: from here the directory reads incomplete
-    for name in present:
-        (directory / name).unlink(missing_ok=True)
+    remove_results(directory, present)
     return previous, remove_stale_tmp(directory, started)
+
+
+def remove_results(directory: Path, names=RESULT_FILES) -> None:
+    """Remove the result files `names` (plain names in `directory`) that exist."""
+    for name in names:
+        (Path(directory) / name).unlink(missing_ok=True)
 
 
 def remove_stale_tmp(directory: Path, before: float) -> list[str]:

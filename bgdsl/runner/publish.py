@@ -6,9 +6,10 @@ Contract: `run_and_report(cm, directory, run_id, …)` claims the variant direct
 builds the ledger, writes the reports (bgdsl.report) and, last, the manifest (status "ok" or
 "failed"; a failed run's time series is listed as partial) and returns (run, ledger, summary).
 When a stop signal ends the variant (`VariantInterrupted`, or `RunStopped` while the results are
-written) the directory gets summary.json, report.md and a manifest with status "interrupted", and
-`VariantInterrupted` is raised. `OutputLocked` is raised, with nothing changed, when another run
-holds the directory. `on_previous(claim)` is told when an earlier, incomplete result is replaced.
+written) what was written of it is removed, the directory gets summary.json, report.md and a
+manifest with status "interrupted", and `VariantInterrupted` is raised. `OutputLocked` is raised,
+with nothing changed, when another run holds the directory. `on_previous(claim)` is told when an
+earlier, incomplete result is replaced.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def mark_stopped(cm, owned: Claim, exc: VariantInterrupted, uses: Sequence[tuple
     from bgdsl.report import write_stopped_reports
     from bgdsl.report.data import stopped_summary
 
+    owned.discard_results()
     settings = solver_settings(dict(cm.graph.settings))
     doc = stopped_summary(cm, settings, "interrupted", f"stopped by {exc.stop.name}", exc.t_reached,
                           exc.wall_time_s, uses)
