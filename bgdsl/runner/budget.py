@@ -57,7 +57,7 @@ def output_points(settings: Mapping[str, object]) -> float:
 
 
 def _human(n: float) -> str:
-    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+    for unit, size in (("TiB", 1024.0**4), ("GiB", 1024.0**3), ("MiB", 1024.0**2), ("KiB", 1024.0)):
         if n >= size:
             return f"{n / size:.3g} {unit}"
     return f"{n:.0f} B"
