@@ -80,6 +80,12 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    "EX010": "output too large (estimated time-series size over the limit)",
+    "EX011": "invalid step budget (`max_steps` not a whole number ≥ 1)",
+    "EX012": "step budget exhausted",
+    "EX013": "wall-time budget exceeded (`run --timeout`)",
+    "EX014": "run interrupted (Ctrl-C, SIGTERM)",
+    "EX015": "output directory locked by another run",
     # ---- EX05x: analysis of stored results (bgdsl energy, bearing diagnostics)
     "EX050": "energy window outside the stored run",
     "EX051": "empty or reversed energy window",
@@ -92,6 +98,7 @@ CODES: dict[str, str] = {
     "WR002": "element not connected",
     "WC001": "algebraic loop solved numerically",
     "WC002": "arbitrary causality choice",
+    "WX001": "incomplete earlier result replaced",
     # ---- N: notes (what the compiler did for the model; not problems)
     "NC001": "dependent storage element merged into the state it is rigidly coupled to",
     "WX050": "energy window moved to the stored output grid",

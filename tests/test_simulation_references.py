@@ -1,7 +1,7 @@
 """Simulations against analytic (or independently computed) references.
 
 Each test compiles a model (models/examples/ or tests/models/), simulates it with the settings of
-its `simulate` block and compares the documented result columns (bgdsl/runner/columns.py) with a
+its `simulate` block and compares the documented result columns (bgdsl/compiler/columns.py) with a
 closed-form solution, a hand-built linear system (scipy.linalg.expm), or scipy's solve_ivp on a
 hand-written ODE. Every tolerance says why it is what it is. The sign conventions used in the
 hand derivations are those of bgdsl/compiler/primitives.py:

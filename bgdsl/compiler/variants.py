@@ -35,6 +35,7 @@ SIMULATE_KEYS: dict[str, str] = {
     "t_start": "time", "t_end": "time", "output_step": "time", "max_step": "time", "first_step": "time",
     "method": "method", "rtol": "number", "atol": "number", "ledger": "name:exact|postprocess",
     "balance_tol": "number", "cosim": "block", "bearing_life_min": "time", "bearing_s0_min": "number",
+    "max_steps": "number",
 }
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":

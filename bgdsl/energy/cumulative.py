@@ -32,7 +32,7 @@ def is_exact(compiled) -> bool:
 
 
 def term_column(term: PowerTerm, what: str) -> str:
-    """The table column of a term's effort or flow (see bgdsl.runner.columns)."""
+    """The table column of a term's effort or flow (see bgdsl.compiler.columns)."""
     if term.role == "lossless":
         element, port = term.key.rsplit(".", 1)
         return f"{element}.{what}{port}"
