@@ -118,14 +118,13 @@ def test_output_size_refused_at_check(tmp_path, capsys):
 
 def test_output_size_estimate_matches_a_real_file(tmp_path):
     """The estimate is an upper bound of the CSV actually written, within the same order."""
-    from bgdsl.compiler.budget import BYTES_PER_VALUE, output_points
-    from bgdsl.compiler.columns import columns
+    from bgdsl.compiler.budget import BYTES_PER_VALUE, output_columns, output_points
     from bgdsl.compiler.pipeline import compile_model
 
     model = _write(tmp_path, "g.bg", GROWING.replace("-1000", "2").replace("10 s", "1 s"))
     assert main(["run", str(model), "-o", str(tmp_path / "o")]) == 0
     cm = compile_model(model)
-    estimate = output_points(cm.graph.settings) * len(columns(cm)) * BYTES_PER_VALUE
+    estimate = output_points(cm.graph.settings) * output_columns(cm.system) * BYTES_PER_VALUE
     actual = (tmp_path / "o" / "g" / "default" / "timeseries.csv").stat().st_size
     assert actual <= estimate < 4 * actual
 

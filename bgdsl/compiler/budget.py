@@ -80,9 +80,19 @@ def setting_span(program, variant: str | None, key: str) -> Span:
     return program.root.name_span
 
 
+def output_columns(system) -> int:
+    """The number of time-series columns a run of `system` writes: the documented columns
+    (bgdsl.compiler.columns.columns) and the ledger's cumulative `X.energy` and `X.activity` of
+    every element that carries power (bgdsl.compiler.columns.energy_columns)."""
+    from bgdsl.compiler.columns import columns
+    from bgdsl.energy.terms import power_terms
+
+    return (len(columns(SimpleNamespace(graph=system.graph, system=system)))
+            + 2 * len({t.element for t in power_terms(system)}))
+
+
 def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]:
     """EX010 / EX011 for one elaborated variant (`system`: its bgdsl.compiler.equations system)."""
-    from bgdsl.compiler.columns import columns
 
     settings = system.graph.settings
     out: list[Diagnostic] = []
@@ -93,7 +103,7 @@ def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]
             out.append(error("EX011", f"`max_steps` must be a whole number of steps ≥ 1, got {value:g}",
                              setting_span(program, variant, "max_steps"),
                              help=f"the default is {DEFAULT_MAX_STEPS:,} accepted steps".replace(",", " ")))
-    n_cols = len(columns(SimpleNamespace(graph=system.graph, system=system)))
+    n_cols = output_columns(system)
     points = output_points(settings)
     size = points * n_cols * BYTES_PER_VALUE
     limit = max_output_bytes()
