@@ -164,8 +164,11 @@ def test_loom_quick_lists_all_32_bearings_and_warns(quick):
 
 def test_loom_quick_is_judged_as_a_single_ode_run(quick):
     doc, d = quick
-    # the model has a `cosim` section, but `quick` runs no unit: the exact ledger's tolerance applies
-    assert doc["ledger"]["kind"] == "exact" and doc["ledger"]["balance_tol"] == BALANCE_TOL_EXACT
+    # the model has a `cosim` section, but `quick` runs no unit: the exact ledger's tolerance
+    # applies, max(1e-6, 50·rtol) at the variant's rtol 1e-5
+    assert doc["ledger"]["kind"] == "exact"
+    assert doc["ledger"]["balance_tol"] == pytest.approx(max(BALANCE_TOL_EXACT, 50 * doc["solver"]["rtol"]))
+    assert doc["balance"]["global"]["ok"]
     g = doc["balance"]["global"]
     assert g["relative_to_supplied"] == pytest.approx(abs(g["residual_J"]) / doc["throughput"]["gross_supplied_J"])
     assert g["judged_relative"] >= g["relative"]  # the oscillating kinetic energy no longer hides it

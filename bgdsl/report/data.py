@@ -17,7 +17,13 @@ from pathlib import Path
 import pandas as pd
 
 import bgdsl
-from bgdsl.constants import BALANCE_TOL_COSIM, BALANCE_TOL_EXACT, BALANCE_TOL_POSTPROCESS, COMPONENT_SELF_TOL
+from bgdsl.constants import (
+    BALANCE_TOL_COSIM,
+    BALANCE_TOL_EXACT,
+    BALANCE_TOL_EXACT_PER_RTOL,
+    BALANCE_TOL_POSTPROCESS,
+    COMPONENT_SELF_TOL,
+)
 from bgdsl.energy.ledger import THROUGHPUT_ROLES, Balance, Ledger
 from bgdsl.energy.throughput import component_flows, gross_input_J, source_flows
 
@@ -52,17 +58,20 @@ def ledger_kind(run, ledger: Ledger) -> str:
     return "cosim" if getattr(run, "cosim", None) is not None or ledger.cosim else ledger.method
 
 
-def balance_tolerance(kind: str, settings) -> float:
+def balance_tolerance(kind: str, settings, rtol: float | None = None) -> float:
     """The model's `simulate { balance_tol = … }`, else the default of the ledger kind (`exact`,
     `postprocess`, `cosim`) the variant actually ran: a single-ODE variant of a model with a
-    `cosim` section is judged as exact or postprocessed, not at the co-simulation's tolerance."""
+    `cosim` section is judged as exact or postprocessed, not at the co-simulation's tolerance.
+    The exact ledger's default follows the integrator's `rtol`: max(1e-6, 50·rtol)."""
     tol = settings.get("balance_tol") if settings else None
     if tol is not None:
         return float(tol)
     if kind == "cosim":
-        # the coupling itself creates or loses energy, O(H^(k+1)) per step: the issue's 0.5 % bound
+        # the coupling itself creates or loses energy, O(H^(k+1)) per step
         return BALANCE_TOL_COSIM
-    return BALANCE_TOL_EXACT if kind == "exact" else BALANCE_TOL_POSTPROCESS
+    if kind == "exact":
+        return max(BALANCE_TOL_EXACT, BALANCE_TOL_EXACT_PER_RTOL * float(rtol or 0.0))
+    return BALANCE_TOL_POSTPROCESS
 
 
 def judged_relative(b: Balance, gross_supplied: float, throughput: float) -> float:
@@ -222,7 +231,7 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
     """The summary.json document of one variant run (see docs/outputs.md)."""
     cm = run.compiled
     graph, program = cm.graph, cm.program
-    tol = balance_tolerance(ledger_kind(run, ledger), graph.settings)
+    tol = balance_tolerance(ledger_kind(run, ledger), graph.settings, run.settings.rtol)
     combined, hashes = file_hashes(program)
     b = ledger.balance
     activity = sum(e.activity_J for e in ledger.elements if e.role != "transfer")
