@@ -31,6 +31,7 @@ from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from bgdsl.compiler.userline import at_owner
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error, warning
 from bgdsl.ir.bondgraph import BondGraph, FlatBond
 
@@ -144,11 +145,22 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
     if arbitrary:
         names = sorted({state.g.bonds[i].src for i in arbitrary} | {state.g.bonds[i].dst for i in arbitrary})
         first = state.g.bonds[arbitrary[0]]
-        warns.append(warning("WC002", f"causality of {len(arbitrary)} bond(s) was an arbitrary choice "
-                             f"(around {', '.join(f'`{n}`' for n in names[:6])})", first.span,
-                             help="resistors between junctions without storage close algebraic loops; "
-                                  "a small compliance or inertia makes the model explicit"))
+        warns.append(at_owner(warning(
+            "WC002", f"causality of {len(arbitrary)} bond(s) was an arbitrary choice "
+            f"(around {', '.join(f'`{n}`' for n in names[:6])})", first.span,
+            help="resistors between junctions without storage close algebraic loops; "
+                 "a small compliance or inertia makes the model explicit"), graph.instances, _bond_owner(graph, first)))
     return CausalGraph(graph, tuple(state.recv), tuple(derivative), tuple(arbitrary), tuple(warns), dependent)
+
+
+def _bond_owner(graph: BondGraph, b: FlatBond) -> str | None:
+    """The instance whose body holds bond `b`: that of its first end that is not a port node
+    (a bond between two ports is written in the body around both instances: left as it is)."""
+    for end in (b.src, b.dst):
+        el = graph.elements.get(end)
+        if el is not None and el.kind != "port":
+            return el.owner
+    return None
 
 
 def _inside(graph: BondGraph, b: FlatBond, port_node: str, inst: str) -> bool:

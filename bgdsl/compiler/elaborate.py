@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from bgdsl.compiler.dims import const_dim
-from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal
+from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal, references
 from bgdsl.compiler.primitives import PRIMITIVES
+from bgdsl.compiler.resolve import expr_diag
 from bgdsl.compiler.scope import Override, ParamScope
+from bgdsl.compiler.userline import at_instance
 from bgdsl.compiler.variants import fidelity_choice
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error
 from bgdsl.ir import bondgraph as bg
@@ -191,7 +193,22 @@ class Elaborator:
         self.elements[name] = bg.FlatElement(name, el.kind, el.span, ctx.owner, value, law, initial, dim)
 
     def _instance(self, el: ast.Element, ctx: _Ctx) -> None:
+        """Expand one instance; an error that arises inside its component (a parameter evaluated
+        with this instance's arguments, its fragment, its built-in) is reported at the instance —
+        at the argument that causes it when that is one — with a note at the library line."""
         ctype = ctx.components[el.kind]
+        what = f"it arises here, in `{ctype.name}`, with the arguments of `{ctx.q(el.name)}`"
+        try:
+            self._expand_instance(el, ctx, ctype)
+        except _ParamError as exc:
+            raise CompileError([at_instance(expr_diag(exc.error), el.span, what,
+                                            _culprit(ctype, exc.param, el.args or ()))]) from None
+        except ExprError as exc:
+            raise CompileError([at_instance(expr_diag(exc), el.span, what)]) from None
+        except CompileError as exc:
+            raise CompileError([at_instance(d, el.span, what) for d in exc.diagnostics]) from None
+
+    def _expand_instance(self, el: ast.Element, ctx: _Ctx, ctype: ComponentType) -> None:
         name = ctx.q(el.name)
         fidelity = fidelity_choice(name, ctype, self.variant_uses, self.cli_uses)
         impl = ctype.fidelities[fidelity].impl
@@ -219,7 +236,10 @@ class Elaborator:
         scope = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
                            overrides=_fixed(values, ctype.params))
         for pname in ctype.params:
-            scope.value(pname)  # every parameter evaluates for this instance (or the error shows here)
+            try:
+                scope.value(pname)  # every parameter evaluates for this instance (or the error shows here)
+            except ExprError as exc:
+                raise _ParamError(pname, exc) from None
         inner = _Ctx(name + ".", scope, self.program.component_scopes.get(ctype.module_key, ctx.components),
                      owner=name)
         for port in ctype.ports:
@@ -248,6 +268,9 @@ class Elaborator:
         ctx = ExpandContext(self, name, ref.span, args, inner.ports, inner.inputs, inner.outputs, name,
                             base_dir=source_dir(inst.span), component_dir=source_dir(ref.span))
         impl.expand(ctx)
+        hint = impl.loop_hint(args) if callable(impl.loop_hint) else impl.loop_hint
+        if hint:
+            self.instances[name] = replace(inst, loop_hint=hint)
 
     # ------------------------------------------------------------ connections
     def _power_end(self, ref: ast.PortRef, ctx: _Ctx) -> str | None:
@@ -464,6 +487,29 @@ class Elaborator:
         if len(ref.parts) == 3 and ref.parts[1] in ctype.ports:
             return bg.FVar(f"{ctx.q(head)}.{ref.parts[1]}", ref.parts[2])
         raise _fail("ER005", f"`{ctype.name}` instance `{head}` has no signal `{member}`", ref.span)
+
+
+class _ParamError(Exception):
+    """A component parameter failed to evaluate for one instance (`error`: why)."""
+
+    def __init__(self, param: str, exc: ExprError):
+        super().__init__(exc.message)
+        self.param, self.error = param, exc
+
+
+def _culprit(ctype: ComponentType, param: str, args: Sequence[ast.Arg]) -> Span | None:
+    """The value of the one argument that `param` depends on (through the component's own
+    parameters), or None when it depends on none or on several."""
+    seen, todo = {param}, [param]
+    while todo:
+        decl = ctype.params.get(todo.pop())
+        for ref in references(decl.value) if decl is not None and decl.value is not None else ():
+            dep = ref.parts[0]
+            if dep in ctype.params and dep not in seen:
+                seen.add(dep)
+                todo.append(dep)
+    hit = [a for a in args if a.name in seen]
+    return hit[0].value.span if len(hit) == 1 else None
 
 
 def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from bgdsl.compiler.causality import CausalGraph
 from bgdsl.compiler.dependent import resolve_dependent
+from bgdsl.compiler.userline import at_owner
 from bgdsl.diagnostics import CompileError, Diagnostic, error, warning
 from bgdsl.ir import bondgraph as bg
 
@@ -393,10 +394,12 @@ def generate_equations(cg: CausalGraph) -> EquationSystem:
         if not linear:
             # point at the element whose law makes the loop nonlinear, not at an arbitrary member
             culprit = next(a for a in body if not is_affine(a.expr, set(comp)))
-            warns.append(warning(
+            owner = getattr(cg.graph.elements.get(culprit.element), "owner", None)
+            warns.append(at_owner(warning(
                 "WC001", "nonlinear algebraic loop through " + ", ".join(f"`{e}`" for e in elements[:8])
                 + " is solved by Newton iteration at every evaluation", culprit.span,
-                help="a small storage element (inertia or compliance) in the loop makes it explicit and faster"))
+                help="a small storage element (inertia or compliance) in the loop makes it explicit and faster"),
+                cg.graph.instances, owner))
     bond_vars = tuple((f"e{x.index}", f"f{x.index}") for x in cg.graph.bonds)
     return EquationSystem(cg.graph, cg, tuple(b.states), tuple(blocks), bond_vars,
                           {s: b.signal_var(s) for s in [*cg.graph.signals, *cg.graph.filters]}, tuple(warns))

@@ -93,6 +93,7 @@ class Resolver:
         self.module_params: dict[str, dict[str, ast.Param]] = {}
         self.module_components: dict[str, dict[str, ComponentType]] = {}
         self.module_scopes: dict[str, ParamScope] = {}
+        self._default_scopes: dict[tuple[str, str], ParamScope] = {}  # component → its declared values
         self.visible_components: dict[str, dict[str, ComponentType]] = {}
 
     # ------------------------------------------------------------ entry
@@ -409,11 +410,39 @@ class Resolver:
                 check_annotation(ctype.params[arg.name], value, arg.value)
             except ExprError as exc:
                 self.bag.add(expr_diag(exc))
+                continue
+            self._check_default_kind(ctype, arg, value)
         for name, p in ctype.params.items():
             if p.value is None and name not in given:
                 self.bag.add(error("ER011", f"missing parameter `{name}` of `{ctype.name}`", el.span,
                                    notes=[Note(f"`{name}` is declared here without a default", p.span)],
                                    help=f"give it: `{el.name} : {ctype.name}({name} = …)`"))
+
+    def _check_default_kind(self, ctype: ComponentType, arg: ast.Arg, value: Value) -> None:
+        """A parameter declared without a unit takes the dimension (or the string kind) of its
+        default: `Motor(P_rated = 4 kg)` against `P_rated = 4 kW` is refused at the argument."""
+        p = ctype.params[arg.name]
+        if p.unit is not None or p.value is None:
+            return
+        key = (ctype.module_key, ctype.name)
+        if key not in self._default_scopes:
+            self._default_scopes[key] = ParamScope(dict(ctype.params), parent=self.module_scopes.get(
+                ctype.module_key), what="component parameter")
+        try:
+            default = self._default_scopes[key].value(arg.name)
+        except ExprError:
+            return  # the component's own error, reported with its declaration
+        declared = Note(f"`{arg.name}` is declared here with the default `{p.value.span.text}`", p.span)
+        if isinstance(default, str) != isinstance(value, str):
+            self.bag.add(error("EU005", f"`{arg.name}` of `{ctype.name}` is a "
+                               f"{'string' if isinstance(default, str) else 'number'} (by its default); "
+                               "the argument is not", arg.value.span, notes=[declared]))
+        elif isinstance(default, Quantity) and isinstance(value, Quantity) and default.dim != value.dim:
+            self.bag.add(error(
+                "EU002", f"dimension mismatch: `{arg.name}` of `{ctype.name}` is {default.dim.in_words()} "
+                f"(by its default), the argument is {value.dim.in_words()}", arg.value.span, notes=[declared],
+                help="write a plain number" if default.dim.is_dimensionless
+                else f"write the value with a unit of {default.dim}"))
 
     def _check_primitive_args(self, el: ast.Element, spec, scope: ParamScope, env: BodyEnv,
                               body: Body) -> None:

@@ -185,6 +185,7 @@ class Instance:
     ports: Mapping[str, tuple[str, str | None]]  # port → (domain, fixed causality)
     span: Span
     owner: str | None = None
+    loop_hint: str = ""  # the implementation's help for a nonlinear loop through it (registry)
 
 
 @dataclass(frozen=True)

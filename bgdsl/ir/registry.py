@@ -60,6 +60,10 @@ class Implementation:
     #: the power terms the implementation contributes, by element role, for `bgdsl components`
     power_terms: tuple[str, ...] = ()
     specs: Mapping[str, ParamSpec] = field(default_factory=dict, compare=False)
+    #: the help of a warning about a nonlinear algebraic loop through this implementation's
+    #: elements (WC001): the setting that removes the loop. A text, or a function of the
+    #: instance's evaluated arguments that returns it ("" for none).
+    loop_hint: str | Callable[[Mapping[str, object]], str] = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         given = [p if isinstance(p, ParamSpec) else ParamSpec(p) for p in self.params]

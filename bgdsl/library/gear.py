@@ -254,6 +254,17 @@ _MESH_PARAMS = (
     ParamSpec("w_eps", "rad/s", "0.1 rad/s", "speed scale of the smooth sign of the drag torque T0; > 0"),
     _A_SIDE,
 )
+def _loop_hint(args) -> str:
+    """WC001's help for a lossy stage: the other `a_side`, which reads the loss law's torque
+    where the rest of the model imposes it (module docstring, "Algebraic loops")."""
+    side = args.get("a_side", "torque")
+    if side == "speed":
+        return ('set `a_side = "torque"` on this gear (shaft a is driven by a torque: a motor, a spring '
+                'on shaft a): the loss then reads that torque and the loop disappears')
+    return ('set `a_side = "speed"` on this gear (shaft a is driven by an inertia or a speed, shaft b by '
+            'a torque): the loss then reads the mesh torque and the loop disappears')
+
+
 IMPLEMENTATIONS = (
     Implementation("gear.ideal", {"a": ROT, "b": ROT}, params=(_RATIO_SPEC,), required=_RATIO,
                    doc="lossless gear stage: ω_a = ratio·ω_b, T_b = ratio·T_a", expand=_ideal,
@@ -264,11 +275,11 @@ IMPLEMENTATIONS = (
                        "TF + loss resistor on shaft a, T_loss = T·tanh(P/p_eps)·k (no division); "
                        "a_side = \"torque\" (shaft a driven by a torque, default) or \"speed\" picks the "
                        "loop-free formulation",
-                   expand=_efficiency, power_terms=("lossless", "dissipate")),
+                   expand=_efficiency, power_terms=("lossless", "dissipate"), loop_hint=_loop_hint),
     Implementation("gear.mesh", {"a": ROT, "b": ROT},
                    params=_MESH_PARAMS,
                    doc="load-dependent spur/helical mesh loss (ISO/TR 14179-2 style: Ohlendorf H_V × "
                        "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
                        "defaults: a 20/40-tooth, module 3 mm pair in ISO VG 68 at 70 °C",
-                   expand=_mesh, power_terms=("lossless", "dissipate")),
+                   expand=_mesh, power_terms=("lossless", "dissipate"), loop_hint=_loop_hint),
 )
