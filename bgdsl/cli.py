@@ -119,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", action="append", default=None, metavar="NAME",
                    help="a variant to run (repeatable; default: the model as written, named `default`)")
     p.add_argument("--all-variants", action="store_true",
-                   help="run every variant the model declares (the model as written if it declares none)")
+                   help="run the model as written (`default`) and every variant it declares")
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
                    help="choose a fidelity for instances or a component type (repeatable)")
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
@@ -378,7 +378,9 @@ def _run_variants(args: argparse.Namespace) -> list[str | None] | None:
         if program is None or any(d.is_error for d in diags):
             emit(diags, args.messages)
             return None
-        names = list(dict.fromkeys([*program.variants, *names])) or ["default"]
+        from bgdsl.compiler.variants import all_variants
+
+        names = list(dict.fromkeys([*all_variants(program), *names]))
     return names or [None]
 
 

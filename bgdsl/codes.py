@@ -51,6 +51,7 @@ CODES: dict[str, str] = {
     "ER032": "no evaluable loss law for this component type (`--at`)",
     "ER033": "malformed operating point (`--at`): an item is not `key = value`",
     "ER034": "the loss law refuses the operating point (unknown designation, missing catalogue data)",
+    "ER060": "a variant named `default` (the name of the model as written)",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",

@@ -144,7 +144,7 @@ def test_study_paths_resolve_relative_to_the_study_file(study_dir: Path) -> None
     assert study.output == (sub / "results").resolve()
     assert (study.all_variants, study.jobs, study.fmt, study.uses) == (True, 2, "parquet", (("Gear", "ideal"),))
     jobs = plan_study(study)
-    assert [j.variant for j in jobs] == ["baseline", "ideal_gear", "heavy_load"]
+    assert [j.variant for j in jobs] == ["default", "baseline", "ideal_gear", "heavy_load"]
 
 
 def test_cli_bad_study_exits_1_without_traceback(study_dir: Path) -> None:
@@ -353,7 +353,7 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert stopped < 10, f"took {stopped:.1f} s to stop"
     assert "interrupted" in err and TRACEBACK not in err
     done = _job_files(out)
-    assert 1 <= len(done) < 3
+    assert 1 <= len(done) < 4  # `variants: all`: default and the three declared variants
     assert all(json.loads(p.read_text())["status"] == "ok" for p in done)
     assert not _tmp_files(tmp_path), _tmp_files(tmp_path)
     assert not [p for p in tmpdir.iterdir() if p.name.startswith("bgdsl-job-")]
@@ -365,8 +365,8 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert proc2.returncode == 0, proc2.stderr
     lines = [ln for ln in proc2.stderr.splitlines() if PROGRESS.match(ln)]
     assert sum(" skip " in ln for ln in lines) == len(done)
-    assert sum(" ok " in ln for ln in lines) == 3 - len(done)
-    assert len(_job_files(out)) == 3
+    assert sum(" ok " in ln for ln in lines) == 4 - len(done)
+    assert len(_job_files(out)) == 4
 
 
 def test_an_interrupted_rerun_leaves_no_record_standing(tmp_path: Path, monkeypatch) -> None:
@@ -557,16 +557,16 @@ def test_dask_worker_killed_mid_job(dask_cluster: Cluster, tmp_path: Path) -> No
     assert batch.returncode == 3, err  # some job failed, the batch completed
     rows = (tmp_path / "out" / "drivetrain" / "study.csv").read_text().splitlines()[1:]
     failed = [r for r in rows if ",failed," in r]
-    assert len(rows) == 3 and len(failed) == 1, rows
+    assert len(rows) == 4 and len(failed) == 1, rows  # default and the three declared variants
     assert "worker failure: KilledWorker" in failed[0]
     done = _job_files(tmp_path / "out")
-    assert len(done) == 2 and all(json.loads(p.read_text())["status"] == "ok" for p in done)
+    assert len(done) == 3 and all(json.loads(p.read_text())["status"] == "ok" for p in done)
     # the orphaned job process noticed its worker died and stopped without publishing anything
     deadline = time.monotonic() + 15
     while _alive(killed[1]) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _alive(killed[1])
-    assert len(_job_files(tmp_path / "out")) == 2
+    assert len(_job_files(tmp_path / "out")) == 3
 
 
 def _alive(proc) -> bool:

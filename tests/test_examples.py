@@ -45,16 +45,16 @@ class ExampleRun:
     run_code: int
     messages: str  # their stdout and stderr
     folder: Path  # OUT/<model>/
-    variants: tuple[str, ...]  # what --all-variants must run: the declared variants, or `default`
+    variants: tuple[str, ...]  # what --all-variants must run: `default`, then the declared variants
 
     def summary(self, variant: str) -> dict:
         return json.loads((self.folder / variant / "summary.json").read_text(encoding="utf-8"))
 
 
-def _declared_variants(model: Path) -> tuple[str, ...]:
+def _all_variants(model: Path) -> tuple[str, ...]:
     program, diags = check_file(model)
     assert program is not None and not any(d.is_error for d in diags), diags
-    return tuple(program.variants) or ("default",)
+    return ("default", *program.variants)
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def example_run(tmp_path_factory) -> Callable[[Path], ExampleRun]:
                 check_code = main(["check", str(model)])
                 run_code = main(["run", str(model), "--all-variants", "-o", str(out)])
             done[model] = ExampleRun(check_code, run_code, text.getvalue(), out / model.stem,
-                                     _declared_variants(model))
+                                     _all_variants(model))
         return done[model]
 
     return run
@@ -118,7 +118,7 @@ def test_example_checks_runs_and_closes_its_balance_in_every_variant(model: Path
 
 
 def test_cosim_example_runs_the_mechanism_in_exudyn(cosim_summaries):
-    assert set(cosim_summaries) == {"kinematic", "rigid", "shielded"}
+    assert set(cosim_summaries) == {"default", "kinematic", "rigid", "shielded"}
     kin, rigid = cosim_summaries["kinematic"], cosim_summaries["rigid"]
     assert kin["fidelity"]["mech"]["fidelity"] == "kinematic" and kin["cosim"] is None
     assert rigid["fidelity"]["mech"]["fidelity"] == "rigid"

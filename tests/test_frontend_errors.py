@@ -6,11 +6,16 @@ multi-file case whose root is `NAME/main.bg` (imports). Expectations are comment
     # E: ES004 @ 3:11                      an error with this code whose primary span starts at 3:11
     # E: ER004 @ b.bg:3:8 | msg: a → b     ... in another file of the case, with a message substring
     # W: WR001 @ 4:7 | help: did you mean   a warning; `msg:`, `help:` and `label:` check substrings
+    # E: EU003 @ 4:20 | note: drag.bg:5:35  a note of the diagnostic points at this place
     # VARIANT: heavy                        check the model with `--variant heavy`
 
 The diagnostics reported must be exactly the expected ones (no more, no fewer), so a case also
 catches cascading or duplicated diagnostics. Files that cannot carry a comment (the empty file)
 have their expectations in `UNCOMMENTABLE` below.
+
+The cases in `tests/cases/userline/` are checked as `bgdsl check` does: the front end, then (when
+it finds no error) the compilation of the model as written and of every variant, whose errors and
+warnings inside component instances must point at the user's line.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from bgdsl.diagnostics import Diagnostic, render_concise
 from bgdsl.source import SourceFile
 
 CASES_DIR = Path(__file__).parent / "cases" / "frontend"
+USERLINE_DIR = Path(__file__).parent / "cases" / "userline"
 
 _EXPECT = re.compile(r"#\s*(?P<sev>[EW]):\s*(?P<code>[A-Z]{2}\d{3})\s*@\s*(?:(?P<file>[^:\s|]+):)?"
                      r"(?P<line>\d+):(?P<col>\d+)(?P<rest>[^\r\n]*)")
@@ -70,6 +76,7 @@ class Case:
     root: str  # the file to check, relative to the case folder
     expected: tuple[Expect, ...]
     variant: str | None
+    compile: bool = False  # also compile every variant (the userline cases)
 
 
 def _parse_expectations(text: str, file: str) -> tuple[list[Expect], str | None]:
@@ -81,7 +88,7 @@ def _parse_expectations(text: str, file: str) -> tuple[list[Expect], str | None]
             checks = []
             for part in m.group("rest").split("|")[1:]:
                 key, _, value = part.partition(":")
-                assert key.strip() in ("msg", "help", "label"), f"bad expectation check {part!r} in {file}"
+                assert key.strip() in ("msg", "help", "label", "note"), f"bad expectation check {part!r} in {file}"
                 checks.append((key.strip(), value.strip()))
             expects.append(Expect("error" if m.group("sev") == "E" else "warning", m.group("code"),
                                   m.group("file") or file, int(m.group("line")), int(m.group("col")),
@@ -92,9 +99,9 @@ def _parse_expectations(text: str, file: str) -> tuple[list[Expect], str | None]
     return expects, variant
 
 
-def _collect() -> list[Case]:
+def _collect(directory: Path = CASES_DIR) -> list[Case]:
     cases = []
-    for path in sorted(CASES_DIR.iterdir()):
+    for path in sorted(directory.iterdir()):
         if path.is_dir():
             files, root = sorted(path.rglob("*.bg")), "main.bg"
             assert (path / root).is_file(), f"multi-file case {path.name} needs a main.bg"
@@ -112,11 +119,12 @@ def _collect() -> list[Case]:
             expected += exp
             variant = variant or var
         expected += UNCOMMENTABLE.get(path.name, [])
-        cases.append(Case(path.stem if path.is_file() else path.name, path, root, tuple(expected), variant))
+        cases.append(Case(path.stem if path.is_file() else path.name, path, root, tuple(expected), variant,
+                          directory == USERLINE_DIR))
     return cases
 
 
-CASES = _collect()
+CASES = _collect() + _collect(USERLINE_DIR)
 
 
 def _where(diag: Diagnostic, case_dir: Path) -> tuple[str, int, int]:
@@ -138,7 +146,11 @@ def _run(case: Case, tmp_path: Path) -> tuple[Path, list[Diagnostic]]:
     else:
         shutil.copyfile(case.path, work)
         case_dir = tmp_path
-    _program, diags = check_file(case_dir / case.root, case.variant)
+    program, diags = check_file(case_dir / case.root, case.variant)
+    if case.compile and program is not None and not any(d.is_error for d in diags):
+        from bgdsl.compiler.pipeline import check_variants
+
+        diags = [*diags, *check_variants(program)]
     return case_dir, diags
 
 
@@ -165,6 +177,10 @@ def test_frontend_error(case: Case, tmp_path: Path):
     for e in case.expected:
         diag = next(d for d in diags if (d.severity.value, d.code, *_where(d, case_dir)) == e.key())
         for what, needle in e.checks:
+            if what == "note":
+                places = [":".join(map(str, _where(n, case_dir))) for n in diag.notes if n.span is not None]
+                assert any(p.endswith(needle) for p in places), f"{e}: no note at {needle} (notes at {places})"
+                continue
             text = {"msg": diag.message, "help": diag.help, "label": diag.label}[what] or ""
             assert needle in text, f"{e}: {what} {text!r} does not contain {needle!r}"
 

@@ -169,7 +169,7 @@ def test_exact_ledger_closes_on_every_reference_model(path: Path):
 def test_exact_ledger_closes_on_every_drivetrain_variant(drivetrain_all):
     code, text, out = drivetrain_all
     assert code == EXIT_OK, text
-    for variant in ("baseline", "ideal_gear", "heavy_load"):
+    for variant in ("default", "baseline", "ideal_gear", "heavy_load"):
         s = json.loads((out / "drivetrain" / variant / "summary.json").read_text(encoding="utf-8"))
         assert s["ledger"]["method"] == "exact"
         assert s["balance"]["global"]["relative"] <= 1e-6
@@ -304,9 +304,10 @@ def test_run_all_variants_writes_the_comparison(drivetrain_all):
     code, text, out = drivetrain_all
     assert code == EXIT_OK, text
     df = pd.read_csv(out / "drivetrain" / "comparison.csv")
-    assert list(df["variant"]) == ["baseline", "ideal_gear", "heavy_load"]
-    assert list(df["baseline"]) == [True, False, False]
-    base, ideal = df.iloc[0], df.iloc[1]
+    # --all-variants runs the model as written first; the deltas stay against `baseline`
+    assert list(df["variant"]) == ["default", "baseline", "ideal_gear", "heavy_load"]
+    assert list(df["baseline"]) == [False, True, False, False]
+    base, ideal = df.iloc[1], df.iloc[2]
     for col in ("delta.supplied_J", "delta.dissipated_J", "delta.gears.dissipated_J"):
         assert base[col] == 0
     assert base["gears.dissipated_J"] > 0 and ideal["gears.dissipated_J"] == 0  # the ideal gear is lossless
@@ -316,7 +317,7 @@ def test_run_all_variants_writes_the_comparison(drivetrain_all):
     md = (out / "drivetrain" / "comparison.md").read_text(encoding="utf-8")
     for v in ("baseline", "ideal_gear", "heavy_load", "`gears`", "`losses`"):
         assert v in md
-    assert "comparison of 3 variants" in text
+    assert "comparison of 4 variants" in text
 
 
 def test_run_writes_parquet_with_format_parquet(tmp_path, capsys):

@@ -240,6 +240,11 @@ def _mismatch(o: _Obs, effort: Dim, first: _Obs) -> Diagnostic:
     role = {"param": {"C": "compliance", "I": "inertance", "R": "resistance", "Se": "effort",
                       "Sf": "flow"}.get(o.element.kind.lstrip("M"), "parameter"),
             "q0": "initial displacement q0", "p0": "initial momentum p0"}[o.arg or "param"]
-    return error("EU002", f"dimension mismatch: the {role} of {o.what} should be in {want}, "
-                 f"but is in {o.given}", o.span, label=f"this is {o.given}", notes=[note],
+    return error("EU002", f"dimension mismatch: the {role} of {o.what} should be {_words(want)}, "
+                 f"but is {_words(o.given)}", o.span, label=f"this is {_words(o.given)}", notes=[note],
                  help=f"write it in {want}" + (" (a compliance is 1/stiffness)" if role == "compliance" else ""))
+
+
+def _words(dim: Dim | None) -> str:
+    """"in N*m", or "dimensionless" (Dim.in_words), for a dimension that may be unknown."""
+    return dim.in_words() if dim is not None else "of an unknown dimension"

@@ -82,8 +82,10 @@ class Elaborator:
     def run(self) -> bg.BondGraph:
         try:
             scope = self._root_scope()  # a `--set` or sweep value can break a parameter here
+            self.root_scope = scope  # a variant's `set inst.p = …` is evaluated in it, at any depth
             ctx = _Ctx("", scope, self.program.components)
             self._expand(self.program.root.body, ctx)
+            self._check_instance_sets()
             self._finish_inputs()
             settings = evaluate_settings(self.program.simulate, scope)
             for variant in self.chain:  # base first: a derived variant's settings win
@@ -97,9 +99,40 @@ class Elaborator:
                             self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
                             self._postprocessed(), tuple(self.loop_breakers))
 
+    def _check_instance_sets(self) -> None:
+        """The variant's own `set drive.gear.p` / `use drive.gear = …` name an instance nested in a
+        fidelity: the fidelity chosen in this run must have it (else the line would change nothing,
+        silently). Lines inherited from a base are exempt: a derived variant may drop the part."""
+        own = {id(i) for i in self.chain[-1].items} if self.chain else set()
+        named = [(".".join(i.target.parts[:-1]), f"set {i.target.dotted}", i.target.span)
+                 for items in self.instance_sets.values() for i in items.values() if id(i) in own]
+        named += [(p.text, f"use {p.text}", p.span) for use in self.variant_uses if id(use) in own
+                  for p in use.targets if "." in p.text and not any(c in p.text for c in "*?[")]
+        for inst, line, span in named:
+            if inst in self.instances:
+                continue
+            parent = inst.rsplit(".", 1)[0]
+            have = self.instances.get(parent)
+            raise _fail("EV004", f"`{line}`: no instance `{inst}` in this variant", span,
+                        help=f"`{parent}` uses fidelity `{have.fidelity}` of `{have.type_name}`, which has no "
+                             f"`{inst.rsplit('.', 1)[1]}`; choose the fidelity that has it (`use {parent} = …`)"
+                        if have is not None else None)
+
     def _root_scope(self) -> ParamScope:
+        """The model's parameters for this run. A `--set`/sweep value replaces the declared value
+        of its parameter; the variant chain's `set` lines then apply on top of it, base first, each
+        with its own name meaning the value so far (so `set J = 0.8 * J` scales the swept J, and
+        `set k = f(J)` follows it)."""
         params = dict(self.program.params)
         values: dict[str, Value] = {}
+        for name, value in self.sets.items():
+            if name not in params:
+                raise _fail("EV004", f"`--set {name}`: the model has no parameter `{name}`", None)
+            before = ParamScope(params).base_value(name)
+            if not isinstance(value, Quantity):
+                value = Quantity(float(value), before.dim if isinstance(before, Quantity) else Quantity(0).dim)
+            _same_dim(name, before, value, None)
+            values[name] = value
         for variant in self.chain:
             for item in variant.items:
                 if not isinstance(item, ast.Set):
@@ -120,14 +153,6 @@ class Elaborator:
                 value = evaluate(item.value, lookup)
                 _same_dim(name, before, value, item.value.span)
                 values[name] = value
-        for name, value in self.sets.items():
-            if name not in params:
-                raise _fail("EV004", f"`--set {name}`: the model has no parameter `{name}`", None)
-            before = ParamScope(params, overrides=_fixed(values, params)).value(name)
-            if not isinstance(value, Quantity):
-                value = Quantity(float(value), before.dim if isinstance(before, Quantity) else Quantity(0).dim)
-            _same_dim(name, before, value, None)
-            values[name] = value
         return ParamScope(params, overrides=_fixed(values, params))
 
     def _module_scope(self, ctype: ComponentType) -> ParamScope:
@@ -197,16 +222,22 @@ class Elaborator:
         with this instance's arguments, its fragment, its built-in) is reported at the instance —
         at the argument that causes it when that is one — with a note at the library line."""
         ctype = ctx.components[el.kind]
-        what = f"it arises here, in `{ctype.name}`, with the arguments of `{ctx.q(el.name)}`"
+        name = ctx.q(el.name)
+        what = f"it arises here, in `{ctype.name}`, with the arguments of `{name}`"
+        # what this instance changes: without it, an error is the component's own and stays there
+        given = {a.name for a in el.args or ()} | set(self.instance_sets.get(name, {}))
         try:
             self._expand_instance(el, ctx, ctype)
         except _ParamError as exc:
-            raise CompileError([at_instance(expr_diag(exc.error), el.span, what,
-                                            _culprit(ctype, exc.param, el.args or ()))]) from None
+            used = _dependencies(ctype, exc.param) & given
+            diag = expr_diag(exc.error)
+            raise CompileError([at_instance(diag, el.span, what, _culprit(used, el.args or ()))
+                                if used else diag]) from None
         except ExprError as exc:
-            raise CompileError([at_instance(expr_diag(exc), el.span, what)]) from None
+            diag = expr_diag(exc)
+            raise CompileError([at_instance(diag, el.span, what) if given else diag]) from None
         except CompileError as exc:
-            raise CompileError([at_instance(d, el.span, what) for d in exc.diagnostics]) from None
+            raise CompileError([at_instance(d, el.span, what) if given else d for d in exc.diagnostics]) from None
 
     def _expand_instance(self, el: ast.Element, ctx: _Ctx, ctype: ComponentType) -> None:
         name = ctx.q(el.name)
@@ -226,7 +257,7 @@ class Elaborator:
                 before = inner.value(pname)
 
             def lookup(ref: ast.Ref, _n=pname, _b=before) -> Value:
-                return _b if ref.parts == (_n,) else ctx.scope.lookup(ref)
+                return _b if ref.parts == (_n,) else self.root_scope.lookup(ref)
 
             from bgdsl.compiler.expr import evaluate
 
@@ -497,9 +528,8 @@ class _ParamError(Exception):
         self.param, self.error = param, exc
 
 
-def _culprit(ctype: ComponentType, param: str, args: Sequence[ast.Arg]) -> Span | None:
-    """The value of the one argument that `param` depends on (through the component's own
-    parameters), or None when it depends on none or on several."""
+def _dependencies(ctype: ComponentType, param: str) -> set[str]:
+    """`param` and the component parameters its declared value depends on, at any depth."""
     seen, todo = {param}, [param]
     while todo:
         decl = ctype.params.get(todo.pop())
@@ -508,8 +538,14 @@ def _culprit(ctype: ComponentType, param: str, args: Sequence[ast.Arg]) -> Span 
             if dep in ctype.params and dep not in seen:
                 seen.add(dep)
                 todo.append(dep)
-    hit = [a for a in args if a.name in seen]
-    return hit[0].value.span if len(hit) == 1 else None
+    return seen
+
+
+def _culprit(used: set[str], args: Sequence[ast.Arg]) -> Span | None:
+    """The value of the argument when exactly one of `used` is an argument (the others, if any,
+    set by a variant), else None."""
+    hit = [a for a in args if a.name in used]
+    return hit[0].value.span if len(hit) == 1 and len(used) == 1 else None
 
 
 def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:
@@ -559,7 +595,8 @@ def _fixed(values: Mapping[str, Value], params: Mapping[str, ast.Param]) -> dict
 
 def _same_dim(name: str, before: Value, value: Value, span: Span | None) -> None:
     if isinstance(before, Quantity) and isinstance(value, Quantity) and before.dim != value.dim:
-        raise _fail("EU002", f"dimension mismatch: `{name}` is in {before.dim}, the new value in {value.dim}",
+        raise _fail("EU002", f"dimension mismatch: `{name}` is {before.dim.in_words()}, the new value is "
+                    f"{value.dim.in_words()}",
                     span, help="a variant keeps the dimension of the value it changes")
     if isinstance(before, str) != isinstance(value, str):
         raise _fail("EU005", f"`{name}` changes between string and number", span)

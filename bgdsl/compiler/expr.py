@@ -195,7 +195,7 @@ def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value | Unknown]) -> Ope
 def _check_exponent(expr: ast.BinOp, base: Operand, exponent: Operand) -> None:
     """`x ^ y`: y dimensionless; a base with a dimension needs a constant exponent."""
     if isinstance(exponent, Quantity) and not exponent.dim.is_dimensionless:
-        raise ExprError("EU002", f"an exponent must be dimensionless, this one is {exponent.dim}",
+        raise ExprError("EU002", f"an exponent must be dimensionless, this one is {exponent.dim.in_words()}",
                         expr.right.span)
     if isinstance(base, Quantity) and not base.dim.is_dimensionless and (
             isinstance(exponent, Unknown) or math.isnan(exponent.value)):

@@ -143,9 +143,10 @@ class _Walker:
     def expect(self, value: Operand, want: Dim | None, what: str, span) -> None:
         if want is None or isinstance(value, Unknown) or value.dim.is_dimensionless or value.dim == want:
             return
-        self.diags.append(error("EU002", f"dimension mismatch: {what} should be in {want}, but this "
-                                f"expression is in {value.dim}", span, label=f"this is {value.dim}",
-                                help=f"write it so that it comes out in {want}"))
+        self.diags.append(error("EU002", f"dimension mismatch: {what} should be {want.in_words()}, but "
+                                f"this expression is {value.dim.in_words()}", span,
+                                label=f"this is {value.dim.in_words()}",
+                                help=f"write it so that it comes out {want.in_words()}"))
 
     def element(self, name: str, el: ast.Element) -> None:
         spec = PRIMITIVES.get(el.kind)

@@ -214,8 +214,8 @@ def _same_kind(name: str, base: Value, value: Value, expr: ast.Expr) -> None:
         raise ExprError("EU005", f"`{name}` is a {'string' if isinstance(base, str) else 'number'}; "
                         f"the new value is not", getattr(expr, "span", None))
     if isinstance(base, Quantity) and isinstance(value, Quantity) and base.dim != value.dim:
-        raise ExprError("EU002", f"dimension mismatch: `{name}` is declared in {base.dim}, the new "
-                        f"value is in {value.dim}", getattr(expr, "span", None),
+        raise ExprError("EU002", f"dimension mismatch: `{name}` is declared {base.dim.in_words()}, the "
+                        f"new value is {value.dim.in_words()}", getattr(expr, "span", None),
                         help="a new value keeps the dimension of the declared one")
 
 
@@ -230,9 +230,13 @@ def check_annotation(decl: ast.Param | ast.SignalDecl, value: Value, expr: ast.E
         raise ExprError("EU005", f"`{decl.name}` is declared in {decl.unit.text}; a string is not a quantity",
                         span)
     if value.dim != want:
-        raise ExprError("EU002", f"dimension mismatch: `{decl.name}` is declared in `{decl.unit.text}` "
-                        f"({want}), the value is in {value.dim}", span,
-                        help=f"write the value with a unit of {want}")
+        unit = decl.unit.text
+        declared = (f"dimensionless (`{unit}`)" if want.is_dimensionless else
+                    f"in `{unit}`" + ("" if unit == str(want) else f" ({want})"))
+        raise ExprError("EU002", f"dimension mismatch: `{decl.name}` is declared {declared}, the value is "
+                        f"{value.dim.in_words()}", span,
+                        help="write a plain number" if want.is_dimensionless
+                        else f"write the value with a unit of {want}")
 
 
 def annotation_dim(unit: ast.UnitAnnotation):

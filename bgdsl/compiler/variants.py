@@ -16,7 +16,7 @@ from __future__ import annotations
 import fnmatch
 from collections.abc import Iterable, Mapping, Sequence
 
-from bgdsl.compiler.expr import ExprError
+from bgdsl.compiler.expr import ExprError, references
 from bgdsl.compiler.scope import ParamScope
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir.program import ComponentType, Program
@@ -41,6 +41,29 @@ COSIM_KEYS: dict[str, str] = {
     "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
 }
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def all_variants(program: Program) -> list[str]:
+    """What `--all-variants` (and a study's `variants: all`) runs: the model as written, named
+    `default`, then every declared variant in declaration order."""
+    return ["default", *(v for v in program.variants if v != "default")]
+
+
+def masking_sets(program: Program, variant: str | None, names: Iterable[str]) -> dict[str, ast.Set]:
+    """The `set NAME = …` lines of `variant` (or its bases) that replace a swept parameter NAME
+    without using its value: there the sweep changes nothing (the nearest such line, by name)."""
+    chain = program.variant_chain(variant) if variant not in (None, "default") else ()
+    out: dict[str, ast.Set] = {}
+    wanted = set(names)
+    for v in chain:  # base first: a later variant's line is the one that applies
+        for item in v.items:
+            if isinstance(item, ast.Set) and len(item.target.parts) == 1 and item.target.parts[0] in wanted:
+                name = item.target.parts[0]
+                if any(r.parts == (name,) for r in references(item.value)):
+                    out.pop(name, None)  # `set X = 0.8 * X`: it composes with the sweep
+                else:
+                    out[name] = item
+    return out
 
 
 def matches(pattern: str, instance: str, type_name: str) -> bool:
@@ -84,9 +107,37 @@ def check_cli_uses(program: Program, instances, uses: Sequence[tuple[str, str]])
     return out
 
 
+def nested_instances(program: Program, instances: Mapping[str, ComponentType]) -> dict[str, ComponentType]:
+    """The model's instances and, qualified (`drive.gear`), every instance declared inside an
+    inline fidelity of theirs, at any depth and in any of the fidelities (which one exists in a
+    run depends on the fidelity chosen for its parent)."""
+    out: dict[str, ComponentType] = {}
+    todo = [(name, ctype, (ctype.name,)) for name, ctype in instances.items()]
+    while todo:
+        name, ctype, path = todo.pop()
+        out[name] = ctype
+        visible = program.component_scopes.get(ctype.module_key, {})
+        for fid in ctype.fidelities.values():
+            if not isinstance(fid.impl, ast.Fragment):
+                continue
+            for stmt in fid.impl.body:
+                child = visible.get(stmt.kind) if isinstance(stmt, ast.Element) else None
+                if child is not None and child.name not in path:  # a recursive type is the resolver's error
+                    todo.append((f"{name}.{stmt.name}", child, (*path, child.name)))
+    return dict(sorted(out.items()))
+
+
 def check_variants(program: Program, instances: Mapping[str, ComponentType]) -> list[Diagnostic]:
+    """The variants' `extends`, `use`, `set` and `simulate` lines; `instances` are the model's own
+    (`use`/`set` may also name the instances nested in them: `drive.gear`)."""
     out: list[Diagnostic] = []
     variants = program.variants
+    instances = nested_instances(program, instances)
+    if "default" in variants:
+        out.append(error("ER060", "a variant cannot be named `default`: that is the name of the model as "
+                         "written", variants["default"].name_span,
+                         help="rename the variant; `--variant default` and `--all-variants` already run the "
+                              "model as written"))
     for v in variants.values():
         if v.extends is not None and v.extends not in variants:
             out.append(error("EV001", f"variant `{v.name}` extends an unknown variant `{v.extends}`",
@@ -221,7 +272,7 @@ def check_via(via: ast.Via, scope: ParamScope) -> list[Diagnostic]:
             continue
         want = spec[arg.name]
         if not isinstance(value, Quantity) or value.dim != want:
-            out.append(error("EU002", f"`{arg.name}` of `via {via.kind}` should be in {want}", arg.span))
+            out.append(error("EU002", f"`{arg.name}` of `via {via.kind}` should be {want.in_words()}", arg.span))
     if via.kind == "lowpass" and not any(a.name == "fc" for a in via.args):
         out.append(error("ER018", "`via lowpass` needs its cut-off: `via lowpass(fc = 50 Hz)`", via.span))
     return out

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,7 +88,9 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         lines = "\n".join(render_concise(d) for d in exc.diagnostics if d.is_error)
         raise BatchError(f"{model}: the model has errors; run `bgdsl check` on it\n{lines}", "model") from None
     if all_variants:
-        names = list(program.variants) or ["default"]
+        from bgdsl.compiler.variants import all_variants as every_variant
+
+        names = every_variant(program)
     else:
         names = list(variants or ["default"])
     for v in names:
@@ -137,10 +140,22 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
             break
     jobs = []
     for v in names:
+        _warn_masked(program, v, sweeps)
         for point, label in zip(points, labels):
             jobs.append(Job(str(model), v, tuple(point), tuple(uses), str(Path(out_root).resolve()), fmt,
                             program.name, label, digest))
     return jobs
+
+
+def _warn_masked(program, variant: str, sweeps: Sequence[Sweep]) -> None:
+    """A sweep acts on the model parameter and the variant's own `set` lines apply on top
+    (docs/batch.md): say so where a variant's `set` replaces the swept value outright."""
+    from bgdsl.compiler.variants import masking_sets
+
+    for name, item in masking_sets(program, variant, [s.name for s in sweeps]).items():
+        print(f"bgdsl: warning: variant `{variant}` sets `{name}` without using it "
+              f"({item.span.path}:{item.span.line}: `{item.span.text}`): the sweep of `{name}` "
+              "changes nothing in it", file=sys.stderr)
 
 
 def run_batch(jobs: Sequence[Job], jobs_n: int = 0, dask: str | None = None, force: bool = False,
