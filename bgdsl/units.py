@@ -323,7 +323,7 @@ class Quantity:
 
     def _same_dim(self, other: Quantity, verb: str) -> None:
         if self.dim != other.dim:
-            raise DimensionError(f"cannot {verb} {self.dim} and {other.dim}")
+            raise DimensionError(f"cannot {verb} {_named(self.dim)} and {_named(other.dim)}")
 
     def __add__(self, other: Quantity | float) -> Quantity:
         o = _coerce(other)
@@ -434,7 +434,7 @@ class Quantity:
         """The value expressed in ``unit``: ``(si - offset) / factor``; DimensionError on mismatch."""
         factor, dim, offset = parse_unit(unit)
         if dim != self.dim:
-            raise DimensionError(f"cannot convert {self.dim} to `{unit}` ({dim})")
+            raise DimensionError(f"cannot convert {_named(self.dim)} to `{unit}` ({_named(dim)})")
         return (self.value - offset) / factor
 
     def __str__(self) -> str:
@@ -856,3 +856,8 @@ def element_param_dims(kind: str, effort: Dim, flow: Dim) -> dict[str, Dim]:
     if kind == "I":
         return {"param": effort * TIME / flow, "p0": effort * TIME}
     return {}
+
+
+def _named(dim: Dim) -> str:
+    """A dimension as a message names it: its unit text, or "a dimensionless number" (never "1")."""
+    return "a dimensionless number" if dim.is_dimensionless else str(dim)

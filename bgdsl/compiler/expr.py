@@ -246,7 +246,7 @@ def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value | Unknown]) -> Opera
         for a, node in zip(args, expr.args):
             if isinstance(a, Quantity) and not a.dim.is_dimensionless:
                 raise ExprError("EU002", f"`{expr.func}` needs a dimensionless argument, this one is "
-                                f"{a.dim}", node.span,
+                                f"{a.dim.in_words()}", node.span,
                                 help="divide by a reference value, e.g. `sin(omega*t)` or `exp(-t/tau)`")
     dims = {a.dim for a in known}
     if spec.rule in ("same", "atan2") and len(dims) > 1:

@@ -30,10 +30,10 @@ def number(ctx: ExpandContext, name: str, default: float | object | None = _MISS
         raise ctx.fail(f"`{name}` must be a number, got the string \"{raw}\"")
     if isinstance(raw, Quantity):
         if dim is not None and raw.dim != dim and not raw.dim.is_dimensionless:
-            raise ctx.fail(f"`{name}` has dimension {raw.dim}, expected {dim}",
+            raise ctx.fail(f"dimension mismatch: `{name}` is {raw.dim.in_words()}, it should be {dim.in_words()}",
                            help=f"give `{name}` in a unit of {dim}")
         if dim is not None and dim == DIMENSIONLESS and not raw.dim.is_dimensionless:
-            raise ctx.fail(f"`{name}` must be dimensionless, got {raw.dim}")
+            raise ctx.fail(f"`{name}` must be dimensionless, it is {raw.dim.in_words()}")
         value = float(raw.value)
     else:
         value = float(raw)  # type: ignore[arg-type]
