@@ -441,7 +441,8 @@ class Resolver:
             self.bag.add(error(
                 "EU002", f"dimension mismatch: `{arg.name}` of `{ctype.name}` is {default.dim.in_words()} "
                 f"(by its default), the argument is {value.dim.in_words()}", arg.value.span, notes=[declared],
-                help="write a plain number" if default.dim.is_dimensionless
+                help=(f"write a plain number; or, if `{arg.name}` has a dimension, declare it in the component: "
+                      f"`{arg.name} : {value.dim} = …`") if default.dim.is_dimensionless
                 else f"write the value with a unit of {default.dim}"))
 
     def _check_primitive_args(self, el: ast.Element, spec, scope: ParamScope, env: BodyEnv,
