@@ -528,7 +528,8 @@ def test_dask_worker_killed_mid_job(dask_cluster: Cluster, tmp_path: Path) -> No
     victim = dask_cluster.start_worker("victim")  # so the cluster keeps its two workers for other tests
     dask_cluster.wait_for_workers(3)
     _short_drivetrain(tmp_path)
-    study = _study(tmp_path, "model: drivetrain.bg\nvariants: all\noutput: out\n")
+    # three jobs on three workers: the killed one holds exactly one of them
+    study = _study(tmp_path, "model: drivetrain.bg\nvariants: [baseline, ideal_gear, heavy_load]\noutput: out\n")
     batch = subprocess.Popen([str(BGDSL), "batch", str(study), "--dask", dask_cluster.address],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -557,16 +558,16 @@ def test_dask_worker_killed_mid_job(dask_cluster: Cluster, tmp_path: Path) -> No
     assert batch.returncode == 3, err  # some job failed, the batch completed
     rows = (tmp_path / "out" / "drivetrain" / "study.csv").read_text().splitlines()[1:]
     failed = [r for r in rows if ",failed," in r]
-    assert len(rows) == 4 and len(failed) == 1, rows  # default and the three declared variants
+    assert len(rows) == 3 and len(failed) == 1, rows
     assert "worker failure: KilledWorker" in failed[0]
     done = _job_files(tmp_path / "out")
-    assert len(done) == 3 and all(json.loads(p.read_text())["status"] == "ok" for p in done)
+    assert len(done) == 2 and all(json.loads(p.read_text())["status"] == "ok" for p in done)
     # the orphaned job process noticed its worker died and stopped without publishing anything
     deadline = time.monotonic() + 15
     while _alive(killed[1]) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _alive(killed[1])
-    assert len(_job_files(tmp_path / "out")) == 3
+    assert len(_job_files(tmp_path / "out")) == 2
 
 
 def _alive(proc) -> bool:
