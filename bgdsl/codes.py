@@ -56,6 +56,7 @@ CODES: dict[str, str] = {
     "ER050": "path leaves the model's directory tree while reads are confined",
     "ER051": "import of a file that is not a .bg file",
     "ER052": "data table that is not a .csv file",
+    "ER060": "a variant named `default` (the name of the model as written)",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",

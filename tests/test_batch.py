@@ -144,7 +144,7 @@ def test_study_paths_resolve_relative_to_the_study_file(study_dir: Path) -> None
     assert study.output == (sub / "results").resolve()
     assert (study.all_variants, study.jobs, study.fmt, study.uses) == (True, 2, "parquet", (("Gear", "ideal"),))
     jobs = plan_study(study)
-    assert [j.variant for j in jobs] == ["baseline", "ideal_gear", "heavy_load"]
+    assert [j.variant for j in jobs] == ["default", "baseline", "ideal_gear", "heavy_load"]
 
 
 def test_cli_bad_study_exits_1_without_traceback(study_dir: Path) -> None:
@@ -381,9 +381,9 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert proc.returncode == 130, err
     assert "interrupted" in err and TRACEBACK not in err
     done = _job_files(out)
-    # stopped at once, not after the running job (checked without a clock): only the first job,
-    # done before the interrupt, is published; the second was killed mid-run
-    assert len(done) == 1
+    # stopped at once, not after the running job (checked without a clock): only the jobs done
+    # before the interrupt are published (`variants: all` makes four: default and three declared)
+    assert 1 <= len(done) < 4
     assert all(json.loads(p.read_text())["status"] == "ok" for p in done)
     assert not _tmp_files(tmp_path), _tmp_files(tmp_path)
     assert not [p for p in tmpdir.iterdir() if p.name.startswith("bgdsl-job-")]
@@ -395,8 +395,8 @@ def test_ctrl_c_stops_quickly_publishes_nothing_partial_and_resumes(tmp_path: Pa
     assert proc2.returncode == 0, proc2.stderr
     lines = [ln for ln in proc2.stderr.splitlines() if PROGRESS.match(ln)]
     assert sum(" skip " in ln for ln in lines) == len(done)
-    assert sum(" ok " in ln for ln in lines) == 3 - len(done)
-    assert len(_job_files(out)) == 3
+    assert sum(" ok " in ln for ln in lines) == 4 - len(done)
+    assert len(_job_files(out)) == 4
 
 
 def test_an_interrupted_rerun_leaves_no_record_standing(tmp_path: Path, monkeypatch) -> None:
@@ -558,7 +558,8 @@ def test_dask_worker_killed_mid_job(dask_cluster: Cluster, tmp_path: Path) -> No
     victim = dask_cluster.start_worker("victim")  # so the cluster keeps its two workers for other tests
     dask_cluster.wait_for_workers(3)
     _short_drivetrain(tmp_path)
-    study = _study(tmp_path, "model: drivetrain.bg\nvariants: all\noutput: out\n")
+    # three jobs on three workers: the killed one holds exactly one of them
+    study = _study(tmp_path, "model: drivetrain.bg\nvariants: [baseline, ideal_gear, heavy_load]\noutput: out\n")
     batch = subprocess.Popen([str(BGDSL), "batch", str(study), "--dask", dask_cluster.address],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -191,6 +191,7 @@ class Instance:
     #: the built-in implementation of its fidelity and the arguments it was expanded with (SI
     #: floats, strings); None for an inline fragment
     builtin: tuple[str, Mapping[str, object]] | None = None
+    loop_hint: str = ""  # the implementation's help for a nonlinear loop through it (registry)
 
 
 @dataclass(frozen=True)
