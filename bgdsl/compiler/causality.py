@@ -78,63 +78,10 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
     _check_arity(state)
     if state.diags:
         raise CompileError(state.diags)
-    els = graph.elements
-    # 1. strokes, sources, fixed ports
-    for b in graph.bonds:
-        if b.stroke != "none":
-            _set(state, b, b.dst if b.stroke == "head" else b.src, f"the causal stroke on line {b.span.line}")
-    for name, el in els.items():
-        if el.kind in EFFORT_SOURCES + FLOW_SOURCES:
-            b = ends[name][0]
-            _set(state, b, state.other(b, name) if el.kind in EFFORT_SOURCES else name, name)
-    for inst in graph.instances.values():
-        for port, (_domain, causality) in inst.ports.items():
-            if causality is None:
-                continue
-            pn = f"{inst.name}.{port}"
-            outer = next((b for b in ends.get(pn, ()) if not _inside(graph, b, pn, inst.name)), None)
-            if outer is not None:
-                # effort_in: the component receives effort, so the port node receives it on the outside bond
-                _set(state, outer, pn if causality == "effort_in" else state.other(outer, pn), pn)
-    # 2. storage, integral causality preferred
-    derivative: list[str] = []
-    dependent: dict[str, Diagnostic] = {}
-    for name, el in els.items():
-        if el.kind not in STORAGE:
-            continue
-        b = ends[name][0]
-        want = state.other(b, name) if el.kind == "C" else name
-        if state.recv[b.index] is None:
-            _set(state, b, want, name)
-        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
-            derivative.append(name)
-            diag = _derivative(state, name, b)
-            if diag.code == "EC002" and el.law is None:
-                dependent[name] = diag  # equation generation merges it, or raises this
-            else:
-                state.diags.append(diag)
-    # 3. nonlinear resistor laws
-    for name, el in els.items():
-        if el.kind != "R" or el.law is None:
-            continue
-        b = ends[name][0]
-        want = state.other(b, name) if el.law[0] == "e" else name
-        if state.recv[b.index] is None:
-            _set(state, b, want, name)
-        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
-            state.diags.append(_inverted(state, name, b))
-    # 4. arbitrary choices: free resistors first, then any free bond
-    arbitrary: list[int] = []
-    for name, el in els.items():
-        if el.kind in ("R", "MR"):
-            b = ends[name][0]
-            if state.recv[b.index] is None:
-                arbitrary.append(b.index)
-                _set(state, b, state.other(b, name), name)
-    for b in graph.bonds:
-        if state.recv[b.index] is None:
-            arbitrary.append(b.index)
-            _set(state, b, b.dst, f"an arbitrary choice on the bond on line {b.span.line}")
+    _fixed_causalities(state)  # 1.
+    derivative, dependent = _storage(state)  # 2.
+    _nonlinear_laws(state)  # 3.
+    arbitrary = _arbitrary(state)  # 4.
     _final_check(state)
     if state.diags:
         raise CompileError(_dedupe(state.diags))
@@ -148,6 +95,79 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
             help="resistors between junctions without storage close algebraic loops; "
                  "a small compliance or inertia makes the model explicit"), graph.instances, _bond_owner(graph, first)))
     return CausalGraph(graph, tuple(state.recv), tuple(derivative), tuple(arbitrary), tuple(warns), dependent)
+
+
+def _fixed_causalities(state: _State) -> None:
+    """Step 1: user strokes, sources and fixed-causality component ports, each propagated."""
+    graph, ends = state.g, state.ends
+    for b in graph.bonds:
+        if b.stroke != "none":
+            _set(state, b, b.dst if b.stroke == "head" else b.src, f"the causal stroke on line {b.span.line}")
+    for name, el in graph.elements.items():
+        if el.kind in EFFORT_SOURCES + FLOW_SOURCES:
+            b = ends[name][0]
+            _set(state, b, state.other(b, name) if el.kind in EFFORT_SOURCES else name, name)
+    for inst in graph.instances.values():
+        for port, (_domain, causality) in inst.ports.items():
+            if causality is None:
+                continue
+            pn = f"{inst.name}.{port}"
+            outer = next((b for b in ends.get(pn, ()) if not _inside(graph, b, pn, inst.name)), None)
+            if outer is not None:
+                # effort_in: the component receives effort, so the port node receives it on the outside bond
+                _set(state, outer, pn if causality == "effort_in" else state.other(outer, pn), pn)
+
+
+def _storage(state: _State) -> tuple[list[str], dict[str, Diagnostic]]:
+    """Step 2: storage elements in integral causality where still free; those forced the other
+    way are in derivative causality — (all of them, the linear ones with the EC002 to raise if
+    equation generation cannot merge them)."""
+    derivative: list[str] = []
+    dependent: dict[str, Diagnostic] = {}
+    for name, el in state.g.elements.items():
+        if el.kind not in STORAGE:
+            continue
+        b = state.ends[name][0]
+        want = state.other(b, name) if el.kind == "C" else name
+        if state.recv[b.index] is None:
+            _set(state, b, want, name)
+        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
+            derivative.append(name)
+            diag = _derivative(state, name, b)
+            if diag.code == "EC002" and el.law is None:
+                dependent[name] = diag  # equation generation merges it, or raises this
+            else:
+                state.diags.append(diag)
+    return derivative, dependent
+
+
+def _nonlinear_laws(state: _State) -> None:
+    """Step 3: resistors with a nonlinear law in the law's causality (forced the other way: EC005)."""
+    for name, el in state.g.elements.items():
+        if el.kind != "R" or el.law is None:
+            continue
+        b = state.ends[name][0]
+        want = state.other(b, name) if el.law[0] == "e" else name
+        if state.recv[b.index] is None:
+            _set(state, b, want, name)
+        elif state.recv[b.index] != want and state.origin[b.index] not in state.tainted:
+            state.diags.append(_inverted(state, name, b))
+
+
+def _arbitrary(state: _State) -> list[int]:
+    """Step 4: free resistors in resistance causality, then any free bond; the bonds chosen."""
+    arbitrary: list[int] = []
+    for name, el in state.g.elements.items():
+        if el.kind in ("R", "MR"):
+            b = state.ends[name][0]
+            if state.recv[b.index] is None:
+                arbitrary.append(b.index)
+                _set(state, b, state.other(b, name), name)
+    for b in state.g.bonds:
+        if state.recv[b.index] is None:
+            arbitrary.append(b.index)
+            _set(state, b, b.dst, f"an arbitrary choice on the bond on line {b.span.line}")
+    return arbitrary
 
 
 def _bond_owner(graph: BondGraph, b: FlatBond) -> str | None:
