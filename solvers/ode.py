@@ -317,9 +317,20 @@ def integrate(
 ) -> OdeResult:
     """Integrate ``dy/dt = rhs(t, y)`` as described in the module docstring (the contract)."""
     wall_start = time.perf_counter()
-    cls = settings.solver_class
+    run = _Run(rhs, _checked_initial_state(y0, settings, state_names), settings, state_names, jac)
+    try:
+        while run.failure is None and run.advance():
+            pass
+    except KeyboardInterrupt:
+        # The caller decides whether an interrupt ends the run; it gets everything computed so far.
+        run.failure = SolverFailure(run.t_good, "integration interrupted (KeyboardInterrupt)", (), "interrupted")
+    return run.result(time.perf_counter() - wall_start)
 
-    y_init = np.array(y0, dtype=float)  # a copy: y0 is never touched
+
+def _checked_initial_state(y0: np.ndarray | Sequence[float], settings: SolverSettings,
+                           state_names: Sequence[str] | None) -> np.ndarray:
+    """A float copy of ``y0`` (never touched), or ValueError for a usage error."""
+    y_init = np.array(y0, dtype=float)
     if y_init.ndim != 1:
         raise ValueError(f"y0 must be one-dimensional, got shape {y_init.shape}")
     n = y_init.size
@@ -331,18 +342,60 @@ def integrate(
     atol = np.asarray(settings.atol, dtype=float)
     if atol.ndim == 1 and atol.shape != (n,):
         raise ValueError(f"atol has {atol.size} entries for {n} states")
-    atol_vec = np.broadcast_to(atol, (n,))
+    return y_init
 
-    n_calls = 0  # own count, for when the solver object could not even be built
 
-    def rhs_checked(t: float, y: np.ndarray) -> np.ndarray:
+class _Run:
+    """The state of one integration: the checked callbacks, the solver in use, the last accepted
+    and checked point (failures report it and restarts begin there, never at the solver's internal
+    state, which may be half-updated when an exception unwinds it), the restart bookkeeping and the
+    output buffers. `advance` takes one step (or one restart); `result` assembles the OdeResult."""
+
+    def __init__(self, rhs: Callable[[float, np.ndarray], Any], y_init: np.ndarray, settings: SolverSettings,
+                 state_names: Sequence[str] | None, jac: Callable[[float, np.ndarray], Any] | None):
+        self.rhs, self.settings, self.state_names, self.jac = rhs, settings, state_names, jac
+        self.n = y_init.size
+        atol = np.asarray(settings.atol, dtype=float)
+        self.atol_vec = np.broadcast_to(atol, (self.n,))
+        self.n_calls = 0  # own count, for when the solver object could not even be built
+        cls = settings.solver_class
+        self.cls = cls
+        self.base_kwargs: dict[str, Any] = {"rtol": settings.rtol, "atol": atol}
+        # Only methods that take a Jacobian get one; the explicit ones would warn about an extraneous arg.
+        if jac is not None and "jac" in inspect.signature(cls.__init__).parameters:
+            self.base_kwargs["jac"] = self.jac_checked if callable(jac) else jac
+        self.grid: np.ndarray | None = None
+        if settings.output_step is not None:
+            self.grid = output_grid(settings.t_start, settings.t_end, settings.output_step)
+            # Preallocated: a fine grid over a long run would otherwise mean many small arrays.
+            self.y_grid = np.empty((self.n, self.grid.size))
+            self.y_grid[:, 0] = y_init
+            self.n_out = 1
+        self.t_steps: list[float] = [settings.t_start]
+        self.y_steps: list[np.ndarray] = [y_init.copy()]
+        self.t_good, self.y_good = settings.t_start, y_init.copy()
+        self.n_steps = 0
+        self.failure: SolverFailure | None = None
+        self.solver: OdeSolver | None = None
+        self.counts = np.zeros(3, dtype=np.int64)  # nfev, njev, nlu of solvers already discarded
+        self.n_restarts = 0
+        self.max_step = settings.max_step
+        self.first_step = settings.first_step
+        self.t_trouble: float | None = None  # a bad trial point the current, restricted solver must pass
+        self.min_window = max(
+            _LOCALISE_REL * (settings.t_end - settings.t_start),
+            8 * float(np.spacing(max(abs(settings.t_start), abs(settings.t_end)))),
+        )
+
+    # ------------------------------------------------------------ checked callbacks
+    def rhs_checked(self, t: float, y: np.ndarray) -> np.ndarray:
         # Every evaluation is checked, trial points included: LSODA would otherwise carry NaNs
         # silently to t_end, and the RK methods would shrink the step until it is "too small"
         # instead of saying which state went bad.
-        nonlocal n_calls
-        n_calls += 1
+        self.n_calls += 1
+        n = self.n
         try:
-            f = np.asarray(rhs(t, y), dtype=float)
+            f = np.asarray(self.rhs(t, y), dtype=float)
         except Exception as exc:
             raise _CallbackFailure(
                 t, f"rhs raised {type(exc).__name__}: {exc}", f"rhs raised at t = {t:.9g}: {exc!r}"
@@ -361,15 +414,15 @@ def integrate(
             raise _CallbackFailure(
                 t,
                 "non-finite rhs",
-                f"rhs returned non-finite derivatives at t = {t:.9g} for {_names(bad, state_names)}",
+                f"rhs returned non-finite derivatives at t = {t:.9g} for {_names(bad, self.state_names)}",
                 bad,
             )
         return f
 
-    def jac_checked(t: float, y: np.ndarray) -> Any:
-        assert jac is not None
+    def jac_checked(self, t: float, y: np.ndarray) -> Any:
+        assert self.jac is not None
         try:
-            J = jac(t, y)
+            J = self.jac(t, y)
         except Exception as exc:
             raise _CallbackFailure(
                 t, f"jac raised {type(exc).__name__}: {exc}", f"jac raised at t = {t:.9g}: {exc!r}"
@@ -381,148 +434,130 @@ def integrate(
             )
         return J
 
-    base_kwargs: dict[str, Any] = {"rtol": settings.rtol, "atol": atol}
-    # Only methods that take a Jacobian get one; the explicit ones would warn about an extraneous arg.
-    if jac is not None and "jac" in inspect.signature(cls.__init__).parameters:
-        base_kwargs["jac"] = jac_checked if callable(jac) else jac
+    # ------------------------------------------------------------ stepping
+    def discard(self) -> None:
+        if self.solver is not None:
+            self.counts += (self.solver.nfev, self.solver.njev, self.solver.nlu)
+        self.solver = None
 
-    grid: np.ndarray | None = None
-    if settings.output_step is not None:
-        grid = output_grid(settings.t_start, settings.t_end, settings.output_step)
-        # Preallocated: a fine grid over a long run would otherwise mean many small arrays.
-        y_grid = np.empty((n, grid.size))
-        y_grid[:, 0] = y_init
-        n_out = 1
-    t_steps: list[float] = [settings.t_start]
-    y_steps: list[np.ndarray] = [y_init.copy()]
+    def _new_solver(self) -> OdeSolver:
+        kwargs = dict(self.base_kwargs, max_step=self.max_step)
+        if self.first_step is not None:
+            kwargs["first_step"] = self.first_step
+        calls_before = self.n_calls
+        try:
+            return self.cls(self.rhs_checked, self.t_good, self.y_good.copy(), self.settings.t_end,
+                            vectorized=False, **kwargs)
+        except _CallbackFailure:
+            self.counts[0] += self.n_calls - calls_before  # the half-built solver's evaluations
+            raise
 
-    # The last accepted and checked point; failures report it and restarts begin there, never at the
-    # solver's internal state, which may be half-updated when an exception unwinds it.
-    t_good, y_good = settings.t_start, y_init.copy()
-    n_steps = 0
-    failure: SolverFailure | None = None
-    solver: OdeSolver | None = None
-    counts = np.zeros(3, dtype=np.int64)  # nfev, njev, nlu of solvers already discarded
-    n_restarts = 0
-    max_step = settings.max_step
-    first_step = settings.first_step
-    t_trouble: float | None = None  # a bad trial point that the current, restricted solver must pass
-    min_window = max(
-        _LOCALISE_REL * (settings.t_end - settings.t_start),
-        8 * float(np.spacing(max(abs(settings.t_start), abs(settings.t_end)))),
-    )
+    def advance(self) -> bool:
+        """One accepted step, or one restart after a bad point; False when the run is over (t_end
+        reached, or `failure` set)."""
+        try:
+            return self._step()
+        except _CallbackFailure as exc:
+            self._restart(exc)
+            return self.failure is None
 
-    def discard(s: OdeSolver | None) -> None:
-        nonlocal counts
-        if s is not None:
-            counts += (s.nfev, s.njev, s.nlu)
+    def _step(self) -> bool:
+        settings = self.settings
+        if self.solver is None:
+            self.solver = self._new_solver()
+        solver = self.solver
+        if solver.status != "running":
+            return False
+        if settings.max_steps is not None and self.n_steps >= settings.max_steps:
+            msg = f"max_steps = {settings.max_steps} steps taken, t = {self.t_good:.9g} s reached"
+            self.failure = SolverFailure(self.t_good, msg, (), "step budget exhausted")
+            return False
+        message = solver.step()
+        if solver.status == "failed":
+            msg = message or "solver failed"
+            too_small = msg == OdeSolver.TOO_SMALL_STEP or "step size" in msg.lower()
+            bad = _fastest_states(self.rhs, self.t_good, self.y_good, settings.rtol, self.atol_vec)
+            self.failure = SolverFailure(self.t_good, msg, bad, "step size too small" if too_small else "solver failed")
+            return False
+        if not solver.t > self.t_good:
+            # LSODA keeps "succeeding" with steps below the resolution of t (ODEPACK only
+            # warns that t + h == t), evolving y at a frozen t: that is a collapsed step.
+            bad = _fastest_states(self.rhs, self.t_good, self.y_good, settings.rtol, self.atol_vec)
+            msg = f"step size fell below the resolution of t (t + h == t) at t = {self.t_good:.9g}"
+            self.failure = SolverFailure(self.t_good, msg, bad, "step size too small")
+            return False
+        self._accept(solver)
+        if self.t_trouble is not None and self.t_good > self.t_trouble and solver.status == "running":
+            # Past the point that went bad: it was an overshooting trial point, not a real
+            # singularity. Back to the caller's step limit (a fresh solver: scipy's cannot
+            # change max_step in flight).
+            # The last step size is a good first step, and giving one skips scipy's initial
+            # step selection, whose probe point could land in the bad zone again.
+            self.first_step = min(float(solver.step_size), settings.t_end - self.t_good)
+            self.discard()
+            self.t_trouble, self.max_step = None, settings.max_step
+        return True
 
-    try:
-        while failure is None:
-            try:
-                if solver is None:
-                    kwargs = dict(base_kwargs, max_step=max_step)
-                    if first_step is not None:
-                        kwargs["first_step"] = first_step
-                    calls_before = n_calls
-                    try:
-                        solver = cls(
-                            rhs_checked, t_good, y_good.copy(), settings.t_end, vectorized=False, **kwargs
-                        )
-                    except _CallbackFailure:
-                        counts[0] += n_calls - calls_before  # the half-built solver's evaluations
-                        raise
-                if solver.status != "running":
-                    break
-                if settings.max_steps is not None and n_steps >= settings.max_steps:
-                    msg = f"max_steps = {settings.max_steps} steps taken, t = {t_good:.9g} s reached"
-                    failure = SolverFailure(t_good, msg, (), "step budget exhausted")
-                    break
-                message = solver.step()
-                if solver.status == "failed":
-                    msg = message or "solver failed"
-                    too_small = msg == OdeSolver.TOO_SMALL_STEP or "step size" in msg.lower()
-                    bad = _fastest_states(rhs, t_good, y_good, settings.rtol, atol_vec)
-                    failure = SolverFailure(
-                        t_good, msg, bad, "step size too small" if too_small else "solver failed"
-                    )
-                    break
-                if not solver.t > t_good:
-                    # LSODA keeps "succeeding" with steps below the resolution of t (ODEPACK only
-                    # warns that t + h == t), evolving y at a frozen t: that is a collapsed step.
-                    bad = _fastest_states(rhs, t_good, y_good, settings.rtol, atol_vec)
-                    msg = f"step size fell below the resolution of t (t + h == t) at t = {t_good:.9g}"
-                    failure = SolverFailure(t_good, msg, bad, "step size too small")
-                    break
-                y_new = np.asarray(solver.y, dtype=float)
-                values = None
-                if grid is not None:
-                    # Grid points inside the step just taken, (t_good, solver.t], from its interpolant.
-                    stop = int(np.searchsorted(grid, solver.t, side="right"))
-                    if stop > n_out:
-                        values = solver.dense_output()(grid[n_out:stop])
-                bad_mask = ~np.isfinite(y_new)
-                if values is not None:
-                    bad_mask |= ~np.all(np.isfinite(values), axis=1)
-                if bad_mask.any():
-                    bad = tuple(int(i) for i in np.flatnonzero(bad_mask))
-                    raise _CallbackFailure(
-                        float(solver.t),
-                        "non-finite state",
-                        f"state went non-finite after t = {t_good:.9g}: {_names(bad, state_names)}",
-                        bad,
-                    )
-                n_steps += 1
-                t_good, y_good = float(solver.t), y_new.copy()
-                if grid is not None:
-                    if values is not None:
-                        y_grid[:, n_out:stop] = values
-                        n_out = stop
-                else:
-                    t_steps.append(t_good)
-                    y_steps.append(y_good)
-                if t_trouble is not None and t_good > t_trouble and solver.status == "running":
-                    # Past the point that went bad: it was an overshooting trial point, not a real
-                    # singularity. Back to the caller's step limit (a fresh solver: scipy's cannot
-                    # change max_step in flight).
-                    # The last step size is a good first step, and giving one skips scipy's initial
-                    # step selection, whose probe point could land in the bad zone again.
-                    first_step = min(float(solver.step_size), settings.t_end - t_good)
-                    discard(solver)
-                    solver, t_trouble, max_step = None, None, settings.max_step
-            except _CallbackFailure as exc:
-                # Treat the bad point like a rejected step: restart from the last good point with the
-                # step limited to half the distance to it. A trial point that overshot (sqrt of a
-                # state pushed below zero, say) is then stepped around; a real failure is pinned down
-                # to min_window, so t_reached is close to where the trouble starts.
-                window = (exc.t - t_good) / 2
-                discard(solver)
-                solver = None
-                if window < min_window or n_restarts >= _MAX_RESTARTS:
-                    failure = SolverFailure(t_good, exc.message, exc.bad_states, exc.reason)
-                    break
-                n_restarts += 1
-                max_step, t_trouble = min(settings.max_step, window), exc.t
-                # An explicit first step: scipy's initial step selection probes a point that max_step
-                # does not bound, and would hit the bad point again.
-                first_step = min(max_step, settings.t_end - t_good)
-    except KeyboardInterrupt:
-        # The caller decides whether an interrupt ends the run; it gets everything computed so far.
-        failure = SolverFailure(t_good, "integration interrupted (KeyboardInterrupt)", (), "interrupted")
-    discard(solver)
+    def _accept(self, solver: OdeSolver) -> None:
+        """Check the step just taken (its state and its grid values) and record it."""
+        y_new = np.asarray(solver.y, dtype=float)
+        values, stop = None, 0
+        if self.grid is not None:
+            # Grid points inside the step just taken, (t_good, solver.t], from its interpolant.
+            stop = int(np.searchsorted(self.grid, solver.t, side="right"))
+            if stop > self.n_out:
+                values = solver.dense_output()(self.grid[self.n_out:stop])
+        bad_mask = ~np.isfinite(y_new)
+        if values is not None:
+            bad_mask |= ~np.all(np.isfinite(values), axis=1)
+        if bad_mask.any():
+            bad = tuple(int(i) for i in np.flatnonzero(bad_mask))
+            raise _CallbackFailure(
+                float(solver.t),
+                "non-finite state",
+                f"state went non-finite after t = {self.t_good:.9g}: {_names(bad, self.state_names)}",
+                bad,
+            )
+        self.n_steps += 1
+        self.t_good, self.y_good = float(solver.t), y_new.copy()
+        if self.grid is not None:
+            if values is not None:
+                self.y_grid[:, self.n_out:stop] = values
+                self.n_out = stop
+        else:
+            self.t_steps.append(self.t_good)
+            self.y_steps.append(self.y_good)
 
-    if grid is not None:
-        t_out, y_out = grid[:n_out].copy(), y_grid[:, :n_out].copy()
-    else:
-        t_out, y_out = np.array(t_steps), np.stack(y_steps, axis=1)
+    def _restart(self, exc: _CallbackFailure) -> None:
+        # Treat the bad point like a rejected step: restart from the last good point with the
+        # step limited to half the distance to it. A trial point that overshot (sqrt of a
+        # state pushed below zero, say) is then stepped around; a real failure is pinned down
+        # to min_window, so t_reached is close to where the trouble starts.
+        window = (exc.t - self.t_good) / 2
+        self.discard()
+        if window < self.min_window or self.n_restarts >= _MAX_RESTARTS:
+            self.failure = SolverFailure(self.t_good, exc.message, exc.bad_states, exc.reason)
+            return
+        self.n_restarts += 1
+        self.max_step, self.t_trouble = min(self.settings.max_step, window), exc.t
+        # An explicit first step: scipy's initial step selection probes a point that max_step
+        # does not bound, and would hit the bad point again.
+        self.first_step = min(self.max_step, self.settings.t_end - self.t_good)
 
-    stats = SolverStats(
-        nfev=int(counts[0]),
-        njev=int(counts[1]),
-        nlu=int(counts[2]),
-        n_steps=n_steps,
-        status=0 if failure is None else -1,
-        message="reached t_end" if failure is None else failure.message,
-        wall_time_s=time.perf_counter() - wall_start,
-    )
-    return OdeResult(t=t_out, y=y_out, stats=stats, failure=failure)
+    def result(self, wall_time_s: float) -> OdeResult:
+        self.discard()
+        if self.grid is not None:
+            t_out, y_out = self.grid[:self.n_out].copy(), self.y_grid[:, :self.n_out].copy()
+        else:
+            t_out, y_out = np.array(self.t_steps), np.stack(self.y_steps, axis=1)
+        failure = self.failure
+        stats = SolverStats(
+            nfev=int(self.counts[0]),
+            njev=int(self.counts[1]),
+            nlu=int(self.counts[2]),
+            n_steps=self.n_steps,
+            status=0 if failure is None else -1,
+            message="reached t_end" if failure is None else failure.message,
+            wall_time_s=wall_time_s,
+        )
+        return OdeResult(t=t_out, y=y_out, stats=stats, failure=failure)
