@@ -138,6 +138,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_lib_path(p)
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser("export", help="export a model variant as an FMI 2.0 co-simulation FMU",
+                       description="Compile a model variant to C and build an FMI 2.0 co-simulation FMU from it: "
+                       "the binary for this platform, the C sources, modelDescription.xml with the states, the "
+                       "ledger's energies per category and the parameters (docs/cosim.md). Exit 0 ok, 1 when the "
+                       "model cannot be exported (co-simulated units, no native code, no C compiler).")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to export (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("-o", "--output", required=True, metavar="NAME.fmu",
+                   help="the FMU to write; NAME is its model identifier")
+    _add_format(p)
+    _add_lib_path(p)
+    p.set_defaults(func=cmd_export)
+
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
                        description="Draw a model variant's flat bond graph with Graphviz: power half-arrows, "
                        "causal strokes, elements as KIND:name, components as clusters with category and "
@@ -453,6 +468,26 @@ def cmd_run(args: argparse.Namespace) -> int:
         _csv, md = write_comparison(model_dir, summaries)
         print(f"comparison of {len(summaries)} variants → {md}")
     return code
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """`bgdsl export`: the FMU of one variant, or the diagnostics why it cannot be built."""
+    from bgdsl.diagnostics import CompileError
+    from bgdsl.native.fmu import export_fmu
+    from bgdsl.runner.simulate import solver_settings
+
+    if not args.output.endswith(".fmu"):
+        raise UsageError(f"-o {args.output}: an FMU file name ends in .fmu")
+    cm, code = _compile(args)
+    if cm is None:
+        return code
+    try:
+        path = export_fmu(cm, solver_settings(dict(cm.graph.settings)), args.output)
+    except CompileError as exc:
+        emit(exc.diagnostics, args.format)
+        return EXIT_MODEL
+    print(f"wrote {path} (FMI 2.0 co-simulation, model {cm.graph.model}, variant {cm.graph.variant})")
+    return EXIT_OK
 
 
 def cmd_draw(args: argparse.Namespace) -> int:

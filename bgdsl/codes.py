@@ -75,6 +75,10 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    "EX070": "cannot export an FMU: the model has co-simulated units",
+    "EX071": "cannot export an FMU: the model has no native (C) code",
+    "EX072": "cannot export an FMU: no working C compiler or no FMI platform for this machine",
+    "EX073": "FMU file name is not a valid model identifier",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",
