@@ -76,7 +76,8 @@ def export_problems(compiled) -> list[Diagnostic]:
     graph = compiled.graph
     if graph.cosim:
         return [error("EX070", f"`{name}` runs in its own solver ({spec.kind}, co-simulated): a model with "
-                               "co-simulated units cannot be exported as one FMU", spec.span,
+                               "co-simulated units cannot be exported as one FMU",
+                      graph.instances[name].span if name in graph.instances else spec.span,
                       help="export a variant whose components all run in the 1D model (e.g. `kinematic` "
                            "mechanisms), or export the 1D part and couple the units in the importing tool")
                 for name, spec in graph.cosim.items()]
