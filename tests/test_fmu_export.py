@@ -57,9 +57,10 @@ def test_fmu_validates_and_has_the_parts_of_an_fmu(exported, model):
     assert validate_fmu(str(fmu)) == []
     names = set(zipfile.ZipFile(fmu).namelist())
     assert {"modelDescription.xml", f"binaries/linux64/{model}.so", "sources/model.c", "sources/rk45.c",
-            "sources/fmi2_cs.c", "sources/bg_fmu_model.h"} <= names
+            "sources/fmi2_wrapper.c", "sources/bg_fmu_model.h"} <= names
     md = fmpy.read_model_description(str(fmu))
-    assert md.coSimulation.modelIdentifier == model and md.modelExchange is None
+    assert md.coSimulation.modelIdentifier == model == md.modelExchange.modelIdentifier
+    assert len(md.derivatives) == len(cm.x0)  # model exchange: the ledger's states are states too
     by_name = {v.name: v for v in md.modelVariables}
     for state in cm.state_names[: cm.n_physical]:
         assert by_name[state].causality == "output"
@@ -88,6 +89,23 @@ def test_fmu_category_energies_match_the_ledger(exported, model):
     for category, joules in ledger.by_category.items():
         assert result[f"energy.{category}"][-1] == pytest.approx(joules, rel=1e-7), category
     assert result["energy.supplied"][-1] == pytest.approx(ledger.balance.supplied_J, rel=1e-7, abs=1e-9)
+
+
+@pytest.mark.parametrize("model", ["msd", "bearing_drive"])
+def test_model_exchange_in_fmpy_matches_bgdsl_run(exported, model):
+    """The same FMU as model exchange, integrated by FMPy's CVode at rtol 1e-10 (its own integrator,
+    not ours): the states to STATE_RTOL of their amplitude, the category energies to rel 1e-7 (both
+    measured 1e-9)."""
+    cm, ode, ledger, fmu, _r = exported[model]
+    step = float(cm.graph.settings["output_step"])
+    r = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10,
+                          output_interval=step)
+    t = r["time"]
+    for i, name in enumerate(cm.state_names[: cm.n_physical]):
+        want = np.interp(t, ode.t, ode.y[i])  # FMPy's grid is the run's, to rounding of the sum of steps
+        np.testing.assert_allclose(r[name], want, rtol=0, atol=STATE_RTOL * np.max(np.abs(ode.y[i])), err_msg=name)
+    for category, joules in ledger.by_category.items():
+        assert r[f"energy.{category}"][-1] == pytest.approx(joules, rel=1e-7), category
 
 
 def test_msd_losses_follow_the_energy_balance_on_the_grid(exported):

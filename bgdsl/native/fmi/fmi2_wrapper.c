@@ -1,11 +1,12 @@
-/* FMI 2.0 co-simulation wrapper of a bgdsl model: the fmi2 functions around the model's generated
- * right-hand side (model.c) and the RK45 integrator (rk45.c). Written once; everything that
+/* FMI 2.0 wrapper of a bgdsl model: the fmi2 functions of co-simulation and model exchange around
+ * the model's generated right-hand side (model.c) and, for co-simulation, the RK45 integrator
+ * (rk45.c). Written once; everything that
  * belongs to one model — sizes, X0, parameter blocks, tolerances, the value references — is in
  * the generated bg_fmu_model.h (bgdsl/native/fmu.py writes it), so this file is the same in every
  * FMU.
  *
- * Value references: real variables only, 0 .. BG_N_REAL-1; bg_fmu_get() reads one from the state
- * vector and the start values. The start values of the physical states (BG_FIRST_START …) are
+ * Value references: real variables only; bg_fmu_get() reads one from the state vector, its
+ * derivative (BG_FIRST_DER …, computed on demand) and the start values. The start values of the physical states (BG_FIRST_START …) are
  * the only variables that can be set, before fmi2ExitInitializationMode; every other parameter
  * is folded into the generated C and is a constant.
  *
@@ -93,12 +94,6 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     const char *n = name ? name : "";
     c->name = cb->allocateMemory(strlen(n) + 1, 1);
     if (c->name) strcpy(c->name, n);
-    if (type != fmi2CoSimulation) {
-        bg_log(c, fmi2Error, "logStatusError", "this FMU is for co-simulation only");
-        cb->freeMemory(c->name);
-        cb->freeMemory(c);
-        return NULL;
-    }
     if (!guid || strcmp(guid, BG_GUID) != 0) {
         bg_log(c, fmi2Error, "logStatusError", "GUID %s does not match the binary's %s", guid ? guid : "(null)",
                BG_GUID);
@@ -167,10 +162,23 @@ fmi2Status fmi2Reset(fmi2Component comp) {
     return fmi2OK;
 }
 
+/* dx/dt at the current time and state (the inputs, if any, as last set). */
+static void bg_derivatives(bg_fmu *c, double *dx) {
+    bg_ctx ctx = {BG_P, c->u};
+    bg_model_rhs(&ctx, c->s.t, c->s.x, dx);
+}
+
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     bg_fmu *c = comp;
-    for (size_t i = 0; i < nvr; i++)
-        if (bg_fmu_get(vr[i], c->s.x, c->s.x0, &value[i]) != 0) return bg_fail(c, "unknown value reference");
+    double dx[BG_N_ALLOC];
+    int have_dx = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (!have_dx && vr[i] >= BG_FIRST_DER && vr[i] < BG_FIRST_DER + BG_N) {
+            bg_derivatives(c, dx);
+            have_dx = 1;
+        }
+        if (bg_fmu_get(vr[i], c->s.x, c->s.x0, dx, &value[i]) != 0) return bg_fail(c, "unknown value reference");
+    }
     return fmi2OK;
 }
 
@@ -320,4 +328,73 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
     (void)comp; (void)s; (void)value;
     return fmi2Discard;
+}
+
+/* ---- model exchange: the FMU's continuous states are the whole state vector (the physical
+ * states, then the ledger's energy and activity integrals); no events. */
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real t) {
+    ((bg_fmu *)comp)->s.t = t;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
+    bg_fmu *c = comp;
+    if (nx != (size_t)BG_N) return bg_fail(c, "fmi2SetContinuousStates: wrong number of states");
+    memcpy(c->s.x, x, nx * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
+    bg_fmu *c = comp;
+    if (nx != (size_t)BG_N) return bg_fail(c, "fmi2GetContinuousStates: wrong number of states");
+    memcpy(x, c->s.x, nx * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx) {
+    bg_fmu *c = comp;
+    if (nx != (size_t)BG_N) return bg_fail(c, "fmi2GetDerivatives: wrong number of states");
+    bg_derivatives(c, dx);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real nominal[], size_t nx) {
+    (void)comp;
+    for (size_t i = 0; i < nx; i++) nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real z[], size_t nz) {
+    (void)z;
+    return nz == 0 ? fmi2OK : bg_fail(comp, "the FMU has no event indicators");
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component comp) {
+    (void)comp;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    (void)comp;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
+    (void)comp;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean no_prior, fmi2Boolean *enter_event,
+                                       fmi2Boolean *terminate) {
+    (void)comp; (void)no_prior;
+    *enter_event = fmi2False;
+    *terminate = fmi2False;
+    return fmi2OK;
 }

@@ -1,0 +1,344 @@
+"""FMUs as co-simulation units: an FMI 2.0 co-simulation or model-exchange FMU behind the unit
+protocol of solvers/cosim/unit.py, loaded with FMPy.
+
+Contract: `fmu_unit(name, path, inputs, outputs, …)` returns a `CosimUnit` whose ports are named by
+the caller and mapped to the FMU's variables: ``inputs`` maps each unit input to a Real variable of
+causality ``input``, ``outputs`` each unit output to a Real ``output`` (or, for a model-exchange
+FMU, any Real variable the FMU computes). `describe(path)` reads modelDescription.xml into an
+`FmuInterface` (for checks before a run); `FmuError` reports what is wrong with an FMU or a
+mapping, naming the variable.
+
+  co-simulation  (`FmuCsUnit`) the FMU integrates itself: `do_step` sets each input to its value
+                 at the middle of the macro step (``input_hold = "mid"``, order 2), or, when the
+                 FMU can interpolate inputs, to its start value with the first and second
+                 derivatives of the master's polynomial (``"poly"``); after `fmi2DoStep` the
+                 inputs are set to their end values, so outputs with feed-through are those of
+                 u(t + h) as the protocol asks. Rollback through fmi2Get/SetFMUstate where the FMU
+                 declares `canGetAndSetFMUstate`.
+  model exchange (`FmuMeUnit`) the FMU's derivatives are integrated by `OdeUnit` (solvers.ode,
+                 DOP853 at rtol 1e-10 by default) with the input polynomial at every internal
+                 time; rollback always works (the state is ours). FMUs with event indicators
+                 are refused (the adapter does not locate events).
+Feed-through comes from the FMU's `<ModelStructure><Outputs>` dependencies (an output without
+a dependency list depends on every input, FMI's default).
+
+Only FMI 2.0 is taken; an FMI 3.0 FMU is refused with `FmuError`.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from solvers.cosim.unit import CosimUnit, InputPoly, OdeUnit, UnitStepError
+
+__all__ = ["FmuError", "FmuInterface", "FmuVariableInfo", "describe", "fmu_unit"]
+
+
+class FmuError(ValueError):
+    """An FMU that cannot be used as asked (the message names the file and the variable)."""
+
+
+@dataclass(frozen=True)
+class FmuVariableInfo:
+    name: str
+    value_reference: int
+    type: str  # Real, Integer, Boolean, String, Enumeration
+    causality: str
+    variability: str
+    unit: str | None
+    start: float | None
+
+
+@dataclass(frozen=True)
+class FmuInterface:
+    """What the importer needs of a modelDescription.xml."""
+
+    path: str
+    fmi_version: str
+    model_name: str
+    guid: str
+    kinds: tuple[str, ...]  # "cs", "me": the interfaces the FMU has
+    identifiers: Mapping[str, str]  # kind → modelIdentifier
+    variables: Mapping[str, FmuVariableInfo]
+    depends: Mapping[str, tuple[str, ...] | None]  # output → inputs it depends on directly (None: all)
+    can_get_set_state: Mapping[str, bool]
+    can_interpolate_inputs: bool
+    n_event_indicators: int
+    n_states: int
+
+    def variable(self, name: str, causalities: Sequence[str], what: str) -> FmuVariableInfo:
+        """The Real variable `name` with one of `causalities`, else FmuError saying what it is."""
+        v = self.variables.get(name)
+        if v is None:
+            from difflib import get_close_matches
+
+            close = get_close_matches(name, list(self.variables), n=1)
+            hint = f" (did you mean `{close[0]}`?)" if close else ""
+            raise FmuError(f"{self.path}: the FMU has no variable `{name}`{hint}")
+        if v.type != "Real":
+            raise FmuError(f"{self.path}: `{name}` is {v.type}; {what} must be Real")
+        if v.causality not in causalities:
+            raise FmuError(f"{self.path}: `{name}` has causality {v.causality}; {what} must be "
+                           f"{' or '.join(causalities)}")
+        return v
+
+
+def describe(path: str) -> FmuInterface:
+    """Read an FMU's modelDescription.xml (raises FmuError when it is not an FMI 2.0 FMU)."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # a missing file, not a zip, bad XML: FMPy raises several kinds
+        raise FmuError(f"{path}: cannot read the FMU's modelDescription.xml ({exc})") from None
+    if not str(md.fmiVersion).startswith("2."):
+        raise FmuError(f"{path}: FMI {md.fmiVersion} — only FMI 2.0 FMUs can be imported")
+    kinds, identifiers, states = [], {}, {}
+    for kind, part in (("cs", md.coSimulation), ("me", md.modelExchange)):
+        if part is not None:
+            kinds.append(kind)
+            identifiers[kind] = part.modelIdentifier
+            states[kind] = bool(part.canGetAndSetFMUstate)
+    variables = {v.name: FmuVariableInfo(v.name, int(v.valueReference), v.type, v.causality, v.variability,
+                                         v.unit, _float(v.start)) for v in md.modelVariables}
+    depends: dict[str, tuple[str, ...] | None] = {}
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        depends[unknown.variable.name] = None if deps is None else tuple(
+            d.name for d in deps if d.causality == "input")
+    return FmuInterface(str(path), str(md.fmiVersion), md.modelName, md.guid, tuple(kinds), identifiers,
+                        variables, depends, states,
+                        bool(md.coSimulation is not None and md.coSimulation.canInterpolateInputs),
+                        int(md.numberOfEventIndicators or 0), len(md.derivatives))
+
+
+def _float(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def _feedthrough(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str]) -> frozenset:
+    pairs = set()
+    for port_out, var_out in outputs.items():
+        deps = info.depends.get(var_out, ())
+        for port_in, var_in in inputs.items():
+            if deps is None or var_in in deps:
+                pairs.add((port_in, port_out))
+    return frozenset(pairs)
+
+
+class _Loaded:
+    """An unzipped FMU (removed again when the unit is garbage-collected or closed)."""
+
+    def __init__(self, path: str) -> None:
+        from fmpy import extract
+
+        self.directory = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="bgdsl_fmu_"))
+
+    def close(self) -> None:
+        shutil.rmtree(self.directory, ignore_errors=True)
+
+
+def _check_mapping(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
+                   kind: str) -> None:
+    for var in inputs.values():
+        info.variable(var, ("input",), "a unit input")
+    allowed = ("output",) if kind == "cs" else ("output", "local")
+    for var in outputs.values():
+        info.variable(var, allowed, "a unit output")
+
+
+def fmu_unit(name: str, path: str, inputs: Mapping[str, str], outputs: Mapping[str, str], *,
+             kind: str | None = None, start_values: Mapping[str, float] | None = None,
+             rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853") -> CosimUnit:
+    """A unit of the FMU at `path`; `kind` "cs" or "me" (default: co-simulation if it has it).
+    `inputs`/`outputs` map unit port names to FMU variable names; `start_values` sets parameters
+    and start values by variable name before initialisation. rtol/atol/method: model exchange only."""
+    info = describe(path)
+    kind = kind or ("cs" if "cs" in info.kinds else "me")
+    if kind not in info.kinds:
+        raise FmuError(f"{path}: the FMU has no {'co-simulation' if kind == 'cs' else 'model-exchange'} interface")
+    _check_mapping(info, inputs, outputs, kind)
+    for var in start_values or {}:
+        v = info.variable(var, ("parameter", "input", "local", "output"), "a start value")
+        if v.variability == "constant":
+            raise FmuError(f"{path}: `{var}` is a constant of the FMU; it cannot be set")
+    if kind == "cs":
+        return FmuCsUnit(name, info, inputs, outputs, start_values or {})
+    if info.n_event_indicators:
+        raise FmuError(f"{path}: the model-exchange FMU has {info.n_event_indicators} event indicators; "
+                       "events are not located by the importer — use its co-simulation interface")
+    return FmuMeUnit(name, info, inputs, outputs, start_values or {}, rtol=rtol, atol=atol, method=method)
+
+
+class FmuCsUnit(CosimUnit):
+    """An FMI 2.0 co-simulation FMU (see the module docstring)."""
+
+    def __init__(self, name: str, info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
+                 start_values: Mapping[str, float]) -> None:
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        self.info = info
+        self.inputs = tuple(inputs)
+        self.outputs = tuple(outputs)
+        self.feedthrough = _feedthrough(info, inputs, outputs)
+        self.input_hold = "poly" if info.can_interpolate_inputs else "mid"
+        self._vr_in = [info.variables[v].value_reference for v in inputs.values()]
+        self._vr_out = [info.variables[v].value_reference for v in outputs.values()]
+        self._start = [(info.variables[k].value_reference, float(v)) for k, v in start_values.items()]
+        self._loaded = _Loaded(info.path)
+        self._fmu = FMU2Slave(guid=info.guid, unzipDirectory=self._loaded.directory,
+                              modelIdentifier=info.identifiers["cs"], instanceName=name)
+        self._fmu.instantiate()
+        self._fresh = True
+        self._t = 0.0
+
+    @property
+    def can_rollback(self) -> bool:
+        return self.info.can_get_set_state.get("cs", False)
+
+    def _set_inputs(self, values: Sequence[float]) -> None:
+        if self._vr_in:
+            self._fmu.setReal(self._vr_in, [float(v) for v in values])
+
+    def initialize(self, t0: float, inputs: Mapping[str, float]) -> dict[str, float]:
+        if not self._fresh:
+            self._fmu.reset()
+        self._fresh = False
+        self._fmu.setupExperiment(startTime=float(t0))
+        if self._start:
+            self._fmu.setReal([vr for vr, _ in self._start], [v for _, v in self._start])
+        self._fmu.enterInitializationMode()
+        self._set_inputs([inputs[i] for i in self.inputs])
+        self._fmu.exitInitializationMode()
+        self._t = float(t0)
+        return self.get_outputs()
+
+    def do_step(self, t: float, h: float, inputs: Mapping[str, InputPoly]) -> None:
+        polys = [inputs[i] for i in self.inputs]
+        if self.input_hold == "poly":
+            self._set_inputs([p.c0 for p in polys])
+            if self._vr_in:
+                self._fmu.setRealInputDerivatives(self._vr_in, [1] * len(polys), [p.c1 for p in polys])
+                self._fmu.setRealInputDerivatives(self._vr_in, [2] * len(polys), [2.0 * p.c2 for p in polys])
+        else:
+            self._set_inputs([p.mid(h) for p in polys])
+        try:
+            self._fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(h))
+        except Exception as exc:  # FMPy raises FMICallException on fmi2Error/fmi2Fatal
+            raise UnitStepError(f"unit {self.name!r}: the FMU's fmi2DoStep from t = {t:.9g} s failed: {exc}",
+                                t_reached=t) from exc
+        self._t = t + h
+        self._set_inputs([p.end(h) for p in polys])  # feed-through outputs see u(t + h)
+
+    def get_outputs(self) -> dict[str, float]:
+        values = self._fmu.getReal(self._vr_out) if self._vr_out else []
+        return dict(zip(self.outputs, map(float, values)))
+
+    def get_state(self) -> Any:
+        return self._t, self._fmu.getFMUstate()
+
+    def set_state(self, state: Any) -> None:
+        t, fmu_state = state
+        self._fmu.setFMUstate(fmu_state)
+        self._t = t
+
+    def close(self) -> None:
+        """Terminate and free the FMU instance and remove its unzipped files."""
+        if self._fmu is not None:
+            self._fmu.terminate()
+            self._fmu.freeInstance()
+            self._fmu = None
+        self._loaded.close()
+
+
+class FmuMeUnit(OdeUnit):
+    """An FMI 2.0 model-exchange FMU integrated by OdeUnit (see the module docstring)."""
+
+    def __init__(self, name: str, info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
+                 start_values: Mapping[str, float], *, rtol: float, atol: float, method: str) -> None:
+        from fmpy.fmi2 import FMU2Model
+
+        self.info = info
+        self._vr_in = [info.variables[v].value_reference for v in inputs.values()]
+        self._vr_out = [info.variables[v].value_reference for v in outputs.values()]
+        self._start = [(info.variables[k].value_reference, float(v)) for k, v in start_values.items()]
+        self._loaded = _Loaded(info.path)
+        self._fmu = FMU2Model(guid=info.guid, unzipDirectory=self._loaded.directory,
+                              modelIdentifier=info.identifiers["me"], instanceName=name)
+        self._fmu.instantiate()
+        self._fresh = True
+        self._nx = info.n_states
+        self._x_buf = np.zeros(max(self._nx, 1))
+        self._dx_buf = np.zeros(max(self._nx, 1))
+        x0 = self._init_fmu(0.0, [0.0] * len(self._vr_in))
+        super().__init__(name, self._rhs, x0, inputs=tuple(inputs), outputs=tuple(outputs),
+                         output_map=self._output_map, feedthrough=_feedthrough(info, inputs, outputs),
+                         method=method, rtol=rtol, atol=atol, max_step=math.inf)
+
+    def _init_fmu(self, t0: float, u: Sequence[float]) -> np.ndarray:
+        """(Re)initialise the FMU at t0 with inputs u; its initial continuous states."""
+        from ctypes import POINTER, c_double, cast
+
+        if not self._fresh:
+            self._fmu.reset()
+        self._fresh = False
+        self._fmu.setupExperiment(startTime=float(t0))
+        if self._start:
+            self._fmu.setReal([vr for vr, _ in self._start], [v for _, v in self._start])
+        self._fmu.enterInitializationMode()
+        if self._vr_in:
+            self._fmu.setReal(self._vr_in, [float(v) for v in u])
+        self._fmu.exitInitializationMode()
+        for _ in range(100):  # event iteration at the start (FMI 2.0 §3.2.2); bounded
+            needed, terminate, *_rest = self._fmu.newDiscreteStates()
+            if terminate:
+                raise FmuError(f"{self.info.path}: the FMU asked to terminate during its initialisation")
+            if not needed:
+                break
+        self._fmu.enterContinuousTimeMode()
+        self._ptr = cast(self._x_buf.ctypes.data, POINTER(c_double))
+        self._dptr = cast(self._dx_buf.ctypes.data, POINTER(c_double))
+        if self._nx:
+            self._fmu.getContinuousStates(self._ptr, self._nx)
+        return self._x_buf[: self._nx].copy()
+
+    def _load(self, t: float, x: np.ndarray, u: np.ndarray) -> None:
+        self._fmu.setTime(float(t))
+        if self._nx:
+            self._x_buf[: self._nx] = x
+            self._fmu.setContinuousStates(self._ptr, self._nx)
+        if self._vr_in:
+            self._fmu.setReal(self._vr_in, [float(v) for v in u])
+
+    def _rhs(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        self._load(t, x, u)
+        if self._nx:
+            self._fmu.getDerivatives(self._dptr, self._nx)
+        return self._dx_buf[: self._nx].copy()
+
+    def _output_map(self, t: float, x: np.ndarray, u: np.ndarray) -> list[float]:
+        self._load(t, x, u)
+        return [float(v) for v in self._fmu.getReal(self._vr_out)] if self._vr_out else []
+
+    def initialize(self, t0: float, inputs: Mapping[str, float]) -> dict[str, float]:
+        self._x0 = self._init_fmu(t0, [inputs[i] for i in self.inputs])
+        return super().initialize(t0, inputs)
+
+    def close(self) -> None:
+        """Terminate and free the FMU instance and remove its unzipped files."""
+        if self._fmu is not None:
+            self._fmu.terminate()
+            self._fmu.freeInstance()
+            self._fmu = None
+        self._loaded.close()
