@@ -139,8 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("export", help="export a model variant as an FMI 2.0 FMU (co-simulation and model exchange)",
-                       description="Compile a model variant to C and build an FMI 2.0 FMU from it (co-simulation and model exchange): "
-                       "the binary for this platform, the C sources, modelDescription.xml with the states, the "
+                       description="Compile a model variant to C and build an FMI 2.0 FMU from it (co-simulation "
+                       "and model exchange): the binary for this platform, the C sources, modelDescription.xml with the states, the "
                        "ledger's energies per category and the parameters (docs/cosim.md). Exit 0 ok, 1 when the "
                        "model cannot be exported (co-simulated units, no native code, no C compiler).")
     p.add_argument("model", metavar="MODEL.bg")
@@ -486,7 +486,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     except CompileError as exc:
         emit(exc.diagnostics, args.format)
         return EXIT_MODEL
-    print(f"wrote {path} (FMI 2.0 co-simulation and model exchange, model {cm.graph.model}, variant {cm.graph.variant})")
+    print(f"wrote {path} (FMI 2.0 co-simulation and model exchange, model {cm.graph.model}, "
+          f"variant {cm.graph.variant})")
     return EXIT_OK
 
 
