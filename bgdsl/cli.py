@@ -142,7 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Compile a model variant to C and build an FMI 2.0 FMU from it (co-simulation "
                        "and model exchange): the binary for this platform, the C sources, modelDescription.xml "
                        "with the states, the ledger's energies per category and the parameters (docs/cosim.md). "
-                       "Exit 0 ok, 1 when the model cannot be exported (co-simulated units, no native code, no C compiler).")
+                       "Exit 0 ok, 1 when the model cannot be exported (co-simulated units, no native code, "
+                       "no C compiler).")
     p.add_argument("model", metavar="MODEL.bg")
     p.add_argument("--variant", help="the variant to export (default: the model as written)")
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
