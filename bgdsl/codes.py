@@ -51,6 +51,12 @@ CODES: dict[str, str] = {
     "ER032": "no evaluable loss law for this component type (`--at`)",
     "ER033": "malformed operating point (`--at`): an item is not `key = value`",
     "ER034": "the loss law refuses the operating point (unknown designation, missing catalogue data)",
+    "ER070": "FMU not found or not readable as an FMI 2.0 FMU",
+    "ER071": "a port or signal of an FMU component is not mapped, or its mapping is malformed",
+    "ER072": "FMU variable missing, not Real, of the wrong causality, or mapped twice",
+    "ER073": "FMU variable's unit does not match the port or signal",
+    "ER074": "a port mapped onto an FMU needs a fixed causality",
+    "ER075": "the FMU lacks the interface asked for (co-simulation / model exchange without events)",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
@@ -79,6 +85,7 @@ CODES: dict[str, str] = {
     "EX071": "cannot export an FMU: the model has no native (C) code",
     "EX072": "cannot export an FMU: no working C compiler or no FMI platform for this machine",
     "EX073": "FMU file name is not a valid model identifier",
+    "EX074": "a model with an `fmu.interface` boundary cannot be run, only exported",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",

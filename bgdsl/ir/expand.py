@@ -80,6 +80,10 @@ class ExpandContext:
         """Variable `v` (e, f, p, q) of an element made by this implementation."""
         return bg.FVar(self._q(local), v)
 
+    def port_causality(self) -> dict[str, tuple[str, str | None]]:
+        """Each port of the instance's component → (domain, fixed causality or None)."""
+        return dict(self._el.instances[self.name].ports)
+
     def port_var(self, port: str, v: str) -> bg.FExpr:
         return bg.FVar(self.ports[port], v)
 

@@ -121,7 +121,7 @@ class Implementation:
 
 _BUILTIN_MODULES: tuple[str, ...] = ("bgdsl.library.gear", "bgdsl.library.bearing", "bgdsl.library.seal",
                                      "bgdsl.library.motor", "bgdsl.library.cam", "bgdsl.library.control",
-                                     "bgdsl.library.shaft", "bgdsl.library.mechanism")
+                                     "bgdsl.library.shaft", "bgdsl.library.mechanism", "bgdsl.library.fmu")
 _EXTERN_MODULES: set[str] = set()
 
 

@@ -19,7 +19,11 @@ The variables (value references in this order, all Real):
              initialisation); the top-level model parameters follow as `variability="constant"`
              locals with their value — the generated code folds them into its constants, so they
              are reported, not tunable;
-  inputs     none: a model with external inputs has co-simulated units, which are not exported.
+  inputs     what the model's `fmu.interface` components receive (bgdsl.library.fmu), named by
+             their mapping; the quantities they impose are outputs after the states. A model
+             without such a component has no inputs. Inputs can be interpolated: the input
+             derivatives of fmi2SetRealInputDerivatives make the RK45 integrate u(τ) as a
+             polynomial over the step, as a co-simulated model does here.
 `settings` (a solvers.ode.SolverSettings) gives the default experiment (start, stop, output step
 as stepSize, rtol as tolerance) and the atol and max_step compiled into the FMU.
 """
@@ -44,7 +48,7 @@ from bgdsl.energy.ledger import _category as ledger_category
 from bgdsl.energy.terms import power_terms
 from bgdsl.native.build import SOLVER_DIR, SOLVER_SOURCE, compiler
 from bgdsl.native.cgen import NativeUnsupported, _const
-from bgdsl.native.model import source_of
+from bgdsl.native.model import selected_variables, source_of
 from bgdsl.native.registry import packed
 
 FMI_DIR = Path(__file__).resolve().parent / "fmi"
@@ -78,13 +82,14 @@ class FmuVariable:
 def export_problems(compiled) -> list[Diagnostic]:
     """Why `compiled` cannot become an FMU (empty: it can)."""
     graph = compiled.graph
-    if graph.cosim:
+    units = {name: spec for name, spec in graph.cosim.items() if spec.kind != "fmu.interface"}
+    if units:
         return [error("EX070", f"`{name}` runs in its own solver ({spec.kind}, co-simulated): a model with "
                                "co-simulated units cannot be exported as one FMU",
                       graph.instances[name].span if name in graph.instances else spec.span,
                       help="export a variant whose components all run in the 1D model (e.g. `kinematic` "
                            "mechanisms), or export the 1D part and couple the units in the importing tool")
-                for name, spec in graph.cosim.items()]
+                for name, spec in units.items()]
     try:
         source_of(compiled)
     except NativeUnsupported as exc:
@@ -101,6 +106,18 @@ def _unit_of(dim) -> tuple[str, tuple[int, ...]] | None:
     if dim.is_dimensionless or any(e.denominator != 1 for e in exps):
         return None
     return str(dim), tuple(int(e) for e in exps)
+
+
+def _interface_unit(graph, instance: str, unit_port: str) -> tuple[str, tuple[int, ...]] | None:
+    """The SI unit of what an `fmu.interface` port carries (its unit port `<port>_e` / `<port>_f`,
+    bgdsl.library.fmu.unit_port_names); None for a signal (its unit is the declaration's, not kept)."""
+    from bgdsl.units import DOMAINS
+
+    port, _, which = unit_port.rpartition("_")
+    spec = graph.instances[instance].ports.get(port) if instance in graph.instances else None
+    if spec is None or which not in ("e", "f") or spec[0] not in DOMAINS:
+        return None
+    return _unit_of(DOMAINS[spec[0]][0 if which == "e" else 1])
 
 
 def model_parameters(compiled) -> list[tuple[str, float, object, str]]:
@@ -127,6 +144,17 @@ def fmu_variables(compiled) -> list[FmuVariable]:
     n_phys = compiled.n_physical
     names = compiled.state_names
     out = [FmuVariable(names[i], "output", "continuous", f"x[{i}]", "state") for i in range(n_phys)]
+    graph = compiled.graph
+    sends = [(name, port, dict(spec.params["inputs"])[port]) for name, spec in graph.cosim.items()
+             for port in spec.sends]
+    out += [FmuVariable(var, "output", "continuous", f"y[{k}]", "imposed on an interface port or signal",
+                        unit=_interface_unit(graph, name, port)) for k, (name, port, var) in enumerate(sends)]
+    received = {f"{name}.{unit_out}": (name, unit_out, var) for name, spec in graph.cosim.items()
+                for unit_out, var in spec.params["outputs"]}
+    for j, full in enumerate(module.EXT_INPUTS):
+        name, unit_out, var = received[full]
+        out.append(FmuVariable(var, "input", "continuous", f"u[{j}]", "received by an interface port or signal",
+                               start=0.0, unit=_interface_unit(graph, name, unit_out)))
     ledger = {(kind, key): index for index, kind, key in module.LEDGER}
     per_category: dict[str, list[int]] = {}
     supplied: list[int] = []
@@ -171,6 +199,11 @@ def first_derivative(variables: list[FmuVariable]) -> int:
     return next(i for i, v in enumerate(variables) if v.derivative_of is not None)
 
 
+def first_of(variables: list[FmuVariable], prefix: str) -> int:
+    """The value reference of the first variable whose C value starts with `prefix` (0 if none)."""
+    return next((i for i, v in enumerate(variables) if v.expr.startswith(prefix)), 0)
+
+
 def model_header(compiled, settings, variables: list[FmuVariable], externs: list[tuple], guid: str) -> str:
     """The C header bg_fmu_model.h of one model: sizes, X0, parameter blocks, tolerances, getter."""
     n = len(compiled.x0)
@@ -189,6 +222,10 @@ def model_header(compiled, settings, variables: list[FmuVariable], externs: list
              f"#define BG_N_PHYS {compiled.n_physical}u",
              f"#define BG_FIRST_START {first_start(variables)}u",
              f"#define BG_FIRST_DER {first_derivative(variables)}u",
+             f"#define BG_FIRST_U {first_of(variables, 'u[')}u",
+             f"#define BG_FIRST_Y {first_of(variables, 'y[')}u",
+             f"#define BG_NY {len(selected_variables(compiled))}u",
+             f"#define BG_NY_ALLOC {max(len(selected_variables(compiled)), 1)}",
              f"static const double BG_X0[{max(n, 1)}] = {{{floats(compiled.x0)}}};",
              f"static const double BG_RTOL = {_const(settings.rtol)};",
              f"static const double BG_ATOL[{max(n, 1)}] = {{{floats(atol)}}};",
@@ -197,8 +234,9 @@ def model_header(compiled, settings, variables: list[FmuVariable], externs: list
         lines.append(f"static const double BGB{i}[] = {{{floats(packed(ref, dict(params)))}}};")
     blocks = ", ".join(f"BGB{i}" for i in range(len(externs))) or "0"
     lines.append(f"static const double *const BG_P[{max(len(externs), 1)}] = {{{blocks}}};")
-    lines += ["static int bg_fmu_get(unsigned vr, const double *x, const double *x0, const double *dx, double *v) {",
-              "    (void)x; (void)x0; (void)dx;", "    switch (vr) {"]
+    lines += ["static int bg_fmu_get(unsigned vr, const double *x, const double *x0, const double *dx,",
+              "                      const double *u, const double *y, double *v) {",
+              "    (void)x; (void)x0; (void)dx; (void)u; (void)y;", "    switch (vr) {"]
     lines += [f"    case {vr}: *v = {v.expr}; return 0;" for vr, v in enumerate(variables)]
     lines += ["    default: return 1;", "    }", "}", "#endif", ""]
     return "\n".join(lines)
@@ -217,7 +255,8 @@ def model_description(compiled, settings, variables: list[FmuVariable], identifi
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier, "canHandleVariableCommunicationStepSize": "true",
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "false", "canInterpolateInputs": "false"})
+        "providesDirectionalDerivative": "false", "canInterpolateInputs": "true",
+        "maxOutputDerivativeOrder": "0"})
     ET.SubElement(root, "ModelExchange", {
         "modelIdentifier": identifier, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
         "providesDirectionalDerivative": "false", "completedIntegratorStepNotNeeded": "true"})
@@ -235,7 +274,7 @@ def model_description(compiled, settings, variables: list[FmuVariable], identifi
         attrs = {"name": v.name, "valueReference": str(vr), "causality": v.causality, "variability": v.variability}
         if v.description:
             attrs["description"] = v.description
-        if v.start is not None:
+        if v.start is not None and v.causality != "input":  # FMI 2.0: an input has a start, no `initial`
             attrs["initial"] = "exact"
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         real = {"unit": v.unit[0]} if v.unit is not None else {}

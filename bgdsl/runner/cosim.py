@@ -80,6 +80,25 @@ def _mechanism_unit(spec: bg.CosimSpec):
     return FlexibleMechanismUnit(unit_name(spec.name), geometry, **common, **extra)
 
 
+def _unit(spec: bg.CosimSpec):
+    """The co-simulation unit of one co-simulated instance: an imported FMU (bgdsl.library.fmu) or
+    an Exudyn mechanism."""
+    if spec.kind in ("fmu.cs", "fmu.me"):
+        from solvers.fmu.unit import fmu_unit
+
+        p = spec.params
+        return fmu_unit(unit_name(spec.name), str(p["file"]), dict(p["inputs"]), dict(p["outputs"]),
+                        kind=spec.kind.split(".")[1])
+    if spec.kind == "fmu.interface":
+        from bgdsl.diagnostics import CompileError, error
+
+        raise CompileError([error("EX074", f"`{spec.name}` is the interface of an FMU export (`fmu.interface`): "
+                                           "nothing is on its other side in a run", spec.span,
+                                  help="`bgdsl export` the model and import the FMU into a model or tool that "
+                                       "drives it")])
+    return _mechanism_unit(spec)
+
+
 def _model_unit(compiled, settings: SolverSettings):
     """The generated 1D model as an OdeUnit: inputs = its co-simulation inputs, outputs = what it
     sends to the units. Its own trajectory it records itself (`_ModelUnit.history`): handing the
@@ -193,7 +212,7 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     connections = []
     bonds = []
     for name, spec in graph.cosim.items():
-        unit = _mechanism_unit(spec)
+        unit = _unit(spec)
         units[unit.name] = unit
         for port in spec.sends:
             connections.append(((MODEL_UNIT, f"{name}.{port}"), (unit.name, port)))

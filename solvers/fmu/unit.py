@@ -31,7 +31,7 @@ import math
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,8 @@ class FmuInterface:
     can_interpolate_inputs: bool
     n_event_indicators: int
     n_states: int
+    #: unit name → SI base exponents (m, kg, s, A, K, mol, cd) from <UnitDefinitions>
+    unit_dims: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
 
     def variable(self, name: str, causalities: Sequence[str], what: str) -> FmuVariableInfo:
         """The Real variable `name` with one of `causalities`, else FmuError saying what it is."""
@@ -113,10 +115,15 @@ def describe(path: str) -> FmuInterface:
         deps = unknown.dependencies
         depends[unknown.variable.name] = None if deps is None else tuple(
             d.name for d in deps if d.causality == "input")
+    units = {}
+    for unit in md.unitDefinitions:
+        base = unit.baseUnit
+        if base is not None and float(base.factor or 1.0) == 1.0 and float(base.offset or 0.0) == 0.0:
+            units[unit.name] = tuple(int(getattr(base, b) or 0) for b in ("m", "kg", "s", "A", "K", "mol", "cd"))
     return FmuInterface(str(path), str(md.fmiVersion), md.modelName, md.guid, tuple(kinds), identifiers,
                         variables, depends, states,
                         bool(md.coSimulation is not None and md.coSimulation.canInterpolateInputs),
-                        int(md.numberOfEventIndicators or 0), len(md.derivatives))
+                        int(md.numberOfEventIndicators or 0), len(md.derivatives), units)
 
 
 def _float(value: Any) -> float | None:

@@ -32,6 +32,7 @@ typedef struct {
     long bad;
 } bg_fmu_stats;
 
+int bg_model_vars(const bg_ctx *ctx, double t, const double *x, double *out);
 int bg_integrate(const double *const *p, long n, long n_read, long n_u, const double *c0, const double *c1,
                  const double *c2, double *u, double t0, double t_end, double *y, double rtol, const double *atol,
                  double max_step, double h_first, const double *grid, long n_grid, double *y_grid, double *work,
@@ -44,6 +45,7 @@ typedef struct {
     int mode;
     double x[BG_N_ALLOC];
     double x0[BG_N_ALLOC];
+    double u[BG_NU_ALLOC], du1[BG_NU_ALLOC], du2[BG_NU_ALLOC];  /* inputs u(t+τ) = u + du1·τ + du2·τ² */
 } bg_snapshot;
 
 typedef struct {
@@ -52,7 +54,7 @@ typedef struct {
     int logging;
     double t_start, rtol;
     bg_snapshot s;
-    double u[BG_NU_ALLOC], zeros[BG_NU_ALLOC];
+    double u_stage[BG_NU_ALLOC];  /* the integrator's scratch for the inputs at a stage */
     double work[13 * BG_N_ALLOC];
 } bg_fmu;
 
@@ -154,6 +156,7 @@ fmi2Status fmi2Terminate(fmi2Component comp) {
 
 fmi2Status fmi2Reset(fmi2Component comp) {
     bg_fmu *c = comp;
+    memset(&c->s, 0, sizeof c->s);
     memcpy(c->s.x0, BG_X0, sizeof BG_X0);
     memcpy(c->s.x, BG_X0, sizeof BG_X0);
     c->rtol = BG_RTOL;
@@ -164,20 +167,31 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 
 /* dx/dt at the current time and state (the inputs, if any, as last set). */
 static void bg_derivatives(bg_fmu *c, double *dx) {
-    bg_ctx ctx = {BG_P, c->u};
+    bg_ctx ctx = {BG_P, c->s.u};
     bg_model_rhs(&ctx, c->s.t, c->s.x, dx);
+}
+
+/* What the interface ports and signals impose (the FMU's outputs after the states). */
+static void bg_imposed(bg_fmu *c, double *y) {
+    bg_ctx ctx = {BG_P, c->s.u};
+    bg_model_vars(&ctx, c->s.t, c->s.x, y);
 }
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     bg_fmu *c = comp;
-    double dx[BG_N_ALLOC];
-    int have_dx = 0;
+    double dx[BG_N_ALLOC], y[BG_NY_ALLOC];
+    int have_dx = 0, have_y = 0;
     for (size_t i = 0; i < nvr; i++) {
         if (!have_dx && vr[i] >= BG_FIRST_DER && vr[i] < BG_FIRST_DER + BG_N) {
             bg_derivatives(c, dx);
             have_dx = 1;
         }
-        if (bg_fmu_get(vr[i], c->s.x, c->s.x0, dx, &value[i]) != 0) return bg_fail(c, "unknown value reference");
+        if (!have_y && BG_NY > 0 && vr[i] >= BG_FIRST_Y && vr[i] < BG_FIRST_Y + BG_NY) {
+            bg_imposed(c, y);
+            have_y = 1;
+        }
+        if (bg_fmu_get(vr[i], c->s.x, c->s.x0, dx, c->s.u, y, &value[i]) != 0)
+            return bg_fail(c, "unknown value reference");
     }
     return fmi2OK;
 }
@@ -185,9 +199,14 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     bg_fmu *c = comp;
     for (size_t i = 0; i < nvr; i++) {
+        if (BG_NU > 0 && vr[i] >= BG_FIRST_U && vr[i] < BG_FIRST_U + (unsigned)BG_NU) {
+            c->s.u[vr[i] - BG_FIRST_U] = value[i];  /* a new input value: its derivatives start afresh */
+            c->s.du1[vr[i] - BG_FIRST_U] = c->s.du2[vr[i] - BG_FIRST_U] = 0.0;
+            continue;
+        }
         if (vr[i] < BG_FIRST_START || vr[i] >= BG_FIRST_START + BG_N_PHYS)
-            return bg_fail(c, "only the start values of the states can be set (the other parameters are "
-                              "folded into the generated code)");
+            return bg_fail(c, "only the inputs and the start values of the states can be set (the other "
+                              "parameters are folded into the generated code)");
         if (c->s.mode != BG_INSTANTIATED && c->s.mode != BG_INIT)
             return bg_fail(c, "start values can be set only before fmi2ExitInitializationMode");
         c->s.x0[vr[i] - BG_FIRST_START] = value[i];
@@ -261,10 +280,19 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
     return bg_fail(comp, "directional derivatives are not provided");
 }
 
+/* d^k u/dt^k at the current communication point, k = 1, 2: the input over the next step is the
+ * Taylor polynomial u + u'·τ + u''/2·τ², integrated stage by stage by RK45. */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)order; (void)value;
-    return nvr == 0 ? fmi2OK : bg_fail(comp, "the FMU does not interpolate inputs");
+    bg_fmu *c = comp;
+    for (size_t i = 0; i < nvr; i++) {
+        if (BG_NU == 0 || vr[i] < BG_FIRST_U || vr[i] >= BG_FIRST_U + (unsigned)BG_NU)
+            return bg_fail(c, "fmi2SetRealInputDerivatives: not an input");
+        if (order[i] == 1) c->s.du1[vr[i] - BG_FIRST_U] = value[i];
+        else if (order[i] == 2) c->s.du2[vr[i] - BG_FIRST_U] = 0.5 * value[i];
+        else return bg_fail(c, "fmi2SetRealInputDerivatives: orders 1 and 2 only");
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
@@ -285,7 +313,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     if (h == 0) return fmi2OK;
     bg_fmu_stats st = {0, 0, 0, 0.0, 0.0, 0.0, -1};
     double first = (c->s.h_next > 0 && c->s.h_next < h) ? c->s.h_next : h;
-    int code = bg_integrate(BG_P, BG_N, BG_N_READ, BG_NU, c->zeros, c->zeros, c->zeros, c->u, c->s.t, c->s.t + h,
+    int code = bg_integrate(BG_P, BG_N, BG_N_READ, BG_NU, c->s.u, c->s.du1, c->s.du2, c->u_stage, c->s.t, c->s.t + h,
                             c->s.x, c->rtol, BG_ATOL, BG_MAX_STEP, first, NULL, 0, NULL, c->work, &st);
     if (code != 0) {
         c->s.mode = BG_ERROR;
@@ -295,6 +323,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     }
     c->s.t = t + h;
     c->s.h_next = st.h_next;
+    for (long j = 0; j < BG_NU; j++) {  /* the inputs at the new point, as the polynomial extrapolates them */
+        c->s.u[j] += h * (c->s.du1[j] + h * c->s.du2[j]);
+        c->s.du1[j] = c->s.du2[j] = 0.0;
+    }
     return fmi2OK;
 }
 
