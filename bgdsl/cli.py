@@ -431,6 +431,7 @@ def _run_as_batch(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     if args.sweep or args.jobs is not None or args.dask or args.force or args.job_timeout is not None:
         return _run_as_batch(args)
+    from bgdsl.diagnostics import CompileError
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.report import write_comparison, write_variant_reports
     from bgdsl.runner.simulate import run_variant
@@ -446,7 +447,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         if cm is None:
             code = EXIT_MODEL
             continue
-        run = run_variant(cm, args.output, fmt=args.format)
+        try:
+            run = run_variant(cm, args.output, fmt=args.format)
+        except CompileError as exc:  # a model problem found when the run builds its units
+            emit(exc.diagnostics, args.messages)
+            code = EXIT_MODEL
+            continue
         ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
         summaries.append(write_variant_reports(cm, run, ledger, run.directory, uses))
         model_dir = run.directory.parent

@@ -104,7 +104,7 @@ class FmuImplementation(Implementation):
                                  fid.impl.span if a is None else a.value.span,
                                  help=f'add `{name} = "in: <FMU input>, out: <FMU output>"`'))
                 continue
-            effort, flow = DOMAINS[port.domain] if port.domain in DOMAINS else (None, None)
+            effort, flow = DOMAINS.get(port.domain, (None, None))
             sent, back = (effort, flow) if port.causality == "effort_in" else (flow, effort)
             if info is not None:
                 self._variable(info, pair[0], ("input",), sent, f"the input of port `{name}`", a, out)
