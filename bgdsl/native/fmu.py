@@ -57,7 +57,8 @@ WRAPPER = FMI_DIR / "fmi2_wrapper.c"
 #: no -ffast-math for the reason given in bgdsl.native.build (the integrator's NaN tests).
 FMU_FLAGS = ("-O2", "-fPIC", "-std=c99", "-fno-math-errno", "-fvisibility=hidden", "-shared")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-#: FMI 2.0 platform folder names (standard §2.4): this machine's, or None when it has none.
+#: The binary folder names of the FMI 2.0 standard (section 2.4, "FMU Distribution"), by system and
+#: word size.
 _PLATFORMS = {("Linux", 64): "linux64", ("Darwin", 64): "darwin64", ("Windows", 64): "win64",
               ("Linux", 32): "linux32", ("Windows", 32): "win32"}
 _SUFFIX = {"darwin": ".dylib", "win": ".dll"}  # shared-library name ending per platform (else .so)

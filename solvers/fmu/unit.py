@@ -307,7 +307,7 @@ class FmuMeUnit(OdeUnit):
         if self._vr_in:
             self._fmu.setReal(self._vr_in, [float(v) for v in u])
         self._fmu.exitInitializationMode()
-        for _ in range(100):  # event iteration at the start (FMI 2.0 §3.2.2); bounded
+        for _ in range(100):  # the event iteration after initialisation that FMI 2.0 model exchange asks for; bounded
             needed, terminate, *_rest = self._fmu.newDiscreteStates()
             if terminate:
                 raise FmuError(f"{self.info.path}: the FMU asked to terminate during its initialisation")
