@@ -191,3 +191,25 @@ def test_a_file_name_that_is_no_identifier_is_refused(capsys, tmp_path):
     assert rc == 1 and "error[EX073]" in err
     rc, err = _export(capsys, MSD, "-o", tmp_path / "msd.zip")
     assert rc == 2 and ".fmu" in err
+
+
+def test_the_sources_in_the_fmu_rebuild_its_binary(exported, tmp_path):
+    """sources/ holds everything the binary was built from: compiled alone (no bgdsl, no FMPy on the
+    include path) it gives a library that exports the fmi2 functions."""
+    import ctypes
+    import subprocess
+
+    from bgdsl.native.fmu import FMU_FLAGS
+
+    _cm, _ode, _ledger, fmu, _r = exported["bearing_drive"]
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(tmp_path)
+    src = tmp_path / "sources"
+    out = tmp_path / "rebuilt.so"
+    proc = subprocess.run([compiler(), *FMU_FLAGS, f"-I{src}", "-o", str(out), *map(str, sorted(src.glob("*.c"))),
+                           "-lm"], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    lib = ctypes.CDLL(str(out))
+    lib.fmi2GetVersion.restype = ctypes.c_char_p
+    assert lib.fmi2GetVersion() == b"2.0"
+    assert not hasattr(lib, "bg_model_rhs")  # internal symbols stay hidden

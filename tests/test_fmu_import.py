@@ -196,3 +196,14 @@ def test_check_reports_each_mismatch_at_its_line(work, capsys, port, impl, code,
     line = next(ln for ln in err.splitlines() if f"error[{code}]" in ln)
     assert line.startswith(f"{path}:4:") or (code == "ER074" and line.startswith(f"{path}:3:")), line
     assert words in line, line
+
+
+def test_exported_interface_against_the_analytic_response(work):
+    """two_mass_b.fmu driven by FMPy with a constant force F = 1 N from rest: mass 2 with its damper
+    (the bond counts F against v) has v(t) = −(F/c2)·(1 − exp(−c2·t/m2)), m2 = 0.5 kg, c2 = 0.8 N·s/m.
+    The FMU integrates at rtol 1e-10: 1e-8 m/s of the 1.25 m/s end value."""
+    signals = np.array([(0.0, 1.0), (2.0, 1.0)], dtype=[("time", float), ("F", float)])
+    r = fmpy.simulate_fmu(str(work / "two_mass_b.fmu"), input=signals, output=["v", "M2.p"], output_interval=0.01)
+    want = -(1.0 / 0.8) * (1 - np.exp(-0.8 * r["time"] / 0.5))
+    np.testing.assert_allclose(r["v"], want, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(r["M2.p"], 0.5 * want, rtol=0, atol=1e-8)

@@ -241,9 +241,9 @@ def _expand(kind: str):
             sends[name] = ctx.input(name)
         params: dict[str, object] = {"inputs": tuple(inputs), "outputs": tuple(outputs)}
         if not interface:
-            path = ctx.resolve_path(str(ctx.param("file")))
-            if path is None:
-                raise ctx.fail(f"FMU `{ctx.param('file')}` not found")
+            path = ctx.component_dir / str(ctx.param("file"))  # as the check: the fidelity line's file
+            if not path.is_file():
+                raise ctx.fail(f"FMU `{ctx.param('file')}` not found (looked for {path})")
             params["file"] = str(path)
         ctx.cosim_unit(kind, params, sends, tuple(u for u, _ in outputs), tuple(bonds))
     return expand

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -144,15 +145,17 @@ def _feedthrough(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping
 
 
 class _Loaded:
-    """An unzipped FMU (removed again when the unit is garbage-collected or closed)."""
+    """An unzipped FMU, removed again by `close` or, at the latest, when the unit is garbage-collected
+    or the interpreter exits (a run does not close its units: their results outlive the master)."""
 
     def __init__(self, path: str) -> None:
         from fmpy import extract
 
         self.directory = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="bgdsl_fmu_"))
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self.directory, True)
 
     def close(self) -> None:
-        shutil.rmtree(self.directory, ignore_errors=True)
+        self._cleanup()
 
 
 def _check_mapping(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
