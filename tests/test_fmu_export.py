@@ -194,8 +194,9 @@ def test_a_file_name_that_is_no_identifier_is_refused(capsys, tmp_path):
 
 
 def test_the_sources_in_the_fmu_rebuild_its_binary(exported, tmp_path):
-    """sources/ holds everything the binary was built from: compiled alone (no bgdsl, no FMPy on the
-    include path) it gives a library that exports the fmi2 functions."""
+    """sources/ holds everything the binary was built from: model.c and fmi2_wrapper.c (which
+    includes rk45.c) compiled alone — no bgdsl, no FMPy on the include path — give a library that
+    exports the fmi2 functions."""
     import ctypes
     import subprocess
 
@@ -206,8 +207,8 @@ def test_the_sources_in_the_fmu_rebuild_its_binary(exported, tmp_path):
         z.extractall(tmp_path)
     src = tmp_path / "sources"
     out = tmp_path / "rebuilt.so"
-    proc = subprocess.run([compiler(), *FMU_FLAGS, f"-I{src}", "-o", str(out), *map(str, sorted(src.glob("*.c"))),
-                           "-lm"], capture_output=True, text=True, check=False)
+    cmd = [compiler(), *FMU_FLAGS, f"-I{src}", "-o", str(out), str(src / "model.c"), str(src / "fmi2_wrapper.c"), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     lib = ctypes.CDLL(str(out))
     lib.fmi2GetVersion.restype = ctypes.c_char_p

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -205,6 +206,13 @@ def first_of(variables: list[FmuVariable], prefix: str) -> int:
     return next((i for i, v in enumerate(variables) if v.expr.startswith(prefix)), 0)
 
 
+def _integrator_has_step_budget(rk45: str) -> bool:
+    """Whether solvers/native/rk45.c's bg_integrate takes `long max_steps` (the wrapper passes 0:
+    no budget inside an FMU step) — the wrapper compiles against either form of the interface."""
+    m = re.search(r"int bg_integrate\(([^)]*)\)", rk45)
+    return bool(m and "max_steps" in m.group(1))
+
+
 def model_header(compiled, settings, variables: list[FmuVariable], externs: list[tuple], guid: str) -> str:
     """The C header bg_fmu_model.h of one model: sizes, X0, parameter blocks, tolerances, getter."""
     n = len(compiled.x0)
@@ -227,6 +235,8 @@ def model_header(compiled, settings, variables: list[FmuVariable], externs: list
              f"#define BG_FIRST_Y {first_of(variables, 'y[')}u",
              f"#define BG_NY {len(selected_variables(compiled))}u",
              f"#define BG_NY_ALLOC {max(len(selected_variables(compiled)), 1)}",
+             *(["#define BG_RK45_MAX_STEPS 1"] if _integrator_has_step_budget(SOLVER_SOURCE.read_text(
+                 encoding="utf-8")) else []),
              f"static const double BG_X0[{max(n, 1)}] = {{{floats(compiled.x0)}}};",
              f"static const double BG_RTOL = {_const(settings.rtol)};",
              f"static const double BG_ATOL[{max(n, 1)}] = {{{floats(atol)}}};",
@@ -353,7 +363,7 @@ def export_fmu(compiled, settings, path: str | Path) -> Path:
             (src / name).write_text(text, encoding="utf-8")
         binary = Path(tmp) / f"{identifier}{_SUFFIX.get(folder[:-2], '.so')}"
         cmd = [cc, *FMU_FLAGS, f"-I{src}", "-o", str(binary),
-               *(str(src / n) for n in ("model.c", "rk45.c", "fmi2_wrapper.c")), "-lm"]
+               *(str(src / n) for n in ("model.c", "fmi2_wrapper.c")), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             first = "\n".join(proc.stderr.strip().splitlines()[:12])

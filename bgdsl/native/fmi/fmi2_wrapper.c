@@ -15,6 +15,12 @@
  * being what the controller proposed at the end of the previous step (so a sequence of short
  * communication steps keeps the step size a continuous run would use).
  */
+/* The integrator is part of this translation unit, first (its feature macros must precede every
+ * system header): the FMU then calls it with its own bg_stats and bg_integrate as declared there,
+ * so a change of that interface is a compile error here, never a silent mismatch.
+ * bg_fmu_model.h says whether bg_integrate takes a step budget (BG_RK45_MAX_STEPS). */
+#include "rk45.c"
+
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -25,18 +31,7 @@
 #include "bgdsl_native.h"
 #include "bg_fmu_model.h"
 
-/* The statistics block of bg_integrate: the layout of bg_stats in rk45.c. */
-typedef struct {
-    long nfev, n_steps, n_rejected;
-    double h_last, h_next, t;
-    long bad;
-} bg_fmu_stats;
-
 int bg_model_vars(const bg_ctx *ctx, double t, const double *x, double *out);
-int bg_integrate(const double *const *p, long n, long n_read, long n_u, const double *c0, const double *c1,
-                 const double *c2, double *u, double t0, double t_end, double *y, double rtol, const double *atol,
-                 double max_step, double h_first, const double *grid, long n_grid, double *y_grid, double *work,
-                 bg_fmu_stats *st);
 
 enum { BG_INSTANTIATED, BG_INIT, BG_STEP, BG_TERMINATED, BG_ERROR };
 
@@ -58,7 +53,8 @@ typedef struct {
     double work[13 * BG_N_ALLOC];
 } bg_fmu;
 
-static const char *const BG_STATUS[] = {"ok", "step size too small", "non-finite rhs", "non-finite state"};
+static const char *const BG_STATUS[] = {"failed", "step size too small", "non-finite rhs", "non-finite state",
+                                        "interrupted by a signal", "step budget exhausted"};
 
 static void bg_log(bg_fmu *c, fmi2Status status, const char *category, const char *fmt, ...) {
     if (!c || !c->cb.logger) return;
@@ -311,14 +307,21 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     }
     if (h < 0) return bg_fail(c, "fmi2DoStep with a negative step");
     if (h == 0) return fmi2OK;
-    bg_fmu_stats st = {0, 0, 0, 0.0, 0.0, 0.0, -1};
+    bg_stats st;
+    memset(&st, 0, sizeof st);
+    st.bad = -1;
     double first = (c->s.h_next > 0 && c->s.h_next < h) ? c->s.h_next : h;
+#ifdef BG_RK45_MAX_STEPS
+    int code = bg_integrate(BG_P, BG_N, BG_N_READ, BG_NU, c->s.u, c->s.du1, c->s.du2, c->u_stage, c->s.t, c->s.t + h,
+                            c->s.x, c->rtol, BG_ATOL, BG_MAX_STEP, first, NULL, 0, NULL, c->work, 0L, &st);
+#else
     int code = bg_integrate(BG_P, BG_N, BG_N_READ, BG_NU, c->s.u, c->s.du1, c->s.du2, c->u_stage, c->s.t, c->s.t + h,
                             c->s.x, c->rtol, BG_ATOL, BG_MAX_STEP, first, NULL, 0, NULL, c->work, &st);
+#endif
     if (code != 0) {
         c->s.mode = BG_ERROR;
         bg_log(c, fmi2Error, "logStatusError", "RK45: %s at t = %.9g (state %ld)",
-               BG_STATUS[code >= 1 && code <= 3 ? code : 0], st.t, st.bad);
+               BG_STATUS[code >= 1 && code <= 5 ? code : 0], st.t, st.bad);
         return fmi2Error;
     }
     c->s.t = t + h;
