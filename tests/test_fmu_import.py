@@ -91,9 +91,15 @@ def test_model_exchange_import_agrees_like_co_simulation(work):
 
 
 def test_bgdsl_run_of_the_split_model(work, tmp_path, capsys):
+    """`bgdsl run` of the half that imports the FMU; the component's signal output `speed` is the
+    FMU's output `v`, the flow of its port (the same bond), at every output point."""
+    import pandas as pd
+
     rc = main(["run", str(work / "two_mass_a.bg"), "-o", str(tmp_path)])
     assert rc == 0, capsys.readouterr().err
-    assert (tmp_path / "two_mass_a" / "default" / "timeseries.csv").is_file()
+    table = pd.read_csv(tmp_path / "two_mass_a" / "default" / "timeseries.csv")
+    assert np.abs(table["B.speed"]).max() > 0.01  # it moves
+    np.testing.assert_array_equal(table["B.speed"], table["B.p.f"])
 
 
 def test_an_interface_model_cannot_be_run(capsys, tmp_path):
@@ -160,6 +166,21 @@ def test_mapping_errors_name_the_variable(work):
         fmu_unit("b", str(work / "nosuch.fmu"), {}, {})
 
 
+def _edited_fmu(src: Path, dst: Path, old: str, new: str) -> Path:
+    """A copy of the FMU `src` whose modelDescription.xml has `old` replaced by `new`."""
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                assert old in text
+                data = text.replace(old, new).encode()
+            zout.writestr(item, data)
+    return dst
+
+
 # ---------------------------------------------------------------- checks at `check` time
 
 MASS2 = '''model bad_import
@@ -207,3 +228,19 @@ def test_exported_interface_against_the_analytic_response(work):
     want = -(1.0 / 0.8) * (1 - np.exp(-0.8 * r["time"] / 0.5))
     np.testing.assert_allclose(r["v"], want, rtol=0, atol=1e-8)
     np.testing.assert_allclose(r["M2.p"], 0.5 * want, rtol=0, atol=1e-8)
+
+
+def test_check_refuses_fmi3_and_a_missing_interface(work, capsys):
+    """An FMI 3.0 description is ER070 (only 2.0 is imported); an FMU without a co-simulation
+    interface is ER075 for `fmu.cs`."""
+    _edited_fmu(work / "two_mass_b.fmu", work / "fmi3.fmu", 'fmiVersion="2.0"', 'fmiVersion="3.0"')
+    _edited_fmu(work / "two_mass_b.fmu", work / "me_only.fmu", "<CoSimulation ", "<CoSimulationX ")
+    for fmu, code, words in (("fmi3.fmu", "ER070", "only FMI 2.0"), ("me_only.fmu", "ER075", "no co-simulation")):
+        path = work / f"bad_{code}_{fmu}.bg"
+        path.write_text(MASS2.format(port="translational effort_in",
+                                     impl=f'fmu.cs(file = "{fmu}", p = "in: F, out: v")'), encoding="utf-8")
+        rc = main(["check", "--format", "concise", str(path)])
+        err = capsys.readouterr().err
+        assert rc == 1 and "Traceback" not in err, err
+        line = next(ln for ln in err.splitlines() if f"error[{code}]" in ln)
+        assert line.startswith(f"{path}:4:") and words in line, line

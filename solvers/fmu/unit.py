@@ -97,6 +97,9 @@ def describe(path: str) -> FmuInterface:
     """Read an FMU's modelDescription.xml (raises FmuError when it is not an FMI 2.0 FMU)."""
     from fmpy import read_model_description
 
+    version = _fmi_version(path)
+    if version is not None and not version.startswith("2."):
+        raise FmuError(f"{path}: FMI {version} — only FMI 2.0 FMUs can be imported")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # a missing file, not a zip, bad XML: FMPy raises several kinds
@@ -125,6 +128,21 @@ def describe(path: str) -> FmuInterface:
                         variables, depends, states,
                         bool(md.coSimulation is not None and md.coSimulation.canInterpolateInputs),
                         int(md.numberOfEventIndicators or 0), len(md.derivatives), units)
+
+
+def _fmi_version(path: str) -> str | None:
+    """The fmiVersion attribute of the FMU's modelDescription.xml, read before FMPy parses the rest
+    with the rules of that version (None: unreadable, FMPy then says why)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
+            for _event, element in ET.iterparse(f, events=("start",)):
+                return element.get("fmiVersion")
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return None
+    return None
 
 
 def _float(value: Any) -> float | None:
