@@ -108,6 +108,21 @@ def test_model_exchange_in_fmpy_matches_bgdsl_run(exported, model):
         assert r[f"energy.{category}"][-1] == pytest.approx(joules, rel=1e-7), category
 
 
+def test_bearing_and_seal_energies_follow_the_run_on_the_grid(exported):
+    """energy.bearings and energy.seals at every output point against the trapezoidal integral of
+    the run's own power columns (B.r.P, S.r.P in timeseries.csv). Absolute 1e-6 J of the ~3.7 J:
+    the trapezoid rule on the 0.5 ms grid is the larger error (measured 2.7e-7 J, at the speed
+    reversals where the friction power has a kink); the FMU integrates the power with the states."""
+    from scipy.integrate import cumulative_trapezoid
+
+    cm, ode, _ledger, _fmu, r = exported["bearing_drive"]
+    tab, _cols = table(cm, ode)
+    for category, element in (("bearings", "B.r"), ("seals", "S.r")):
+        want = cumulative_trapezoid(tab[f"{element}.P"].to_numpy(), tab["time"].to_numpy(), initial=0.0)
+        assert want[-1] > 3.0
+        np.testing.assert_allclose(r[f"energy.{category}"], want, rtol=0, atol=1e-6, err_msg=category)
+
+
 def test_msd_losses_follow_the_energy_balance_on_the_grid(exported):
     """msd is a free oscillator: what the damper took up to t is ½k·x0² − (p²/2m + ½k·q²) at every
     grid point (m = 1 kg, k = 100 N/m, x0 = 0.1 m). Absolute 1e-8 J of the 0.5 J: the states' error
