@@ -66,8 +66,8 @@ def test_fmu_validates_and_has_the_parts_of_an_fmu(exported, model):
         assert by_name[state].causality == "output"
         assert by_name[f"{state}.start"].causality == "parameter"
     assert not [v for v in md.modelVariables if v.causality == "input"]  # the model has no external inputs
-    assert md.defaultExperiment.stopTime == str(cm.graph.settings["t_end"]) or float(
-        md.defaultExperiment.stopTime) == pytest.approx(float(cm.graph.settings["t_end"]))
+    assert float(md.defaultExperiment.stopTime) == float(cm.graph.settings["t_end"])
+    assert float(md.defaultExperiment.tolerance) == float(cm.graph.settings["rtol"])
 
 
 @pytest.mark.parametrize("model", ["msd", "bearing_drive"])
