@@ -157,6 +157,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_lib_path(p)
     p.set_defaults(func=cmd_run)
 
+    p = sub.add_parser("export", help="export a model variant as an FMI 2.0 FMU (co-simulation and model exchange)",
+                       description="Compile a model variant to C and build an FMI 2.0 FMU from it (co-simulation "
+                       "and model exchange): the binary for this platform, the C sources, modelDescription.xml "
+                       "with the states, the ledger's energies per category and the parameters (docs/cosim.md). "
+                       "Exit 0 ok, 1 when the model cannot be exported (co-simulated units, no native code, "
+                       "no C compiler).")
+    p.add_argument("model", metavar="MODEL.bg")
+    p.add_argument("--variant", help="the variant to export (default: the model as written)")
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("-o", "--output", required=True, metavar="NAME.fmu",
+                   help="the FMU to write; NAME is its model identifier")
+    _add_format(p)
+    _add_lib_path(p)
+    p.set_defaults(func=cmd_export)
+
     p = sub.add_parser("draw", help="draw the bond graph (half-arrows, causal strokes, components)",
                        description="Draw a model variant's flat bond graph with Graphviz: power half-arrows, "
                        "causal strokes, elements as KIND:name, components as clusters with category and "
@@ -634,6 +650,9 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
             summaries.append(doc)
         if outcome >= 128:  # a signal: the whole run ends here
             return outcome
+        if outcome == EXIT_MODEL:
+            code = EXIT_MODEL
+            continue
         if outcome == EXIT_USAGE:
             code = code if code == EXIT_MODEL else EXIT_USAGE
             continue
@@ -650,6 +669,7 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
 def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:
     """Simulate one compiled variant into its directory (bgdsl.runner.publish) and say how it went;
     returns (exit code for this variant, its summary or None)."""
+    from bgdsl.diagnostics import CompileError
     from bgdsl.runner import diagnose
     from bgdsl.runner.outdir import OutputLocked
     from bgdsl.runner.publish import run_and_report
@@ -663,6 +683,9 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     except OutputLocked as exc:
         emit([diagnose.locked_diagnostic(directory, str(exc))], args.messages)
         return EXIT_USAGE, None
+    except CompileError as exc:  # a model problem found when the run builds its units (an FMU, …)
+        emit(exc.diagnostics, args.messages)
+        return EXIT_MODEL, None
     except VariantInterrupted as exc:
         emit([diagnose.interrupted_diagnostic(cm, exc)], args.messages)
         return exc.stop.exit_code, None
@@ -683,6 +706,27 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
         print(f"  ⚠ bearings: {len(warned)} check{'s' if len(warned) != 1 else ''} below the thresholds "
               f"(rating life, static safety) → {run.directory / 'bearings.csv'}")
     return EXIT_OK, doc
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """`bgdsl export`: the FMU of one variant, or the diagnostics why it cannot be built."""
+    from bgdsl.diagnostics import CompileError
+    from bgdsl.native.fmu import export_fmu
+    from bgdsl.runner.simulate import solver_settings
+
+    if not args.output.endswith(".fmu"):
+        raise UsageError(f"-o {args.output}: an FMU file name ends in .fmu")
+    cm, code = _compile(args)
+    if cm is None:
+        return code
+    try:
+        path = export_fmu(cm, solver_settings(dict(cm.graph.settings)), args.output)
+    except CompileError as exc:
+        emit(exc.diagnostics, args.format)
+        return EXIT_MODEL
+    print(f"wrote {path} (FMI 2.0 co-simulation and model exchange, model {cm.graph.model}, "
+          f"variant {cm.graph.variant})")
+    return EXIT_OK
 
 
 def cmd_draw(args: argparse.Namespace) -> int:
