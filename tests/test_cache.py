@@ -227,3 +227,28 @@ def test_a_cache_below_a_directory_others_can_rename_in_is_refused(tmp_path, mon
     _module, path = cache.load_module("VALUE = 15\n")
     assert shared not in path.parents
     assert "without the sticky bit" in capsys.readouterr().err
+
+
+def test_mechanism_tables_are_cached_by_content_and_verified(cache_root, capsys):
+    """The kinematic mechanism's θ-tables come back from the disk cache bit for bit; an altered
+    entry is refused (its hash record no longer matches) and computed again."""
+    import numpy as np
+
+    from bgdsl.library import mechanism
+
+    key = tuple(sorted({"crank_radius": 0.04, "coupler_length": 0.2}.items()))
+    mechanism._tables.cache_clear()
+    first = mechanism._tables(key)
+    (entry,) = (cache_root / "mechanism").glob("tables_*.npz")
+    mechanism._tables.cache_clear()
+    again = mechanism._tables(key)
+    assert first.keys() == again.keys()
+    for name in first:
+        np.testing.assert_array_equal(again[name], first[name])
+    data = bytearray(entry.read_bytes())
+    data[-10] ^= 0xFF
+    entry.write_bytes(bytes(data))
+    mechanism._tables.cache_clear()
+    third = mechanism._tables(key)
+    assert "does not match its recorded hash" in capsys.readouterr().err
+    np.testing.assert_array_equal(third["J"], first["J"])

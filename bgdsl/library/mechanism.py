@@ -64,7 +64,45 @@ def _geometry(params: dict):
 
 @functools.lru_cache(maxsize=32)
 def _tables(key: tuple) -> dict[str, np.ndarray]:
-    """Every θ-table of one geometry (cached: two mechanisms of one design share it)."""
+    """Every θ-table of one geometry: from this process's memory (two mechanisms of one design share
+    it), else from the private disk cache (bgdsl.cache, keyed by the geometry, the table size and
+    the text of the kinematics code that computes them), else computed and stored there."""
+    import io
+
+    from bgdsl import cache
+
+    path = cache.directory("mechanism") / f"tables_{_tables_key(key)}.npz"
+    if cache.verified(path):
+        cache.touch(path)
+        with np.load(path, allow_pickle=False) as stored:
+            return {name: stored[name] for name in stored.files}
+    out = _compute_tables(key)
+    buffer = io.BytesIO()
+    np.savez(buffer, **out)
+    try:
+        cache.publish(path, buffer.getvalue())
+        cache.prune(path.parent, "tables_*.npz")
+    except OSError:  # a read-only cache: computed again next time
+        pass
+    return out
+
+
+def _tables_key(key: tuple) -> str:
+    """A content key of the θ-tables of geometry `key`: what they are computed from."""
+    import hashlib
+    from pathlib import Path
+
+    import solvers.exudyn.geometry
+    import solvers.exudyn.kinematics
+
+    h = hashlib.sha256(repr((sorted(key), N_TABLE, np.__version__)).encode())
+    for module in (solvers.exudyn.geometry, solvers.exudyn.kinematics):
+        h.update(Path(module.__file__ or "").read_bytes())
+    return h.hexdigest()[:32]
+
+
+def _compute_tables(key: tuple) -> dict[str, np.ndarray]:
+    """Every θ-table of one geometry, computed (≈2k inverse-dynamics solves)."""
     from solvers.exudyn import kinematics as kin
 
     g = _geometry(dict(key))
