@@ -8,12 +8,14 @@ on any error the temporary file is removed and the target is left as it was.
 
 from __future__ import annotations
 
+import csv
 import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 
@@ -44,9 +46,17 @@ def write_bytes(data: bytes, path: str | Path) -> None:
 
 
 def write_csv(df: pd.DataFrame, path: str | Path) -> None:
-    """A data frame as CSV (no index; floats with 12 significant digits)."""
+    """A data frame as CSV (no index; floats with 12 significant digits, a missing value empty).
+
+    An all-float frame without NaN — a time series — is formatted by numpy, row by row in C, which
+    is several times faster than pandas' per-value formatting on wide tables and gives the same text."""
+    values = df.to_numpy() if len(df.columns) and all(dt.kind == "f" for dt in df.dtypes) else None
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
-        df.to_csv(fh, index=False, float_format="%.12g")
+        if values is None or np.isnan(values).any():
+            df.to_csv(fh, index=False, float_format="%.12g")
+            return
+        csv.writer(fh, lineterminator="\n").writerow(df.columns)
+        np.savetxt(fh, values, fmt="%.12g", delimiter=",")
 
 
 def write_parquet(df: pd.DataFrame, path: str | Path, metadata: dict[str, str] | None = None) -> None:

@@ -46,3 +46,6 @@ BALANCE_TOL_COSIM = 5e-3
 #: Δstored + dissipated) is flagged even when the residual is small against the whole machine's:
 #: its loss figure is then uncertain by more than 1 %, beyond what a designer can act on.
 COMPONENT_SELF_TOL = 1e-2
+#: `bgdsl run` renders graph.svg only for bond graphs up to this many elements (the loom has ~900);
+#: a larger one gets graph.dot, and `bgdsl draw` renders it on request.
+DRAW_MAX_ELEMENTS = 2000

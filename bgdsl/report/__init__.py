@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from bgdsl.atomic import write_csv, write_text
+from bgdsl.constants import DRAW_MAX_ELEMENTS
 from bgdsl.report.compare import comparison_frame, write_comparison
 from bgdsl.report.data import ENERGY_COLUMNS, SUMMARY_KEYS, energy_frame, json_safe, summary
 
@@ -53,13 +54,18 @@ def write_variant_reports(compiled, run, ledger, directory: str | Path, uses: Se
     if draw_graph:
         from bgdsl.report.draw import draw
 
-        result = draw(compiled.graph, compiled.causal.recv, directory / "graph.svg", keep_dot=True, title=label)
+        # a large graph is written as DOT source only (rendering it takes longer than the run):
+        # `bgdsl draw MODEL.bg -o graph.svg` renders it on request
+        target = "graph.svg" if len(compiled.graph.elements) <= DRAW_MAX_ELEMENTS else "graph.dot"
+        result = draw(compiled.graph, compiled.causal.recv, directory / target, keep_dot=True, title=label)
         if result.image is not None:
             files["graph"] = result.image.name
         if result.dot is not None:
             files["graph_dot"] = result.dot.name
         if result.image is None:
-            drawing_note = result.message
+            drawing_note = result.message if target == "graph.svg" else (
+                f"graph.svg not drawn for {len(compiled.graph.elements)} elements (over {DRAW_MAX_ELEMENTS}): "
+                "`bgdsl draw MODEL.bg -o graph.svg` draws it")
     doc["files"] = files
     if drawing_note:
         doc["drawing"] = drawing_note

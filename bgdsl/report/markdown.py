@@ -258,8 +258,8 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
             out += [f"![{caption}]({name})" if name.endswith((".png", ".svg")) else f"- {caption}: [{name}]({name})",
                     ""]
     if "graph" not in figures and "graph_dot" in figures:
-        out += [f"- The bond graph as Graphviz source (no renderer was found): [{figures['graph_dot']}]"
-                f"({figures['graph_dot']})", ""]
+        why = _md(summary.get("drawing") or "no renderer was found")
+        out += [f"- The bond graph as Graphviz source ({why}): [{figures['graph_dot']}]({figures['graph_dot']})", ""]
     data = [f"[`{n}`]({n})" for n in (figures.get("energy"), figures.get("summary"), figures.get("timeseries")) if n]
     if data:
         out += ["Data: " + ", ".join(data) + " (see docs/outputs.md).", ""]
