@@ -236,7 +236,7 @@ class HeldInputs(CosimUnit):
         self.inner.do_step(t, h, held)
         if self.end_outputs:  # outputs with feedthrough evaluated with u(t + h), as the contract asks
             end = self.inner.get_state()
-            self.inner.set_state((end[0], end[1], np.array([inputs[n](h) for n in self.inner.inputs])))
+            self.inner.set_state((end[0], end[1], np.array([inputs[n](h) for n in self.inner.inputs]), end[3]))
 
     def get_outputs(self):
         return self.inner.get_outputs()

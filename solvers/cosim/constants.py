@@ -36,10 +36,7 @@ H_INITIAL_REL = 1e-3
 #: local error of at most O(H^(k+2)) into the state. m is capped here (2^-30 ≈ 1e-9 of a step).
 RAMP_MAX_HALVINGS = 30
 
-#: Initialisation with an algebraic loop (allowed by the caller): fixed-point passes over all
-#: units' initialize() until the outputs change by less than INIT_LOOP_RTOL·(1 + |y|).
-INIT_MAX_PASSES = 100
-INIT_LOOP_RTOL = 1e-12
+#: (The initialisation's pass limit and tolerance are settings: solvers.cosim.iteration.Initialization.)
 
 #: Relative slack when comparing times (a grid that "divides" the interval, a unit's own clock).
 TIME_RTOL = 1e-9

@@ -1,12 +1,14 @@
-"""Non-iterative co-simulation master: Jacobi and Gauss-Seidel coupling of `CosimUnit`s, input
-extrapolation of degree k ∈ {0, 1, 2} with a consistent start, fixed or error-controlled macro steps,
-and the ECCO energy residual of every co-simulated power bond.
+"""Co-simulation master: Jacobi and Gauss-Seidel coupling of `CosimUnit`s, input extrapolation of
+degree k ∈ {0, 1, 2} with a consistent start, fixed or error-controlled macro steps, optional
+iteration of each macro step (algebraic loops between units), and the ECCO energy residual of every
+co-simulated power bond.
 
 Contract
 --------
 ``Master(units, connections, ...)`` checks the coupling graph when built (usage errors raise
 ``ValueError``: unknown or unconnected ports, an input driven twice, an algebraic loop between units
-unless allowed); ``Master.run(t0, t_end, step)`` re-initialises every unit, runs to ``t_end`` and
+unless allowed or iterated; an iteration with a unit that cannot roll back raises
+``RollbackUnsupported``); ``Master.run(t0, t_end, step)`` re-initialises every unit, runs to ``t_end`` and
 always returns a `CosimResult`. A unit that raises (in ``initialize``, ``do_step``, ``get_outputs``,
 ...) or returns non-finite outputs ends the run: the result holds everything up to the last accepted
 communication point and ``failure`` says which unit, where, and why. The master never prints.
@@ -59,6 +61,20 @@ Error estimate (E2: predicted against received input, as OMSimulator's ``wc_mav`
     the estimate only chooses the next H. No rejection happens inside the start-up ramp.
     With a fixed step the same estimate is computed and reported, but controls nothing.
 
+Iteration of a macro step (``iteration=Iteration(method, tol, max_iter, relaxation)``)
+    Off by default (``method="none"``: one sweep, as above). Otherwise the step is a fixed-point
+    problem on the end values x of the *extrapolated* signals (with Gauss-Seidel those sent backwards
+    in the sequence, with Jacobi all): a sweep on the guess x gives the input polynomials through x
+    (degree k: the guess and the last k communication points, as a Gauss-Seidel interpolation) and
+    the fresh values F(x); the units are rolled back to T_n (``set_state``) and the sweep repeated
+    on the next guess from `solvers.cosim.iteration` (constant or Aitken relaxation, IQN-ILS) until
+    |F(x) − x| is within the tolerance, else the run fails with a `CouplingConvergenceError` naming
+    the signal, its unit and the time. The first sweep is exactly the non-iterative step (its guess
+    is the extrapolation), and its extrapolation stays the predictor of the error estimate (E2),
+    which then measures predictor against converged corrector. Converged, the coupling is implicit:
+    stable for any loop gain the iteration can solve, of global order k + 1 (measured in
+    tests/test_cosim_iteration.py). At t0 the loop is solved the same way over initialize().
+
 Energy residual of power bonds (E3, ECCO)
     A `PowerBond(effort=(A, e), flow=(B, f))` pairs the effort output e of unit A (which receives
     B's flow f through some input) with the flow output f of unit B (which receives e). Each side's
@@ -75,15 +91,16 @@ Energy residual of power bonds (E3, ECCO)
 Results
     `CosimResult`: the accepted communication points ``t``, the steps ``h``, every output of every
     unit at ``t`` (``signals["unit.port"]``), the predicted end-of-step value of every connection,
-    the error estimate and raw defect per step, the degree used, the rejected steps, the bond
+    the error estimate and raw defect per step, the degree used, the sweeps per step, the rejected steps, the bond
     energies, the units' own energies, and counters (`CosimStats`: macro steps, ramp steps,
     rejections, do_step calls and wall time per unit, master overhead).
 
 It must not
     - import from ``bgdsl`` (``solvers`` is a stand-alone numerical back end);
-    - iterate a macro step (waveform relaxation is not implemented; algebraic loops are detected and
-      refused unless ``allow_algebraic_loops=True``, then run non-iteratively: stable only if the
-      loop gain ρ(D·L) < 1: Kübler & Schiehlen 2000, "Two methods of simulator coupling");
+    - run an algebraic loop silently: loops are detected and refused unless iterated or
+      ``allow_algebraic_loops=True`` (then run non-iteratively: stable only if the extrapolated
+      loop is, which for k ≥ 1 needs a loop gain well below one: Kübler & Schiehlen 2000, "Two
+      methods of simulator coupling");
     - let an exception from a unit escape ``run`` (KeyboardInterrupt included: partial result).
 """
 
@@ -91,14 +108,22 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
 
 from solvers.cosim import constants as C
 from solvers.cosim.extrapolation import extrapolate, interpolate
+from solvers.cosim.iteration import (
+    CouplingConvergenceError,
+    Initialization,
+    Iteration,
+    RollbackUnsupported,
+    accelerator,
+    converged,
+)
 from solvers.cosim.unit import CosimUnit, InputPoly, UnitStepError
 
 __all__ = [
@@ -108,10 +133,14 @@ __all__ = [
     "CosimFailure",
     "CosimResult",
     "CosimStats",
+    "CouplingConvergenceError",
     "FixedStep",
+    "Initialization",
+    "Iteration",
     "Master",
     "PowerBond",
     "RejectedStep",
+    "RollbackUnsupported",
     "VariableStep",
 ]
 
@@ -252,11 +281,14 @@ class CosimFailure:
     """Why and where a co-simulation stopped before t_end."""
 
     unit: str | None  # the unit that failed (None: the master itself, e.g. an interrupt)
-    phase: str  # "initialize", "do_step", "get_outputs", "get_state", "set_state", "energy", "interrupted"
+    phase: str  # "initialize", "do_step", "get_outputs", "get_state", "set_state", "energy", "iterate",
+    # "interrupted"
     t_reached: float  # last accepted communication point (all results hold up to here)
     t_failed: float | None  # how far the unit got inside the failed step, if it said so
-    reason: str  # short class: "raised RuntimeError", "non-finite output", "missing output", ...
+    reason: str  # short class: "raised RuntimeError", "non-finite output", "coupling did not converge", ...
     message: str
+    signal: str | None = None  # "unit.port" of the signal that did not converge (iteration, initialisation)
+    error: Exception | None = None  # the CouplingConvergenceError of a convergence failure
 
 
 @dataclass(frozen=True)
@@ -308,10 +340,21 @@ class CosimResult:
     input_hold: dict[str, str]
     stats: CosimStats
     failure: CosimFailure | None = field(default=None)
+    iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # sweeps per step (len N)
+    iteration: str = "none"  # the iteration method
 
     @property
     def ok(self) -> bool:
         return self.failure is None
+
+    def raise_for_failure(self) -> None:
+        """Raise the failure as an exception (a `CouplingConvergenceError` for a coupling that did
+        not converge, else RuntimeError with the failure's message); nothing if the run reached t_end."""
+        if self.failure is None:
+            return
+        if self.failure.error is not None:
+            raise self.failure.error
+        raise RuntimeError(self.failure.message)
 
     def final(self, key: str) -> float:
         """Value of output ``"unit.port"`` at the last communication point reached."""
@@ -360,6 +403,66 @@ def _strongly_connected(nodes: Sequence[str], edges: Mapping[str, Sequence[str]]
     return [sorted(g) for g in groups.values() if len(g) > 1 or g[0] in edges.get(g[0], ())]
 
 
+@dataclass
+class _Run:
+    """The mutable state of one `Master.run`: the plan, the history and what is recorded."""
+
+    t0: float
+    t_end: float
+    span: float
+    step: FixedStep | VariableStep
+    variable: bool
+    reject: bool
+    h_min: float
+    h_max: float
+    h_first: float
+    atol_of: Callable[[str], float]
+    out_names: list[list[str]]
+    out_keys: list[str]
+    signals: dict[str, list[float]]
+    predicted: dict[int, list[float]]
+    bond_a: list[list[float]]
+    bond_b: list[list[float]]
+    unit_steps: list[int]
+    tn: float
+    hn: float
+    tn1: float = 0.0
+    values: dict[str, float] = field(default_factory=dict)
+    hist_t: list[float] = field(default_factory=list)  # most recent first, at most k + 1 points
+    # the outputs at those points (one dict per point); a signal's history is gathered only when an
+    # input needs it, instead of shifting every output's list every step
+    hist_v: list[dict[str, float]] = field(default_factory=list)
+    t_list: list[float] = field(default_factory=list)
+    h_list: list[float] = field(default_factory=list)
+    err_list: list[float] = field(default_factory=list)
+    defect_list: list[float] = field(default_factory=list)
+    degree_list: list[int] = field(default_factory=list)
+    iter_list: list[int] = field(default_factory=list)
+    rejected: list[RejectedStep] = field(default_factory=list)
+    forced: int = 0
+    unit_energy: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    ramp: list[float] = field(default_factory=list)
+    ramp_times: list[float] = field(default_factory=list)
+    ramp_i: int = 0
+    n_startup: int = 0
+    n_fixed: int = 1  # fixed grid: the next regular point is t0 + (n_fixed + 1)·H
+    err_prev: float | None = None
+    after_reject: bool = False
+    scale: dict[str, float] = field(default_factory=dict)  # largest |y| so far (iteration tolerance)
+    failure: CosimFailure | None = None
+
+
+@dataclass
+class _Attempt:
+    """One attempt at a macro step: the fresh outputs, the input polynomials the units were given,
+    the predictor (extrapolation and degree) of every extrapolated source, and the sweeps done."""
+
+    fresh: dict[str, float]
+    polys: list[InputPoly | None]
+    extrap: dict[str, tuple[InputPoly, int]]
+    iterations: int = 1
+
+
 class Master:
     """Couples `CosimUnit`s; see the module docstring.
 
@@ -375,6 +478,10 @@ class Master:
         steps, no smaller steps).
     power_bonds : bonds whose energy residual is reported.
     allow_algebraic_loops : run even if the feedthrough closes a loop (non-iteratively).
+    iteration : `Iteration` settings; with a method other than ``"none"`` every macro step is
+        iterated to convergence (algebraic loops are then allowed), which needs every unit to roll
+        back (else `RollbackUnsupported`, naming the units).
+    init : `Initialization` limits of the consistent initialisation at t0.
     """
 
     def __init__(
@@ -388,6 +495,8 @@ class Master:
         startup: Literal["ramp", "naive"] = "ramp",
         power_bonds: Iterable[PowerBond] = (),
         allow_algebraic_loops: bool = False,
+        iteration: Iteration | None = None,
+        init: Initialization | None = None,
     ) -> None:
         if scheme not in ("gauss_seidel", "jacobi"):
             raise ValueError(f"scheme must be 'gauss_seidel' or 'jacobi', got {scheme!r}")
@@ -395,6 +504,26 @@ class Master:
             raise ValueError(f"extrapolation must be one of {C.EXTRAPOLATION_ORDERS}, got {extrapolation!r}")
         if startup not in ("ramp", "naive"):
             raise ValueError(f"startup must be 'ramp' or 'naive', got {startup!r}")
+        self.iteration = iteration if iteration is not None else Iteration()
+        self.init = init if init is not None else Initialization()
+        by_name = self._set_units(units, sequence)
+        self.scheme = scheme
+        self.extrapolation = int(extrapolation)
+        self.startup = startup
+        pos = {n: i for i, n in enumerate(self.sequence)}
+        self._set_connections(connections, by_name, pos)
+        self._find_loops(allow_algebraic_loops or self.iteration.active)
+        self._set_bonds(power_bonds, by_name, pos)
+        self._acc = accelerator(self.iteration)
+        if self._acc is not None and not self.can_rollback:
+            cannot = [u.name for u in self._units if not getattr(u, "can_rollback", False)]
+            raise RollbackUnsupported(
+                f"iteration {self.iteration.method!r} steps every unit again from the start of the macro "
+                f"step, which needs rollback (get_state/set_state); unit{'s' if len(cannot) > 1 else ''} "
+                f"{', '.join(repr(n) for n in cannot)} cannot save and restore {'their' if len(cannot) > 1 else 'its'} "
+                "state (can_rollback is False)", cannot)
+
+    def _set_units(self, units: Sequence[CosimUnit], sequence: Sequence[str] | None) -> dict[str, CosimUnit]:
         by_name: dict[str, CosimUnit] = {}
         for u in units:
             name = getattr(u, "name", None)
@@ -415,13 +544,12 @@ class Master:
         seq = tuple(sequence) if sequence is not None else tuple(by_name)
         if sorted(seq) != sorted(by_name):
             raise ValueError(f"sequence {seq} must name every unit exactly once: {tuple(by_name)}")
-        self.scheme = scheme
         self.sequence = seq
-        self.extrapolation = int(extrapolation)
-        self.startup = startup
         self._units: list[CosimUnit] = [by_name[n] for n in seq]
-        pos = {n: i for i, n in enumerate(seq)}
+        return by_name
 
+    def _set_connections(self, connections: Iterable[Connection | str | tuple[Any, Any]],
+                         by_name: Mapping[str, CosimUnit], pos: Mapping[str, int]) -> None:
         conns = [Connection.parse(c) for c in connections]
         driven: dict[Port, Connection] = {}
         for c in conns:
@@ -444,29 +572,34 @@ class Master:
         for idx, c in enumerate(conns):
             self._incoming[pos[c.target[0]]].append(_Input(idx, c.target[1], _key(c.source), pos[c.source[0]]))
 
-        # Algebraic loops: port graph with edges input → output (feedthrough) and output → input
-        # (connections); a strongly connected component with a cycle is a loop.
+    def _find_loops(self, allowed: bool) -> None:
+        """Algebraic loops: the port graph with edges input → output (feedthrough) and output → input
+        (connections); a strongly connected component with a cycle is a loop."""
         edges: dict[str, list[str]] = {}
         nodes: list[str] = []
         for u in self._units:
             nodes += [f"{u.name}.{p}" for p in (*u.inputs, *u.outputs)]
             for i, o in getattr(u, "feedthrough", frozenset()):
                 edges.setdefault(f"{u.name}.{i}", []).append(f"{u.name}.{o}")
-        for c in conns:
+        for c in self.connections:
             edges.setdefault(_key(c.source), []).append(_key(c.target))
         self.algebraic_loops: tuple[tuple[str, ...], ...] = tuple(
             tuple(loop) for loop in _strongly_connected(nodes, edges)
         )
-        if self.algebraic_loops and not allow_algebraic_loops:
+        if self.algebraic_loops and not allowed:
             loops = "; ".join(", ".join(loop) for loop in self.algebraic_loops)
             raise AlgebraicLoopError(
                 f"algebraic loop between units through {loops}: direct feedthrough on both sides of a "
-                "coupling. Change the causality so that one side has no feedthrough (e.g. pressure-"
-                "displacement instead of force-displacement coupling), or pass allow_algebraic_loops=True "
-                "to run it non-iteratively (stable only if the loop gain rho(D*L) < 1)"
+                "coupling. Iterate the macro step (iteration=Iteration('iqn_ils'), or 'aitken'), change the "
+                "causality so that one side has no feedthrough (e.g. pressure-displacement instead of "
+                "force-displacement coupling), or pass allow_algebraic_loops=True to run it non-iteratively "
+                "(stable only if the loop gain rho(D*L) < 1)"
             )
 
-        # Power bonds: find the connection that carries each side's signal to the other side.
+    def _set_bonds(self, power_bonds: Iterable[PowerBond], by_name: Mapping[str, CosimUnit],
+                   pos: Mapping[str, int]) -> None:
+        """Power bonds: find the connection that carries each side's signal to the other side."""
+        conns = self.connections
         self.power_bonds = tuple(power_bonds)
         self._bonds: list[_Bond] = []
         for b in self.power_bonds:
@@ -569,12 +702,20 @@ class Master:
                 out[u.name] = {key: float(e.get(key, math.nan)) for key in unit_energy[u.name]}
         return out
 
+    # -- initialisation -------------------------------------------------------------------------
+
     def _init_unit(self, ui: int, t0: float, inputs: dict[str, float]) -> dict[str, float]:
         out = self._call(ui, "initialize", t0, self._units[ui].initialize, t0, inputs)
         return self._checked_outputs(ui, out, "initialize", t0)
 
     def _initialize(self, t0: float) -> dict[str, float]:
-        """Consistent outputs at t0: repeated initialize() passes (see the unit contract)."""
+        """Consistent outputs at t0 (see the unit contract): the loop solve of `Iteration` when the
+        master iterates and there is an algebraic loop, else repeated initialize() passes."""
+        if self._acc is not None and self.algebraic_loops:
+            return self._initialize_iterated(t0)
+        return self._initialize_passes(t0)
+
+    def _initialize_passes(self, t0: float) -> dict[str, float]:
         units = self._units
         values: dict[str, float] = {}
         settled: set[str] = set()
@@ -586,9 +727,10 @@ class Master:
         ]
         last_inputs: list[dict[str, float]] = [{} for _ in units]
         looped = bool(self.algebraic_loops)
-        max_passes = C.INIT_MAX_PASSES if looped else n_out + 2
+        max_passes = self.init.max_iter if looped else n_out + 2
+        worst: tuple[float, str, float] = (0.0, "", 0.0)  # (scaled change, signal, change) of the last pass
         for p in range(max_passes):
-            changed = False
+            worst = (0.0, "", 0.0)
             for ui, u in enumerate(units):
                 inp = {i.port: values.get(i.source, 0.0) for i in self._incoming[ui]}
                 out = self._init_unit(ui, t0, inp)
@@ -596,18 +738,17 @@ class Master:
                 for o, v in out.items():
                     key = f"{u.name}.{o}"
                     old = values.get(key)
-                    if old is None or abs(v - old) > C.INIT_LOOP_RTOL * (1.0 + abs(v)):
-                        changed = True
+                    change = math.inf if old is None else abs(v - old)
+                    if change > self.init.tol * (1.0 + abs(v)) and change / (1.0 + abs(v)) >= worst[0]:
+                        worst = (change / (1.0 + abs(v)), key, change)
                     values[key] = v
                     if all(s in settled for s in ft_inputs[ui][o]):
                         settled.add(key)
-            if (not looped and len(settled) == n_out) or (looped and p > 0 and not changed):
+            if (not looped and len(settled) == n_out) or (looped and p > 0 and not worst[1]):
                 break
         else:
-            raise _UnitFailure(
-                CosimFailure(None, "initialize", t0, None, "initialisation did not converge",
-                             f"the outputs at t0 did not converge in {max_passes} passes over the algebraic loop(s)")
-            )
+            self._init_failed(t0, worst[1] or next(iter(values), "?"), max_passes, worst[2], self.init.tol,
+                              "fixed-point passes")
         # A unit called before all its inputs were known is called once more with the final values
         # (its outputs cannot change: they depend only on inputs that had settled).
         for ui, u in enumerate(units):
@@ -617,16 +758,69 @@ class Master:
                 values.update({f"{u.name}.{o}": v for o, v in out.items()})
         return values
 
+    def _initialize_iterated(self, t0: float) -> dict[str, float]:
+        """The loop at t0 solved like a macro step: the unknowns are the signals sent backwards in
+        the sequence (a pass calls the units in order), updated by the iteration's rule."""
+        assert self._acc is not None
+        keys = list(dict.fromkeys(inp.source for ui in range(len(self._units)) for inp in self._incoming[ui]
+                                  if inp.source_pos >= ui))
+        x = np.zeros(len(keys))
+        ones, atol = np.ones(len(keys)), np.array([self.iteration.atol_of(k) for k in keys])
+        self._acc.reset()
+        for it in range(1, self.init.max_iter + 1):
+            guess = dict(zip(keys, x.tolist()))
+            values: dict[str, float] = {}
+            for ui, u in enumerate(self._units):
+                inp = {i.port: (values[i.source] if i.source_pos < ui else guess[i.source])
+                       for i in self._incoming[ui]}
+                out = self._init_unit(ui, t0, inp)
+                values.update({f"{u.name}.{o}": v for o, v in out.items()})
+            fx = np.array([values[k] for k in keys])
+            ok, worst, _bound = converged(fx - x, fx, ones, self.init.tol, atol)
+            if ok:
+                return values
+            if it == self.init.max_iter:
+                self._init_failed(t0, keys[worst], it, float(abs(fx - x)[worst]), self.init.tol,
+                                  f"{self.iteration.method} iterations")
+            x = self._acc.update(x, fx)
+        raise AssertionError("unreachable")  # the loop returns or fails
+
+    def _init_failed(self, t0: float, signal: str, iterations: int, residual: float, tol: float,
+                     what: str) -> None:
+        unit = signal.partition(".")[0]
+        message = (f"the outputs at t0 = {t0:.9g} s did not converge in {iterations} {what} over the algebraic "
+                   f"loop(s): {signal} still changed by {residual:.3g} (tolerance {tol:g} relative)")
+        error = CouplingConvergenceError(message, unit=unit, signal=signal, t=t0, iterations=iterations,
+                                         residual=residual, bound=tol, phase="initialize")
+        raise _UnitFailure(CosimFailure(unit, "initialize", t0, None, "initialisation did not converge", message,
+                                        signal=signal, error=error))
+
+    # -- the run ---------------------------------------------------------------------------------
+
     def run(self, t0: float, t_end: float, step: FixedStep | VariableStep | float) -> CosimResult:
         """Co-simulate from t0 to t_end; see the module docstring. Always returns a result."""
         if isinstance(step, (int, float)):
             step = FixedStep(float(step))
         if not (math.isfinite(t0) and math.isfinite(t_end) and t_end > t0):
             raise ValueError(f"need finite t0 < t_end, got {t0!r}, {t_end!r}")
+        st = self._new_run(t0, t_end, step)
+        wall_start = time.perf_counter()
+        try:
+            self._start(st)
+            while st.tn < st.t_end:
+                self._macro_step(st)
+        except _UnitFailure as exc:
+            failure = exc.failure
+            st.failure = failure if failure.phase == "initialize" else replace(failure, t_reached=st.tn)
+        except KeyboardInterrupt:
+            st.failure = CosimFailure(None, "interrupted", st.tn, None, "interrupted",
+                                      f"interrupted after t = {st.tn:.9g} s")
+        return self._result(st, time.perf_counter() - wall_start)
+
+    def _new_run(self, t0: float, t_end: float, step: FixedStep | VariableStep) -> _Run:
+        """The plan of a run: step limits, rejection, and empty records."""
         span = t_end - t0
-        variable = isinstance(step, VariableStep)
-        if variable:
-            assert isinstance(step, VariableStep)
+        if isinstance(step, VariableStep):
             reject = self.can_rollback if step.reject is None else step.reject
             if reject and not self.can_rollback:
                 cannot = [u.name for u in self._units if not getattr(u, "can_rollback", False)]
@@ -636,215 +830,268 @@ class Master:
             h_first = step.h_initial if step.h_initial is not None else C.H_INITIAL_REL * span
             h_first = min(max(h_first, h_min), h_max)
         else:
-            reject = False
-            h_min, h_max = 0.0, span
-            h_first = min(step.h, span)
-        rtol = step.rtol
+            reject, h_min, h_max, h_first = False, 0.0, span, min(step.h, span)
         atol = step.atol
-        k = self.extrapolation
-        gs = self.scheme == "gauss_seidel"
-        units = self._units
-        n_units = len(units)
-        self._wall = [0.0] * n_units
-        unit_steps = [0] * n_units
-        wall_start = time.perf_counter()
-
-        out_names = [[f"{u.name}.{o}" for o in u.outputs] for u in units]
-        out_keys = [key for names in out_names for key in names]
-        signals: dict[str, list[float]] = {key: [] for key in out_keys}
-        predicted: dict[int, list[float]] = {i: [] for i in range(len(self.connections))}
-        t_list: list[float] = []
-        h_list: list[float] = []
-        err_list: list[float] = []
-        defect_list: list[float] = []
-        degree_list: list[int] = []
-        rejected: list[RejectedStep] = []
-        forced = 0
-        bond_a = [[0.0] for _ in self._bonds]
-        bond_b = [[0.0] for _ in self._bonds]
-        unit_energy: dict[str, dict[str, list[float]]] = {}
-        failure: CosimFailure | None = None
         atol_of = (lambda key: float(atol.get(key, C.DEFAULT_ATOL))) if isinstance(atol, Mapping) else (
             lambda key, a=float(atol): a
         )
+        self._wall = [0.0] * len(self._units)
+        out_names = [[f"{u.name}.{o}" for o in u.outputs] for u in self._units]
+        out_keys = [key for names in out_names for key in names]
+        return _Run(
+            t0=t0, t_end=t_end, span=span, step=step, variable=isinstance(step, VariableStep), reject=reject,
+            h_min=h_min, h_max=h_max, h_first=h_first, atol_of=atol_of, out_names=out_names, out_keys=out_keys,
+            signals={key: [] for key in out_keys}, predicted={i: [] for i in range(len(self.connections))},
+            bond_a=[[0.0] for _ in self._bonds], bond_b=[[0.0] for _ in self._bonds],
+            unit_steps=[0] * len(self._units), tn=t0, hn=h_first,
+        )
 
-        tn = t0
-        ramp: list[float] = []
-        n_startup = 0
-        try:
-            values = self._initialize(t0)
-            for ui, u in enumerate(units):
-                e = self._call(ui, "energy", t0, u.energy) if hasattr(u, "energy") else {}
-                if isinstance(e, Mapping) and e:  # an empty dict: the unit reports no energies
-                    unit_energy[u.name] = {str(key): [float(v)] for key, v in e.items()}
-            t_list.append(t0)
-            for key in out_keys:
-                signals[key].append(values[key])
-            hist_t: list[float] = [t0]  # most recent first, at most k + 1 points
-            # the outputs at those points (one dict per point); a signal's history is gathered only
-            # when an input needs it, instead of shifting every output's list every step
-            hist_v: list[dict[str, float]] = [values]
+    def _start(self, st: _Run) -> None:
+        """Initialise the units, record t0, and lay out the start-up ramp."""
+        values = self._initialize(st.t0)
+        for ui, u in enumerate(self._units):
+            e = self._call(ui, "energy", st.t0, u.energy) if hasattr(u, "energy") else {}
+            if isinstance(e, Mapping) and e:  # an empty dict: the unit reports no energies
+                st.unit_energy[u.name] = {str(key): [float(v)] for key, v in e.items()}
+        st.values = values
+        st.t_list.append(st.t0)
+        for key in st.out_keys:
+            st.signals[key].append(values[key])
+        st.hist_t = [st.t0]
+        st.hist_v = [values]
+        if self._acc is not None:
+            st.scale = {key: abs(v) for key, v in values.items()}
+        st.ramp = self.startup_steps(st.h_first, st.span)
+        st.n_startup = len(st.ramp) - 1 if len(st.ramp) > 1 else 0
+        st.ramp_times = list(np.cumsum(st.ramp) + st.t0)
+        st.ramp_times[-1] = st.t0 + st.h_first  # exactly, so that the fixed grid continues on t0 + n·H
 
-            ramp = self.startup_steps(h_first, span)
-            n_startup = len(ramp) - 1 if len(ramp) > 1 else 0
-            ramp_end = t0 + h_first
-            ramp_times = list(np.cumsum(ramp) + t0)
-            ramp_times[-1] = ramp_end  # exactly, so that the fixed grid continues on t0 + n·H
-            ramp_i = 0
-            n_fixed = 1  # fixed grid: next regular point is t0 + (n_fixed + 1)·H
-            hn = h_first
-            err_prev: float | None = None
-            after_reject = False
-            while tn < t_end:
-                in_ramp = ramp_i < len(ramp)
-                if in_ramp:
-                    tn1 = ramp_times[ramp_i]
-                elif not variable:
-                    n_fixed += 1
-                    tn1 = t0 + n_fixed * step.h  # multiply, not accumulate: no drift over many steps
-                    if tn1 >= t_end - C.TIME_RTOL * step.h:
-                        tn1 = t_end
+    def _next_point(self, st: _Run) -> bool:
+        """Set the next communication point st.tn1 and the step st.hn; True inside the ramp."""
+        in_ramp = st.ramp_i < len(st.ramp)
+        step = st.step
+        if in_ramp:
+            st.tn1 = st.ramp_times[st.ramp_i]
+        elif not st.variable:
+            assert isinstance(step, FixedStep)
+            st.n_fixed += 1
+            st.tn1 = st.t0 + st.n_fixed * step.h  # multiply, not accumulate: no drift over many steps
+            if st.tn1 >= st.t_end - C.TIME_RTOL * step.h:
+                st.tn1 = st.t_end
+        else:
+            st.hn = min(max(st.hn, st.h_min), st.h_max)
+            # Land on t_end; stretch the last step by up to 1 % rather than leave a sliver.
+            st.tn1 = st.t_end if st.tn + 1.01 * st.hn >= st.t_end else st.tn + st.hn
+        # The nominal step, not tn1 − tn, which differs from it in the last bits: units may cache
+        # per-step-size work (OdeUnit caches its solver settings), and the unit clock's t + h then
+        # differs from tn1 only by round-off, which the contract tolerates.
+        fixed_regular = not st.variable and not in_ramp and st.tn1 != st.t_end
+        st.hn = step.h if fixed_regular else st.tn1 - st.tn  # type: ignore[union-attr]
+        return in_ramp
+
+    def _macro_step(self, st: _Run) -> None:
+        """One accepted macro step: attempts (rejected ones rolled back), then accept and control."""
+        in_ramp = self._next_point(st)
+        may_reject = st.reject and not in_ramp
+        saved = self._save(st) if (may_reject or self._acc is not None) else None
+        while True:  # attempts of this step (more than one only with rejection)
+            att = self._attempt(st, saved)
+            err, defect, degree, p = self._estimate(st, att)
+            if may_reject and err > 1.0 and st.hn > st.h_min * (1 + C.TIME_RTOL):
+                assert saved is not None
+                self._reject(st, saved, err, p)
+                continue
+            if may_reject and err > 1.0:
+                st.forced += 1
+            break
+        self._accept(st, att, err, defect, degree)
+        if in_ramp:
+            st.ramp_i += 1
+        if st.variable:
+            self._control(st, err, p)
+
+    def _save(self, st: _Run) -> list[Any]:
+        return [self._call(ui, "get_state", st.tn, u.get_state) for ui, u in enumerate(self._units)]
+
+    def _restore(self, st: _Run, saved: Sequence[Any]) -> None:
+        for ui, u in enumerate(self._units):
+            self._call(ui, "set_state", st.tn, u.set_state, saved[ui])
+
+    def _sweep(self, st: _Run, guess: Mapping[str, float] | None) -> _Attempt:
+        """Step every unit once over [tn, tn + hn]. Inputs from units that already stepped are
+        interpolated through their fresh values (Gauss-Seidel); the others are extrapolated, or,
+        with a ``guess`` of their end values, interpolated through the guess."""
+        fresh: dict[str, float] = {}
+        polys: list[InputPoly | None] = [None] * len(self.connections)
+        extrap: dict[str, tuple[InputPoly, int]] = {}
+        interp: dict[str, InputPoly] = {}
+        k, n_hist, gs = self.extrapolation, len(st.hist_t), self.scheme == "gauss_seidel"
+        for ui, u in enumerate(self._units):
+            inputs: dict[str, InputPoly] = {}
+            for inp in self._incoming[ui]:
+                src = inp.source
+                if gs and inp.source_pos < ui:
+                    poly = interp.get(src)
+                    if poly is None:
+                        d = min(k, n_hist)
+                        poly = interpolate(st.hist_t, [hv[src] for hv in st.hist_v[:d]], st.hn, fresh[src], d)
+                        interp[src] = poly
                 else:
-                    hn = min(max(hn, h_min), h_max)
-                    # Land on t_end; stretch the last step by up to 1 % rather than leave a sliver.
-                    tn1 = t_end if tn + 1.01 * hn >= t_end else tn + hn
-                # The nominal step, not tn1 − tn, which differs from it in the last bits: units may
-                # cache per-step-size work (OdeUnit caches its solver settings), and the unit clock's
-                # t + h then differs from tn1 only by round-off, which the contract tolerates.
-                hn = step.h if (not variable and not in_ramp and tn1 != t_end) else tn1 - tn
-                saved = [self._call(ui, "get_state", tn, u.get_state) for ui, u in enumerate(units)] if (
-                    reject and not in_ramp
-                ) else None
+                    cached = extrap.get(src)
+                    if cached is None:
+                        cached = self._predict(st, src, guess)
+                        extrap[src] = cached
+                    poly = cached[0]
+                inputs[inp.port] = poly
+                polys[inp.index] = poly
+            st.unit_steps[ui] += 1
+            self._call(ui, "do_step", st.tn, u.do_step, st.tn, st.hn, inputs)
+            out = self._checked_outputs(ui, self._call(ui, "get_outputs", st.tn, u.get_outputs), "do_step", st.tn)
+            fresh.update(zip(st.out_names[ui], out.values()))  # out is in u.outputs order
+        return _Attempt(fresh, polys, extrap)
 
-                while True:  # attempts of this step (more than one only with rejection)
-                    fresh: dict[str, float] = {}
-                    polys: list[InputPoly | None] = [None] * len(self.connections)
-                    extrap: dict[str, tuple[InputPoly, int]] = {}
-                    interp: dict[str, InputPoly] = {}
-                    n_hist = len(hist_t)
-                    for ui, u in enumerate(units):
-                        inputs: dict[str, InputPoly] = {}
-                        for inp in self._incoming[ui]:
-                            src = inp.source
-                            if gs and inp.source_pos < ui:
-                                poly = interp.get(src)
-                                if poly is None:
-                                    d = min(k, n_hist)
-                                    poly = interpolate(hist_t, [hv[src] for hv in hist_v[:d]], hn, fresh[src], d)
-                                    interp[src] = poly
-                            else:
-                                cached = extrap.get(src)
-                                if cached is None:
-                                    d = min(k, n_hist - 1)
-                                    cached = (extrapolate(hist_t, [hv[src] for hv in hist_v[: d + 1]], d), d)
-                                    extrap[src] = cached
-                                poly = cached[0]
-                            inputs[inp.port] = poly
-                            polys[inp.index] = poly
-                        unit_steps[ui] += 1
-                        self._call(ui, "do_step", tn, u.do_step, tn, hn, inputs)
-                        out = self._checked_outputs(ui, self._call(ui, "get_outputs", tn, u.get_outputs), "do_step", tn)
-                        fresh.update(zip(out_names[ui], out.values()))  # out is in u.outputs order
+    def _predict(self, st: _Run, src: str, guess: Mapping[str, float] | None) -> tuple[InputPoly, int]:
+        """The polynomial of a signal whose source has not stepped yet, and its degree."""
+        n_hist, k = len(st.hist_t), self.extrapolation
+        if guess is None:
+            d = min(k, n_hist - 1)
+            return extrapolate(st.hist_t, [hv[src] for hv in st.hist_v[: d + 1]], d), d
+        d = min(k, n_hist)
+        return interpolate(st.hist_t, [hv[src] for hv in st.hist_v[:d]], st.hn, guess[src], d), d
 
-                    # (E2): prediction at the end of the step against the value received.
-                    sq, defect, degree = 0.0, 0.0, (k if extrap else -1)
-                    for src, (poly, d) in extrap.items():
-                        y = fresh[src]
-                        e = abs(poly(hn) - y)
-                        defect = max(defect, e)
-                        w = atol_of(src) + rtol * abs(y)
-                        sq += (e / w) ** 2 if w > 0 else (math.inf if e > 0 else 0.0)
-                        degree = min(degree, d)
-                    err = math.sqrt(sq / len(extrap)) if extrap else 0.0
-                    p = degree + 1 if degree >= 0 else k + 1
+    def _attempt(self, st: _Run, saved: Sequence[Any] | None) -> _Attempt:
+        """A sweep on the extrapolated inputs; with iteration, repeated from the saved states on
+        updated guesses of the extrapolated signals' end values until they agree with the fresh
+        ones. The predictor (for the error estimate) stays the first sweep's extrapolation."""
+        att = self._sweep(st, None)
+        if self._acc is None or not att.extrap:
+            return att
+        assert saved is not None
+        first = att
+        keys = list(att.extrap)
+        x = np.array([att.extrap[key][0](st.hn) for key in keys])
+        scale = np.array([st.scale.get(key, 0.0) for key in keys])
+        atol = np.array([self.iteration.atol_of(key) for key in keys])
+        self._acc.reset()
+        for it in range(1, self.iteration.max_iter + 1):
+            fx = np.array([att.fresh[key] for key in keys])
+            ok, worst, bound = converged(fx - x, fx, scale, self.iteration.tol, atol)
+            if ok:
+                return _Attempt(att.fresh, att.polys, first.extrap, it)
+            if it == self.iteration.max_iter:
+                self._step_failed(st, keys[worst], it, float(abs(fx - x)[worst]), bound)
+            x = self._acc.update(x, fx)
+            self._restore(st, saved)
+            att = self._sweep(st, dict(zip(keys, x.tolist())))
+        raise AssertionError("unreachable")  # the loop returns or fails
 
-                    if saved is not None and err > 1.0 and hn > h_min * (1 + C.TIME_RTOL):
-                        assert isinstance(step, VariableStep)
-                        rejected.append(RejectedStep(tn, hn, err))
-                        for ui, u in enumerate(units):
-                            self._call(ui, "set_state", tn, u.set_state, saved[ui])
-                        fac = step.safety * err ** (-1.0 / p) if math.isfinite(err) else step.f_min
-                        hn = max(h_min, hn * min(1.0, max(step.f_min, fac)))
-                        tn1 = tn + hn  # hn only shrank, so this stays short of t_end
-                        after_reject = True
-                        continue
-                    if err > 1.0 and saved is not None:
-                        forced += 1
-                    break
+    def _step_failed(self, st: _Run, signal: str, iterations: int, residual: float, bound: float) -> None:
+        unit = signal.partition(".")[0]
+        message = (f"the coupling iteration ({self.iteration.method}) of the macro step from t = {st.tn:.9g} s "
+                   f"(H = {st.hn:.6g} s) did not converge in {iterations} sweeps: signal {signal} of unit "
+                   f"{unit!r} still moved by {residual:.3g}, above {bound:.3g} (tol {self.iteration.tol:g})")
+        error = CouplingConvergenceError(message, unit=unit, signal=signal, t=st.tn, iterations=iterations,
+                                         residual=residual, bound=bound, phase="iterate")
+        raise _UnitFailure(CosimFailure(unit, "iterate", st.tn, None, "coupling did not converge", message,
+                                        signal=signal, error=error))
 
-                # Accept: energies of the power bonds (trapezoid with each side's own view).
-                # The units' own energies are read first: if that fails, nothing of this step is
-                # recorded and the result ends consistently at tn.
-                energies = self._energies(unit_energy, tn1)
-                for bi, bond in enumerate(self._bonds):
-                    fa, eb = polys[bond.flow_to_a], polys[bond.effort_to_b]
-                    assert fa is not None and eb is not None
-                    e0, e1 = values[bond.effort], fresh[bond.effort]
-                    f0, f1 = values[bond.flow], fresh[bond.flow]
-                    bond_a[bi].append(bond_a[bi][-1] + 0.5 * hn * (e0 * fa(0.0) + e1 * fa(hn)))
-                    bond_b[bi].append(bond_b[bi][-1] + 0.5 * hn * (eb(0.0) * f0 + eb(hn) * f1))
-                for ci, poly in enumerate(polys):
-                    predicted[ci].append(poly(hn) if poly is not None else math.nan)
-                tn = tn1
-                values = fresh
-                t_list.append(tn)
-                h_list.append(hn)
-                err_list.append(err)
-                defect_list.append(defect)
-                degree_list.append(degree)
-                for key in out_keys:
-                    signals[key].append(fresh[key])
-                hist_t.insert(0, tn)
-                del hist_t[k + 1 :]
-                hist_v.insert(0, fresh)
-                del hist_v[k + 1 :]
-                for name, e in energies.items():
-                    for key, series in unit_energy[name].items():
-                        series.append(e[key])
+    def _estimate(self, st: _Run, att: _Attempt) -> tuple[float, float, int, int]:
+        """(E2): prediction at the end of the step against the value received → (err, defect,
+        degree used, order p of the estimate)."""
+        k = self.extrapolation
+        sq, defect, degree = 0.0, 0.0, (k if att.extrap else -1)
+        rtol = st.step.rtol
+        for src, (poly, d) in att.extrap.items():
+            y = att.fresh[src]
+            e = abs(poly(st.hn) - y)
+            defect = max(defect, e)
+            w = st.atol_of(src) + rtol * abs(y)
+            sq += (e / w) ** 2 if w > 0 else (math.inf if e > 0 else 0.0)
+            degree = min(degree, d)
+        err = math.sqrt(sq / len(att.extrap)) if att.extrap else 0.0
+        return err, defect, degree, (degree + 1 if degree >= 0 else k + 1)
 
-                if in_ramp:
-                    ramp_i += 1
-                if variable:
-                    assert isinstance(step, VariableStep)
-                    if err == 0.0:
-                        fac = step.f_max
-                    elif not math.isfinite(err):
-                        fac = step.f_min
-                    elif step.controller == "pi" and err_prev is not None and not after_reject:
-                        fac = step.safety * err ** (-step.alpha / p) * max(err_prev, 1e-10) ** (step.beta / p)
-                    else:
-                        fac = step.safety * err ** (-1.0 / p)
-                    fac = min(step.f_max if not after_reject else 1.0, max(step.f_min, fac))
-                    if ramp_i < len(ramp):
-                        pass  # inside the ramp the sub-steps are fixed
-                    else:
-                        hn = min(max(hn * fac, h_min), h_max)
-                    err_prev = err if err > 0 else None
-                    after_reject = False
-        except _UnitFailure as exc:
-            failure = exc.failure
-            if failure.phase != "initialize":
-                failure = CosimFailure(
-                    failure.unit, failure.phase, tn, failure.t_failed, failure.reason, failure.message
-                )
-        except KeyboardInterrupt:
-            failure = CosimFailure(None, "interrupted", tn, None, "interrupted", f"interrupted after t = {tn:.9g} s")
+    def _reject(self, st: _Run, saved: Sequence[Any], err: float, p: int) -> None:
+        step = st.step
+        assert isinstance(step, VariableStep)
+        st.rejected.append(RejectedStep(st.tn, st.hn, err))
+        self._restore(st, saved)
+        fac = step.safety * err ** (-1.0 / p) if math.isfinite(err) else step.f_min
+        st.hn = max(st.h_min, st.hn * min(1.0, max(step.f_min, fac)))
+        st.tn1 = st.tn + st.hn  # hn only shrank, so this stays short of t_end
+        st.after_reject = True
 
-        wall = time.perf_counter() - wall_start
+    def _accept(self, st: _Run, att: _Attempt, err: float, defect: float, degree: int) -> None:
+        """Record the step. The units' own energies are read first: if that fails, nothing of this
+        step is recorded and the result ends consistently at tn."""
+        energies = self._energies(st.unit_energy, st.tn1)
+        fresh, polys, hn = att.fresh, att.polys, st.hn
+        for bi, bond in enumerate(self._bonds):  # trapezoid with each side's own view
+            fa, eb = polys[bond.flow_to_a], polys[bond.effort_to_b]
+            assert fa is not None and eb is not None
+            e0, e1 = st.values[bond.effort], fresh[bond.effort]
+            f0, f1 = st.values[bond.flow], fresh[bond.flow]
+            st.bond_a[bi].append(st.bond_a[bi][-1] + 0.5 * hn * (e0 * fa(0.0) + e1 * fa(hn)))
+            st.bond_b[bi].append(st.bond_b[bi][-1] + 0.5 * hn * (eb(0.0) * f0 + eb(hn) * f1))
+        if self._acc is not None:
+            for src in att.extrap:
+                st.scale[src] = max(st.scale.get(src, 0.0), abs(fresh[src]))
+        for ci, poly in enumerate(polys):
+            st.predicted[ci].append(poly(hn) if poly is not None else math.nan)
+        st.tn = st.tn1
+        st.values = fresh
+        st.t_list.append(st.tn)
+        st.h_list.append(hn)
+        st.err_list.append(err)
+        st.defect_list.append(defect)
+        st.degree_list.append(degree)
+        st.iter_list.append(att.iterations)
+        for key in st.out_keys:
+            st.signals[key].append(fresh[key])
+        k = self.extrapolation
+        st.hist_t.insert(0, st.tn)
+        del st.hist_t[k + 1 :]
+        st.hist_v.insert(0, fresh)
+        del st.hist_v[k + 1 :]
+        for name, e in energies.items():
+            for key, series in st.unit_energy[name].items():
+                series.append(e[key])
+
+    def _control(self, st: _Run, err: float, p: int) -> None:
+        """The next macro step of an error-controlled run (module docstring)."""
+        step = st.step
+        assert isinstance(step, VariableStep)
+        if err == 0.0:
+            fac = step.f_max
+        elif not math.isfinite(err):
+            fac = step.f_min
+        elif step.controller == "pi" and st.err_prev is not None and not st.after_reject:
+            fac = step.safety * err ** (-step.alpha / p) * max(st.err_prev, 1e-10) ** (step.beta / p)
+        else:
+            fac = step.safety * err ** (-1.0 / p)
+        fac = min(step.f_max if not st.after_reject else 1.0, max(step.f_min, fac))
+        if st.ramp_i >= len(st.ramp):  # inside the ramp the sub-steps are fixed
+            st.hn = min(max(st.hn * fac, st.h_min), st.h_max)
+        st.err_prev = err if err > 0 else None
+        st.after_reject = False
+
+    def _result(self, st: _Run, wall: float) -> CosimResult:
         # Everything is cut to the last point that was recorded completely (an interrupt may land
         # between two appends of the accept block).
-        lengths = [len(t_list), len(h_list) + 1, len(err_list) + 1, len(defect_list) + 1, len(degree_list) + 1]
-        lengths += [len(v) for v in signals.values()] + [len(v) + 1 for v in predicted.values()]
-        lengths += [len(v) for v in (*bond_a, *bond_b)]
-        lengths += [len(s) for d in unit_energy.values() for s in d.values()]
+        lists = (st.h_list, st.err_list, st.defect_list, st.degree_list, st.iter_list)
+        lengths = [len(st.t_list), *(len(v) + 1 for v in lists)]
+        lengths += [len(v) for v in st.signals.values()] + [len(v) + 1 for v in st.predicted.values()]
+        lengths += [len(v) for v in (*st.bond_a, *st.bond_b)]
+        lengths += [len(s) for d in st.unit_energy.values() for s in d.values()]
         n_pts = min(lengths)
         n_acc = max(n_pts - 1, 0)
+        units = self._units
         stats = CosimStats(
             macro_steps=n_acc,
-            startup_steps=min(n_startup, n_acc),
-            rejected_steps=len(rejected),
-            forced_accepts=forced,
-            unit_steps={u.name: unit_steps[i] for i, u in enumerate(units)},
+            startup_steps=min(st.n_startup, n_acc),
+            rejected_steps=len(st.rejected),
+            forced_accepts=st.forced,
+            unit_steps={u.name: st.unit_steps[i] for i, u in enumerate(units)},
             unit_wall_s={u.name: self._wall[i] for i, u in enumerate(units)},
             wall_s=wall,
             master_wall_s=max(0.0, wall - sum(self._wall)),
@@ -852,21 +1099,23 @@ class Master:
         return CosimResult(
             scheme=self.scheme,
             sequence=self.sequence,
-            extrapolation=k,
-            t=np.array(t_list[:n_pts]),
-            h=np.array(h_list[:n_acc]),
-            signals={key: np.array(v[:n_pts]) for key, v in signals.items()},
-            predicted={self.connections[i].label: np.array(v[:n_acc]) for i, v in predicted.items()},
-            error=np.array(err_list[:n_acc]),
-            defect=np.array(defect_list[:n_acc]),
-            degree=np.array(degree_list[:n_acc], dtype=int),
-            rejected=tuple(rejected),
+            extrapolation=self.extrapolation,
+            t=np.array(st.t_list[:n_pts]),
+            h=np.array(st.h_list[:n_acc]),
+            signals={key: np.array(v[:n_pts]) for key, v in st.signals.items()},
+            predicted={self.connections[i].label: np.array(v[:n_acc]) for i, v in st.predicted.items()},
+            error=np.array(st.err_list[:n_acc]),
+            defect=np.array(st.defect_list[:n_acc]),
+            degree=np.array(st.degree_list[:n_acc], dtype=int),
+            rejected=tuple(st.rejected),
             energy={
-                b.label: BondEnergy(b.label, np.array(bond_a[bi][:n_pts]), np.array(bond_b[bi][:n_pts]))
+                b.label: BondEnergy(b.label, np.array(st.bond_a[bi][:n_pts]), np.array(st.bond_b[bi][:n_pts]))
                 for bi, b in enumerate(self._bonds)
             },
-            unit_energy={u: {key: np.array(s[:n_pts]) for key, s in d.items()} for u, d in unit_energy.items()},
+            unit_energy={u: {key: np.array(s[:n_pts]) for key, s in d.items()} for u, d in st.unit_energy.items()},
             input_hold={u.name: str(getattr(u, "input_hold", "poly")) for u in units},
             stats=stats,
-            failure=failure,
+            failure=st.failure,
+            iterations=np.array(st.iter_list[:n_acc], dtype=int),
+            iteration=self.iteration.method,
         )

@@ -386,12 +386,16 @@ class OdeUnit(CosimUnit):
                 )
         return {o: float(v) for o, v in zip(self.outputs, vals)}
 
-    def get_state(self) -> tuple[float, np.ndarray, np.ndarray]:
-        return self._t, self._x.copy(), self._u.copy()
+    def get_state(self) -> tuple[float, np.ndarray, np.ndarray, float | None]:
+        # The first internal step of the next macro step is part of the state: a step repeated from
+        # a restored state must take the same internal steps, or an iteration of the macro step
+        # would see the integrator's error change between its sweeps.
+        return self._t, self._x.copy(), self._u.copy(), self._h_internal
 
-    def set_state(self, state: tuple[float, np.ndarray, np.ndarray]) -> None:
-        t, x, u = state
+    def set_state(self, state: tuple[float, np.ndarray, np.ndarray, float | None]) -> None:
+        t, x, u, h_internal = state
         self._t, self._x, self._u = float(t), np.array(x, dtype=float), np.array(u, dtype=float)
+        self._h_internal = h_internal
 
     def energy(self) -> dict[str, float]:
         if self._energy is None:
