@@ -417,6 +417,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _run_as_batch(args)
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.report import write_comparison, write_variant_reports
+    from bgdsl.runner.cosim import CosimRefused
     from bgdsl.runner.simulate import run_variant
 
     variants = _run_variants(args)
@@ -430,13 +431,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         if cm is None:
             code = EXIT_MODEL
             continue
-        run = run_variant(cm, args.output, fmt=args.format)
+        try:
+            run = run_variant(cm, args.output, fmt=args.format)
+        except CosimRefused as exc:  # a coupling that cannot run as configured: a model error
+            emit([exc.diagnostic], args.messages)
+            code = EXIT_MODEL
+            continue
         ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
         summaries.append(write_variant_reports(cm, run, ledger, run.directory, uses))
         model_dir = run.directory.parent
         stats, bal = run.ode.stats, ledger.balance
         label = f"{cm.graph.model}/{cm.graph.variant}"
         if not run.ok:
+            if getattr(run.cosim, "diagnostic", None) is not None:  # a coupling that did not converge
+                emit([run.cosim.diagnostic], args.messages)
             print(f"bgdsl: simulation of {label} failed: {run.failure_text()}", file=sys.stderr)
             print(f"partial results up to t = {run.ode.failure.t_reached:.9g} s in {run.timeseries}",
                   file=sys.stderr)

@@ -75,6 +75,10 @@ CODES: dict[str, str] = {
     # ---- EX: simulation
     "EX001": "simulation failed",
     "EX002": "invalid solver setting",
+    "EX060": "invalid co-simulation coupling setting",
+    "EX061": "co-simulation coupling iteration did not converge",
+    "EX062": "coupling iteration needs a unit that can roll back",
+    "EX063": "co-simulation initialisation did not converge",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",

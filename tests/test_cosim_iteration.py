@@ -116,7 +116,7 @@ def test_non_convergence_names_the_unit_the_signal_and_the_time() -> None:
     assert "30 sweeps" in f.message and "t = 0 s" in f.message
     err = f.error
     assert isinstance(err, CouplingConvergenceError) and err.iterations == 30 and err.residual > err.bound
-    with pytest.raises(CouplingConvergenceError, match="B.y"):
+    with pytest.raises(CouplingConvergenceError, match=r"B\.y"):
         r.raise_for_failure()
     # the result holds what was reached: t0 only
     assert list(r.t) == [0.0] and r.stats.macro_steps == 0

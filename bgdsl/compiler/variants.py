@@ -16,6 +16,7 @@ from __future__ import annotations
 import fnmatch
 from collections.abc import Iterable, Mapping, Sequence
 
+from bgdsl.compiler.coupling import COUPLING_KEYS, check_coupling_setting
 from bgdsl.compiler.expr import ExprError
 from bgdsl.compiler.scope import ParamScope
 from bgdsl.diagnostics import Diagnostic, Note, error
@@ -39,6 +40,7 @@ SIMULATE_KEYS: dict[str, str] = {
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
     "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
+    **dict.fromkeys(COUPLING_KEYS, "coupling"),  # iterate, tol, max_iter, …: bgdsl.compiler.coupling
 }
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
@@ -243,6 +245,9 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
         if kind is None:
             out.append(error("ER016", f"unknown {where} setting `{s.key}`", s.key_span,
                              help=did_you_mean(s.key, keys) or f"the settings are {', '.join(keys)}"))
+            continue
+        if kind == "coupling":
+            out.extend(check_coupling_setting(s, scope))
             continue
         if kind == "block":
             if not isinstance(s.value, tuple):

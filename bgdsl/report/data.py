@@ -185,6 +185,12 @@ def _postprocessed(ledger: Ledger) -> dict | None:
     return {"elements_J": dict(ledger.postprocessed), "total_J": total, "share_of_supplied": total / scale}
 
 
+def _sweeps(iterations) -> dict:
+    """Mean and largest number of sweeps per macro step (1 without iteration)."""
+    n = [int(i) for i in iterations]
+    return {"mean": sum(n) / len(n) if n else 0.0, "max": max(n, default=0)}
+
+
 def _cosim_dict(run, ledger: Ledger) -> dict | None:
     """Co-simulation: settings, master statistics, per-bond energies seen from each side and the
     coupling residual, each unit's own balance (None without co-simulation)."""
@@ -199,6 +205,7 @@ def _cosim_dict(run, ledger: Ledger) -> dict | None:
     return {"settings": {k: v for k, v in crun.settings.items()}, "scheme": crun.master.scheme,
             "extrapolation": crun.master.extrapolation, "macro_steps": stats.macro_steps,
             "rejected_steps": stats.rejected_steps, "unit_steps": dict(stats.unit_steps),
+            "iterate": crun.master.iteration, "sweeps_per_step": _sweeps(crun.master.iterations),
             "unit_wall_s": dict(stats.unit_wall_s), "master_us_per_step": stats.master_us_per_step,
             "bonds": ledger.cosim.get("bonds", {}),
             # energy the exchange created on its way into the units (a joint bond's energy

@@ -195,7 +195,10 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str]) -> str:
     if co:
         out += ["## Co-simulation", "",
                 f"Scheme {co['scheme']}, extrapolation order {co['extrapolation']}, {co['macro_steps']} macro steps "
-                f"({co['rejected_steps']} rejected); master overhead {num(co['master_us_per_step'], 3)} µs per step.",
+                f"({co['rejected_steps']} rejected)" + (
+                    f", each iterated ({co['iterate']}: {co['sweeps_per_step']['mean']:.2f} sweeps on average, "
+                    f"at most {co['sweeps_per_step']['max']})" if co.get("iterate", "none") != "none" else "")
+                + f"; master overhead {num(co['master_us_per_step'], 3)} µs per step.",
                 "", "Energy across each co-simulated bond as seen by the 1D model (E_model) and by the unit "
                 "(E_unit); their difference is energy the coupling itself created (> 0) or lost:", ""]
         rows = [[f"`{n}`", num(b["E_model_J"]), num(b["E_unit_J"]), num(b["residual_J"], 3)]

@@ -12,7 +12,16 @@ per-bond energies as seen from each side) and the units' own energies.
 Settings (`simulate { cosim { … } }`): method = the 1D integrator inside a macro step (RK45 by
 default, stepped directly; an implicit method such as "Radau" for a stiff 1D model);
 scheme = gauss_seidel (default) | jacobi; macro_step = 1 ms (default) | adaptive(tol, min, max,
-initial); extrapolation = constant | linear (default) | quadratic; master = units (default) | model.
+initial); extrapolation = constant | linear (default) | quadratic; master = units (default) | model;
+iterate = none (default) | fixed_point | aitken | iqn_ils with tol, max_iter, relaxation, and
+init_max_iter, init_tol (`coupling_settings`: solvers.cosim.iteration's Iteration and
+Initialization; checked at `check` by bgdsl.compiler.coupling).
+
+Failures of the coupling: an iteration whose units cannot roll back is refused before the run
+(`CosimRefused`, EX062, at the `iterate` line, naming the instance); an iteration or an
+initialisation that does not converge ends the run like any unit failure (partial results), and
+`CosimRun.diagnostic` says where (EX061 / EX063: the signal, its unit, the time) for the command
+line to print with exit 3.
 
 Gauss–Seidel order (`master`): by default the co-simulated units step first, on the master's
 extrapolation of what the 1D model sends them (a drive-shaft speed, joint friction torques), then
@@ -31,11 +40,15 @@ instead (constant over the step).
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from bgdsl.compiler.coupling import setting_span
+from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir import bondgraph as bg
+from solvers.cosim.iteration import CouplingConvergenceError, Initialization, Iteration, RollbackUnsupported
 from solvers.cosim.unit import InputPoly, OdeUnit, UnitStepError
 from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats
 
@@ -49,17 +62,84 @@ class CosimRun:
     master: object  # solvers.cosim.master.CosimResult
     units: dict  # unit name → unit (for their energies and settings)
     settings: dict
+    diagnostic: Diagnostic | None = None  # EX061 / EX063 when the coupling did not converge
 
     @property
     def ok(self) -> bool:
         return self.master.ok
 
 
+class CosimRefused(Exception):
+    """The co-simulation cannot run as configured (before any step); ``diagnostic`` says why, at
+    the user's line."""
+
+    def __init__(self, diagnostic: Diagnostic) -> None:
+        super().__init__(diagnostic.message)
+        self.diagnostic = diagnostic
+
+
 def unit_name(instance: str) -> str:
     return instance.replace(".", "_")
 
 
-def _mechanism_unit(spec: bg.CosimSpec):
+def coupling_settings(cfg: Mapping[str, object]) -> tuple[Iteration, Initialization]:
+    """The master's iteration and initialisation settings from an evaluated `cosim { … }` block
+    (keys not given keep the solvers' defaults)."""
+    it: dict[str, object] = {"method": str(cfg.get("iterate", "none"))}
+    for key, conv in (("tol", float), ("max_iter", int), ("relaxation", float)):
+        if key in cfg:
+            it[key] = conv(cfg[key])  # type: ignore[operator]
+    init: dict[str, object] = {}
+    for key, name, conv in (("init_max_iter", "max_iter", int), ("init_tol", "tol", float)):
+        if key in cfg:
+            init[name] = conv(cfg[key])  # type: ignore[operator]
+    return Iteration(**it), Initialization(**init)  # type: ignore[arg-type]
+
+
+def _instance_of(graph, unit: str | None) -> str:
+    """The model's name for a unit: the 1D model, or the co-simulated instance."""
+    if unit == MODEL_UNIT:
+        return "the 1D model"
+    instance = next((n for n in graph.cosim if unit_name(n) == unit), unit)
+    return f"`{instance}`"
+
+
+def _refusal(compiled, exc: RollbackUnsupported, method: str) -> Diagnostic:
+    graph = compiled.graph
+    instances = [next((n for n in graph.cosim if unit_name(n) == u), u) for u in exc.units]
+    notes = [Note(f"`{n}` runs `{graph.cosim[n].kind}` in its own solver, which cannot restore a state",
+                  graph.cosim[n].span) for n in instances if n in graph.cosim]
+    listed = ", ".join(f"`{n}`" for n in instances)
+    return error("EX062", f"`iterate = {method}` steps every unit again from the start of a macro step, "
+                 f"which {listed} cannot do (no rollback)",
+                 setting_span(compiled.program, graph.variant, "iterate"), notes=notes,
+                 help="remove `iterate` (the coupling then runs non-iteratively), or run the instance at a "
+                      "fidelity inside the 1D model (e.g. `kinematic`)")
+
+
+def _convergence_diagnostic(compiled, exc: CouplingConvergenceError) -> Diagnostic:
+    graph = compiled.graph
+    at_start = exc.phase == "initialize"
+    key = "init_max_iter" if at_start else "max_iter"
+    span = setting_span(compiled.program, graph.variant, key) or setting_span(compiled.program, graph.variant,
+                                                                              "iterate")
+    port = exc.signal.partition(".")[2]
+    where = f"at the start (t = {exc.t:.9g} s)" if at_start else f"in the macro step from t = {exc.t:.9g} s"
+    what = "passes" if at_start and graph.settings.get("cosim", {}).get("iterate", "none") == "none" else "sweeps"
+    return error("EX063" if at_start else "EX061",
+                 f"the co-simulation coupling did not converge {where}: signal `{port}` of "
+                 f"{_instance_of(graph, exc.unit)} still changed by {exc.residual:.3g} after {exc.iterations} "
+                 f"{what} (allowed {exc.bound:.3g})", span,
+                 help=("raise `init_max_iter`, or set `iterate = iqn_ils` (it solves the loop at the start too)"
+                       if at_start else ("" if graph.settings.get("cosim", {}).get("iterate") == "iqn_ils" else
+                                         "use `iterate = iqn_ils` (the fastest on a strong loop), ")
+                       + "raise `max_iter`, or shorten `macro_step`"))
+
+
+def _mechanism_unit(spec: bg.CosimSpec, rollback: bool = False):
+    """The Exudyn unit of a co-simulated mechanism. With ``rollback`` (an iterated coupling) it
+    integrates with Exudyn's trapezoidal rule, the integrator whose state can be restored exactly;
+    else with generalized-α (numerical damping of the unresolved modes, no rollback)."""
     from bgdsl.library.mechanism import GEOMETRY_PARAMS
     from solvers.exudyn.geometry import MechanismGeometry
 
@@ -68,6 +148,8 @@ def _mechanism_unit(spec: bg.CosimSpec):
               "substeps": int(spec.params.get("substeps", 1)),
               "shaft_stiffness": spec.params.get("shaft_stiffness", 0.0),
               "shaft_damping": spec.params.get("shaft_damping", 0.0)}
+    if rollback:
+        common["integrator"] = "trapezoidal"
     if spec.kind == "rigid":
         from solvers.exudyn.rigid import RigidMechanismUnit
 
@@ -188,12 +270,13 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
 
     graph = compiled.graph
     cfg = dict(graph.settings.get("cosim") or {})
+    iteration, init = coupling_settings(cfg)
     model, _sends = _model_unit(compiled, settings)
     units = {MODEL_UNIT: model}
     connections = []
     bonds = []
     for name, spec in graph.cosim.items():
-        unit = _mechanism_unit(spec)
+        unit = _mechanism_unit(spec, rollback=iteration.active)
         units[unit.name] = unit
         for port in spec.sends:
             connections.append(((MODEL_UNIT, f"{name}.{port}"), (unit.name, port)))
@@ -211,8 +294,11 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     order = EXTRAPOLATION.get(str(cfg.get("extrapolation", "linear")), 1)
     others = [name for name in units if name != MODEL_UNIT]
     sequence = [MODEL_UNIT, *others] if str(cfg.get("master", "units")) == "model" else [*others, MODEL_UNIT]
-    master = Master(list(units.values()), connections, scheme=scheme, sequence=sequence, extrapolation=order,
-                    power_bonds=bonds, allow_algebraic_loops=True)
+    try:
+        master = Master(list(units.values()), connections, scheme=scheme, sequence=sequence, extrapolation=order,
+                        power_bonds=bonds, allow_algebraic_loops=True, iteration=iteration, init=init)
+    except RollbackUnsupported as exc:
+        raise CosimRefused(_refusal(compiled, exc, iteration.method)) from None
     macro = cfg.get("macro_step", 1e-3)
     if isinstance(macro, dict):  # adaptive(tol, min, max, initial)
         step = VariableStep(rtol=float(macro.get("tol", 1e-4)), h_min=macro.get("min"),
@@ -227,14 +313,18 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     # the unit's own record: the state at t0 and after each accepted step (a failing later unit
     # may leave one step more in it than the master accepted)
     y = np.array(model.history[: len(t)]).T.reshape(n_x, len(t))
+    if len(t) == 0:  # the initialisation failed: the partial result is the initial state
+        t, y = np.array([settings.t_start]), np.asarray(compiled.x0, dtype=float).reshape(n_x, 1)
     steps = int(result.stats.macro_steps)
-    failure = None
+    failure = diagnostic = None
     if result.failure is not None:
         failure = SolverFailure(float(t[-1]), str(result.failure.message), (), "co-simulation failed")
+        if isinstance(result.failure.error, CouplingConvergenceError):
+            diagnostic = _convergence_diagnostic(compiled, result.failure.error)
     stats = SolverStats(nfev=0, njev=0, nlu=0, n_steps=steps, status=0 if failure is None else -1,
                         message="co-simulation " + ("ok" if failure is None else "failed"), wall_time_s=wall)
     ode = OdeResult(t, y, stats, failure)
-    return CosimRun(ode, result, units, cfg)
+    return CosimRun(ode, result, units, cfg, diagnostic)
 
 
 def received_values(compiled, run: CosimRun) -> np.ndarray:
@@ -244,18 +334,25 @@ def received_values(compiled, run: CosimRun) -> np.ndarray:
     for j, full in enumerate(names):
         instance, port = full.rsplit(".", 1)
         key = f"{unit_name(instance)}.{port}"
-        out[:, j] = run.master.signals[key][: len(run.ode.t)]
+        received = run.master.signals[key][: len(run.ode.t)]
+        out[: len(received), j] = received  # none after a failed initialisation: 0 at t0
     return out
 
 
 def cosim_energy(run: CosimRun) -> dict:
     """Per co-simulated bond: energy as seen by the 1D side (E_A) and by the unit (E_B) and the
     coupling residual δE = E_A − E_B; per unit: its own energies (kinetic, potential, work)."""
-    bonds = {name: {"E_model_J": float(b.e_a[-1] - b.e_a[0]), "E_unit_J": float(b.e_b[-1] - b.e_b[0]),
-                    "residual_J": float(b.residual[-1] - b.residual[0])} for name, b in run.master.energy.items()}
+    bonds = {name: {"E_model_J": _change(b.e_a), "E_unit_J": _change(b.e_b), "residual_J": _change(b.residual)}
+             for name, b in run.master.energy.items()}
     units = {}
     for name, energies in run.master.unit_energy.items():
         if name == MODEL_UNIT:
             continue
-        units[name] = {k: float(np.asarray(v)[-1] - np.asarray(v)[0]) for k, v in energies.items()}
+        units[name] = {k: _change(v) for k, v in energies.items()}
     return {"bonds": bonds, "units": units}
+
+
+def _change(series) -> float:
+    """Last minus first value; 0 for a run that failed before recording any (its initialisation)."""
+    a = np.asarray(series, dtype=float)
+    return float(a[-1] - a[0]) if a.size else 0.0
