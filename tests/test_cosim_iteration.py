@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -191,3 +194,17 @@ def test_update_rules_on_a_linear_map() -> None:
         xv = acc.update(xv, gm @ xv + cv)
     np.testing.assert_allclose(xv, star, rtol=1e-10)
     assert math.isfinite(float(acc.update(xv, xv)[0]))  # a zero residual is a fixed point
+
+
+def test_the_python_api_example_of_the_docs_runs(tmp_path: Path) -> None:
+    """docs/cosim.md, *The master's Python API*: the example runs as written and prints its result."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "cosim.md").read_text()
+    section = doc.split("## The master's Python API", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code is not None
+    script = tmp_path / "example.py"
+    script.write_text(code.group(1))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=False,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr
+    assert "sweeps per macro step" in proc.stdout
