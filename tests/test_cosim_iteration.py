@@ -69,16 +69,21 @@ def test_initialisation_solves_the_loop_in_a_few_sweeps() -> None:
     assert r.signals["B.y"][0] == pytest.approx(loop.D_B / s, rel=1e-12)
 
 
+#: The three coarser macro steps of the benchmark's table (the finer ones only confirm the order and
+#: cost most of the time).
+STEPS = (0.04, 0.02, 0.01)
+
+
 @pytest.fixture(scope="module")
 def orders() -> dict:
-    return loop.order_table()
+    return loop.order_table(STEPS)
 
 
 @pytest.mark.parametrize("k", [0, 1, 2])
 def test_iterated_loop_converges_with_order_k_plus_1(orders, k: int) -> None:
-    """Fitted over H = 40 ms … 5 ms (measured 0.98, 1.98, 2.96). Band ±0.1: the fit is slightly
+    """Fitted over H = 40, 20, 10 ms (measured 0.97, 1.97, 2.95). Band ±0.1: the fit is slightly
     below k + 1 because the coarsest step is not yet asymptotic (the local orders rise towards
-    k + 1: 0.96 → 0.99, 1.96 → 1.99, 2.94 → 2.98)."""
+    k + 1 with smaller H: 0.96 → 0.99, 1.96 → 2.00, 2.94 → 2.99 down to 2.5 ms)."""
     errors, sweeps, order = orders[k]
     assert abs(order - (k + 1)) <= 0.1, (errors, order)
     assert all(b < a for a, b in zip(errors, errors[1:]))
@@ -208,3 +213,30 @@ def test_the_python_api_example_of_the_docs_runs(tmp_path: Path) -> None:
                           cwd=Path(__file__).resolve().parents[1])
     assert proc.returncode == 0, proc.stderr
     assert "sweeps per macro step" in proc.stdout
+
+
+def _stiff_pair(k_rate: float) -> list:
+    """A: y = −u (feedthrough, no dynamics); B: ẋ = K·u, output x (no feedthrough); u_A = x,
+    u_B = y_A, so ẋ = −K·x, x = e^(−K·t). Iterated with sequence (A, B), a sweep maps the guess of x
+    at the step's end to x(0) − K·∫(interpolated guess): with linear interpolation its slope is
+    −K·H/2, so plain fixed point converges only for H < 2/K."""
+    from solvers.cosim import OdeUnit
+
+    a = OdeUnit("A", lambda t, x, u: [0.0], [0.0], inputs=("u",), outputs=("y",),
+                output_map=lambda t, x, u: [-u[0]], state_names=("z",))
+    b = OdeUnit("B", lambda t, x, u: [k_rate * u[0]], [1.0], inputs=("u",), outputs=("x",), state_names=("x",))
+    return [a, b]
+
+
+def test_a_step_that_does_not_converge_is_retried_shorter_when_steps_may_be_rejected() -> None:
+    rate = 100.0
+    it = Iteration("fixed_point", tol=1e-10, max_iter=30)
+    fixed = Master(_stiff_pair(rate), ["A.y -> B.u", "B.x -> A.u"], iteration=it).run(0.0, 0.2, FixedStep(0.05))
+    assert fixed.failure is not None and fixed.failure.phase == "iterate" and fixed.failure.signal == "B.x"
+    r = Master(_stiff_pair(rate), ["A.y -> B.u", "B.x -> A.u"], iteration=it).run(
+        0.0, 0.2, VariableStep(rtol=1e-3, atol=1e-6, h_initial=1e-3))
+    assert r.ok and r.t[-1] == 0.2
+    assert any(math.isinf(x.error) for x in r.rejected)  # not converged in 30 sweeps: retried, not failed
+    assert np.all(rate * r.h / 2 < 1)  # every accepted step is one the iteration can converge on
+    # the error controller's rtol 1e-3 on a signal decaying from 1: measured 1.9e-5
+    assert np.max(np.abs(r.signals["B.x"] - np.exp(-rate * r.t))) < 1e-3

@@ -69,7 +69,9 @@ Iteration of a macro step (``iteration=Iteration(method, tol, max_iter, relaxati
     the fresh values F(x); the units are rolled back to T_n (``set_state``) and the sweep repeated
     on the next guess from `solvers.cosim.iteration` (constant or Aitken relaxation, IQN-ILS) until
     |F(x) − x| is within the tolerance, else the run fails with a `CouplingConvergenceError` naming
-    the signal, its unit and the time. The first sweep is exactly the non-iterative step (its guess
+    the signal, its unit and the time (with error-controlled steps that may be rejected, the step
+    is first retried shorter, by f_min, down to h_min). The first sweep is exactly the
+    non-iterative step (its guess
     is the extrapolation), and its extrapolation stays the predictor of the error estimate (E2),
     which then measures predictor against converged corrector. Converged, the coupling is implicit:
     stable for any loop gain the iteration can solve, of global order k + 1 (measured in
@@ -895,7 +897,17 @@ class Master:
         may_reject = st.reject and not in_ramp
         saved = self._save(st) if (may_reject or self._acc is not None) else None
         while True:  # attempts of this step (more than one only with rejection)
-            att = self._attempt(st, saved)
+            try:
+                att = self._attempt(st, saved)
+            except _UnitFailure as exc:
+                # An iteration that does not converge is retried on a shorter step when steps may be
+                # rejected: a dynamic loop (a stiff coupling) contracts faster on a shorter step.
+                if not (may_reject and isinstance(exc.failure.error, CouplingConvergenceError)
+                        and st.hn > st.h_min * (1 + C.TIME_RTOL)):
+                    raise
+                assert saved is not None
+                self._reject(st, saved, math.inf, 1)
+                continue
             err, defect, degree, p = self._estimate(st, att)
             if may_reject and err > 1.0 and st.hn > st.h_min * (1 + C.TIME_RTOL):
                 assert saved is not None
