@@ -13,7 +13,10 @@ CI runs `--smoke`).
    and the master's own time per macro step in µs (wall time minus the time inside the units), for
    each scheme and k, fixed and error-controlled steps.
 
-    python benchmarks/cosim_lim.py [--smoke] [--steps 1e-2 5e-3 ...] [--overhead-steps N]
+   With ``--iterate METHOD`` (fixed_point, aitken, iqn_ils) every macro step of part 1 is iterated
+   to convergence (tol 1e-12): the coupling becomes implicit, the orders stay k + 1.
+
+    python benchmarks/cosim_lim.py [--smoke] [--steps 1e-2 5e-3 ...] [--overhead-steps N] [--iterate M]
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solvers.cosim import CosimUnit, FixedStep, Master, OdeUnit, PowerBond, VariableStep  # noqa: E402
+from solvers.cosim import CosimUnit, FixedStep, Iteration, Master, OdeUnit, PowerBond, VariableStep  # noqa: E402
 
 M1 = M2 = 1.0
 K1, KC, K2 = 10.0, 100.0, 1000.0
@@ -89,8 +92,10 @@ class Trivial(CosimUnit):
         self.x = state
 
 
-def accuracy(steps: list[float]) -> None:
-    print("1. LIM two-mass oscillator, f-s coupling, t_end = 1 s, fixed H, consistent start (ramp)")
+def accuracy(steps: list[float], iterate: str = "none") -> None:
+    iteration = Iteration(iterate, tol=1e-12, max_iter=50)
+    print("1. LIM two-mass oscillator, f-s coupling, t_end = 1 s, fixed H, consistent start (ramp)"
+          + (f", every macro step iterated ({iterate})" if iteration.active else ""))
     head = (f"{'scheme':<12} {'k':>2} {'H [s]':>9} {'err x1 [m]':>11} {'err x2 [m]':>11} {'p1':>5} {'p2':>5} "
             f"{'dE(1s) [J]':>11} {'steps/s':>8}")
     print(head)
@@ -102,7 +107,7 @@ def accuracy(steps: list[float]) -> None:
             for i, h in enumerate(steps):
                 s1, s2 = lim_units()
                 m = Master([s1, s2], CONNECTIONS, scheme=scheme, sequence=seq, extrapolation=k,
-                           power_bonds=[PowerBond(("S1", "fc"), ("S2", "v2"), name="bond")])
+                           power_bonds=[PowerBond(("S1", "fc"), ("S2", "v2"), name="bond")], iteration=iteration)
                 r = m.run(0.0, 1.0, FixedStep(h))
                 if not r.ok:
                     print(f"{label:<12} {k:>2} {h:>9.3g}  failed: {r.failure.message if r.failure else ''}")
@@ -159,11 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--smoke", action="store_true", help="two step sizes and a short overhead run")
     ap.add_argument("--steps", type=float, nargs="+", default=None, help="macro steps H [s]")
     ap.add_argument("--overhead-steps", type=int, default=None)
+    ap.add_argument("--iterate", default="none", choices=("none", "fixed_point", "aitken", "iqn_ils"),
+                    help="iterate every macro step of the accuracy table")
     args = ap.parse_args(argv)
     steps = args.steps or ([1e-2, 5e-3] if args.smoke else [1e-2, 5e-3, 2.5e-3, 1.25e-3, 6.25e-4])
     n_over = args.overhead_steps or (2000 if args.smoke else 20000)
     print(f"python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}\n")
-    accuracy(sorted(steps, reverse=True))
+    accuracy(sorted(steps, reverse=True), args.iterate)
     overhead(n_over)
     return 0
 
