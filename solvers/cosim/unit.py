@@ -50,10 +50,14 @@ Methods
     can_rollback : bool (property)
         True if `get_state`/`set_state` work. The variable-step master then rejects steps whose error
         estimate is too large: it saves every unit's state before a step and restores it to retry.
+        An iterating master (`solvers.cosim.iteration`) needs it of every unit: it restores them
+        before each sweep of a macro step after the first.
     get_state() -> object, set_state(state) -> None
         Optional (only with ``can_rollback``). `get_state` returns an opaque snapshot of everything
-        that determines later results (time, state, the outputs); `set_state` restores it, and the
-        same snapshot may be restored more than once. The Exudyn unit maps them to
+        that determines later results (time, state, the outputs, and what the unit's integrator
+        carries from step to step, such as its next internal step); `set_state` restores it, and
+        the same snapshot may be restored more than once: a step repeated from it on the same
+        inputs must give the same outputs. The Exudyn unit maps them to
         ``mbs.systemData.GetSystemState/SetSystemState``.
     energy() -> dict[str, float]
         Optional: energies the unit reports at its current time, in J, e.g. ``{"stored": E_s,
