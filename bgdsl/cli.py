@@ -671,6 +671,7 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     returns (exit code for this variant, its summary or None)."""
     from bgdsl.diagnostics import CompileError
     from bgdsl.runner import diagnose
+    from bgdsl.runner.cosim import CosimRefused
     from bgdsl.runner.outdir import OutputLocked
     from bgdsl.runner.publish import run_and_report
     from bgdsl.runner.simulate import VariantInterrupted, variant_directory
@@ -686,10 +687,15 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     except CompileError as exc:  # a model problem found when the run builds its units (an FMU, …)
         emit(exc.diagnostics, args.messages)
         return EXIT_MODEL, None
+    except CosimRefused as exc:  # a coupling that cannot run as configured: a model error
+        emit([exc.diagnostic], args.messages)
+        return EXIT_MODEL, None
     except VariantInterrupted as exc:
         emit([diagnose.interrupted_diagnostic(cm, exc)], args.messages)
         return exc.stop.exit_code, None
     if not run.ok:
+        if getattr(run.cosim, "diagnostic", None) is not None:  # a coupling that did not converge
+            emit([run.cosim.diagnostic], args.messages)
         emit([diagnose.failure_diagnostic(cm, run, timeout)], args.messages)
         return EXIT_SIM, doc
     stats, bal = run.ode.stats, ledger.balance

@@ -105,6 +105,10 @@ CODES: dict[str, str] = {
     "EX072": "cannot export an FMU: no working C compiler or no FMI platform for this machine",
     "EX073": "FMU file name is not a valid model identifier",
     "EX074": "a model with an `fmu.interface` boundary cannot be run, only exported",
+    "EX060": "invalid co-simulation coupling setting",
+    "EX061": "co-simulation coupling iteration did not converge",
+    "EX062": "coupling iteration needs a unit that can roll back",
+    "EX063": "co-simulation initialisation did not converge",
     # ---- warnings
     "WR001": "unused parameter",
     "WR002": "element not connected",

@@ -50,10 +50,14 @@ Methods
     can_rollback : bool (property)
         True if `get_state`/`set_state` work. The variable-step master then rejects steps whose error
         estimate is too large: it saves every unit's state before a step and restores it to retry.
+        An iterating master (`solvers.cosim.iteration`) needs it of every unit: it restores them
+        before each sweep of a macro step after the first.
     get_state() -> object, set_state(state) -> None
         Optional (only with ``can_rollback``). `get_state` returns an opaque snapshot of everything
-        that determines later results (time, state, the outputs); `set_state` restores it, and the
-        same snapshot may be restored more than once. The Exudyn unit maps them to
+        that determines later results (time, state, the outputs, and what the unit's integrator
+        carries from step to step, such as its next internal step); `set_state` restores it, and
+        the same snapshot may be restored more than once: a step repeated from it on the same
+        inputs must give the same outputs. The Exudyn unit maps them to
         ``mbs.systemData.GetSystemState/SetSystemState``.
     energy() -> dict[str, float]
         Optional: energies the unit reports at its current time, in J, e.g. ``{"stored": E_s,
@@ -385,12 +389,16 @@ class OdeUnit(CosimUnit):
                 )
         return {o: float(v) for o, v in zip(self.outputs, vals)}
 
-    def get_state(self) -> tuple[float, np.ndarray, np.ndarray]:
-        return self._t, self._x.copy(), self._u.copy()
+    def get_state(self) -> tuple[float, np.ndarray, np.ndarray, float | None]:
+        # The first internal step of the next macro step is part of the state: a step repeated from
+        # a restored state must take the same internal steps, or an iteration of the macro step
+        # would see the integrator's error change between its sweeps.
+        return self._t, self._x.copy(), self._u.copy(), self._h_internal
 
-    def set_state(self, state: tuple[float, np.ndarray, np.ndarray]) -> None:
-        t, x, u = state
+    def set_state(self, state: tuple[float, np.ndarray, np.ndarray, float | None]) -> None:
+        t, x, u, h_internal = state
         self._t, self._x, self._u = float(t), np.array(x, dtype=float), np.array(u, dtype=float)
+        self._h_internal = h_internal
 
     def energy(self) -> dict[str, float]:
         if self._energy is None:
