@@ -26,6 +26,9 @@ CODES: dict[str, str] = {
     "ES011": "invalid junction (only `0` and `1` are junctions)",
     "ES012": "invalid escape or string",
     "ES020": "an unquoted import is not a library name (a path needs quotes)",
+    "ES040": "table file cannot be read",
+    "ES041": "malformed table file (header, cell, row length)",
+    "ES042": "table rows are not a grid (an axis not increasing, too few points, missing or extra rows)",
     # ---- ER: names, imports, structure
     "ER001": "undefined name",
     "ER002": "duplicate name",
@@ -51,6 +54,10 @@ CODES: dict[str, str] = {
     "ER032": "no evaluable loss law for this component type (`--at`)",
     "ER033": "malformed operating point (`--at`): an item is not `key = value`",
     "ER034": "the loss law refuses the operating point (unknown designation, missing catalogue data)",
+    "ER080": "name not defined inside a function (a function sees its parameters and locals only)",
+    "ER081": "recursive function call",
+    "ER082": "function or table named like a built-in function or constant",
+    "ER083": "unknown out-of-range policy of a table",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
@@ -58,6 +65,11 @@ CODES: dict[str, str] = {
     "EU004": "parameter defined in terms of itself",
     "EU005": "expression not allowed here (time or signals in a parameter, a string where a number is needed …)",
     "EU030": "invalid value in an operating point (`--at`): no number, missing or wrong unit, bad choice",
+    "EU040": "wrong, missing or unknown arguments of a function or table",
+    "EU041": "argument dimension differs from the parameter's unit (or the table axis's)",
+    "EU042": "function result dimension differs from its declared unit",
+    "EU043": "a condition where a number is needed, or a number where a condition is needed",
+    "EU044": "table argument outside its axis (policy `outside error`)",
     # ---- EV: variants and fidelity selection
     "EV001": "variant extends an unknown variant",
     "EV002": "variant inheritance cycle",

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from bgdsl.constants import LOOP_FD_STEP, LOOP_MAX_ITER, LOOP_RTOL
+from bgdsl.ir.tables import TableData, interpolate
 
 
 class LoopError(ArithmeticError):
@@ -24,6 +25,18 @@ class LoopError(ArithmeticError):
 
 def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0 * x)  # 0.0 * x keeps NaN a NaN
+
+
+def table(name: str, axis_names: tuple[str, ...], axes: tuple[tuple[float, ...], ...],
+          values: tuple[float, ...], outside: str):
+    """The interpolation of one table of the model (`bgdsl.ir.tables.interpolate`), bound to its
+    data; outside its axes with policy `error` it raises TableRangeError (the run stops there)."""
+    data = TableData(name, "", axis_names, axes, values, outside)
+
+    def look_up(*xs: float) -> float:
+        return interpolate(data, *xs)
+
+    return look_up
 
 
 def _pow(a: float, b: float) -> float:

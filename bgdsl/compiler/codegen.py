@@ -27,11 +27,12 @@ from types import ModuleType
 
 from bgdsl.cache import prune, touch
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
-from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.compiler.expr import spec_of
 from bgdsl.compiler.linear import LtiForm, extract_lti
 from bgdsl.constants import CACHE_DIR_NAME, LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.tables import TableData
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2, "^": 4}
 
@@ -44,6 +45,12 @@ class Names:
         self.used: set[str] = {"t", "x", "math", "np", "rt"}
         self.externs: dict[tuple, str] = {}  # (ref, params) → module-level name of the bound function
         self.inputs: dict[str, int] = {}  # co-simulation input → index in the module's `_U`
+        self.tables: dict[TableData, str] = {}  # table → module-level name of its interpolation
+
+    def table(self, data: TableData) -> str:
+        if data not in self.tables:
+            self.tables[data] = f"_tab{len(self.tables)}"
+        return self.tables[data]
 
     def extern(self, ref: str, params: tuple[tuple[str, float], ...]) -> str:
         key = (ref, params)
@@ -118,8 +125,14 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
     if isinstance(expr, bg.FCall):
         if expr.func in ("min", "max") and len(expr.args) == 1:  # Python's min(x) wants an iterable
             return emit_expr(expr.args[0], names, parent)
-        spec = FUNCTIONS[expr.func]
-        return f"{spec.py}({', '.join(emit_expr(a, names) for a in expr.args)})"
+        spec = spec_of(expr.func)
+        args = [emit_expr(a, names) for a in expr.args]
+        if spec.rule == "operator":  # a conditional or a condition: a template, never a call
+            return spec.py.format(*args)
+        return f"{spec.py}({', '.join(args)})"
+    if isinstance(expr, bg.FTable):
+        fn = names.table(expr.table) if isinstance(names, Names) else expr.table.name
+        return f"{fn}({', '.join(emit_expr(a, names) for a in expr.args)})"
     raise TypeError(f"cannot emit {expr!r}")
 
 
@@ -168,6 +181,17 @@ def _loop_lines(loop: Loop, n: int, names: Names, ind: str) -> list[str]:
     lhs_vals = ", ".join(vals) + ("," if vals else "")
     out.append(f"{ind}({', '.join(tears)},), ({lhs_vals}) = _sol" if vals else
                f"{ind}({', '.join(tears)},), _ = _sol")
+    return out
+
+
+def _table_lines(names: Names) -> list[str]:
+    """Every table once, as constant tuples bound to the one interpolation (`rt.table`); the text
+    is floats, the policy word and the table's name (an identifier)."""
+    out = []
+    for data, ident in names.tables.items():
+        axes = ", ".join(py_floats(a) for a in data.axes)
+        out.append(f"{ident} = rt.table({data.name!r}, {data.axis_names!r}, ({axes},), "
+                   f"{py_floats(data.values)}, {data.outside!r})")
     return out
 
 
@@ -230,6 +254,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         f"VARIABLES = {tuple(var_list)!r}",
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
         *_extern_lines(names),
+        *_table_lines(names),
         f"EXT_INPUTS = {tuple(sorted(names.inputs, key=names.inputs.get))!r}",
         f"_U = [0.0] * {len(names.inputs)}  # co-simulation inputs, set by the runner before each call",
         "",

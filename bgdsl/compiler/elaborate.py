@@ -19,13 +19,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from bgdsl.compiler.dims import const_dim
-from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal
+from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal, spec_of
 from bgdsl.compiler.primitives import PRIMITIVES
 from bgdsl.compiler.scope import Override, ParamScope
 from bgdsl.compiler.variants import fidelity_choice
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.callables import using
 from bgdsl.ir.program import ComponentType, Program
+from bgdsl.ir.tables import TableRangeError, interpolate
 from bgdsl.source import Span
 from bgdsl.syntax import ast
 from bgdsl.units import Quantity
@@ -402,33 +404,66 @@ class Elaborator:
             raise CompileError(diags)
 
     # ------------------------------------------------------------ expressions
-    def _flatten(self, expr: ast.Expr, ctx: _Ctx, law_var: str | None = None) -> bg.FExpr:
-        """An AST expression → FExpr with names resolved in `ctx` and constants folded."""
+    def _flatten(self, expr: ast.Expr, ctx: _Ctx, law_var: str | None = None,
+                 bound: Mapping[str, bg.FExpr] | None = None) -> bg.FExpr:
+        """An AST expression → FExpr with names resolved in `ctx` and constants folded. A call of
+        a user function is inlined: its body is flattened with `bound` (its parameters and locals
+        → their flat expressions), which then replaces the names of `ctx` (a body sees nothing else)."""
+        def flat(e: ast.Expr) -> bg.FExpr:
+            return self._flatten(e, ctx, law_var, bound)
+
         if isinstance(expr, ast.Number):
             return bg.FConst(literal(expr).value)
         if isinstance(expr, ast.String):
             raise _fail("EU005", "a string cannot be used in a run-time expression", expr.span)
         if isinstance(expr, ast.Ref):
+            if bound is not None and expr.parts[0] not in CONSTANTS:
+                return bound[expr.parts[0]]
             return self._ref(expr, ctx, law_var)
         if isinstance(expr, ast.Neg):
-            inner = self._flatten(expr.operand, ctx, law_var)
+            inner = flat(expr.operand)
             return bg.FConst(-inner.value) if isinstance(inner, bg.FConst) else bg.FNeg(inner)
         if isinstance(expr, ast.BinOp):
-            left = self._flatten(expr.left, ctx, law_var)
-            right = self._flatten(expr.right, ctx, law_var)
+            left = flat(expr.left)
+            right = flat(expr.right)
             if isinstance(left, bg.FConst) and isinstance(right, bg.FConst):
                 return bg.FConst(_fold(expr.op, left.value, right.value, expr.span))
             return bg.FBin(expr.op, left, right)
+        if isinstance(expr, ast.If):
+            cond = flat(expr.cond)
+            if isinstance(cond, bg.FConst):  # decided now: the other branch is not compiled
+                return flat(expr.then if cond.value else expr.orelse)
+            return bg.FCall("if", (cond, flat(expr.then), flat(expr.orelse)))
+        if isinstance(expr, ast.Compare | ast.Logic):
+            return _call_node(expr.op, (flat(expr.left), flat(expr.right)), expr.span)
+        if isinstance(expr, ast.Not):
+            return _call_node("not", (flat(expr.operand),), expr.span)
         if isinstance(expr, ast.Call):
-            args = tuple(self._flatten(a.value, ctx, law_var) for a in expr.args)
+            if expr.func not in FUNCTIONS:
+                return self._user_call(expr, flat)
+            return _call_node(expr.func, tuple(flat(a.value) for a in expr.args), expr.span)
+        raise _fail("EU003", "cannot compile this expression", getattr(expr, "span", None))
+
+    def _user_call(self, expr: ast.Call, flat) -> bg.FExpr:
+        """A function call inlined, or a table look-up (the resolver checked names and dimensions)."""
+        env = self.program.callables
+        fn = env.functions.get(expr.func)
+        names = [p.name for p in fn.params] if fn is not None else list(env.tables[expr.func].data.axis_names)
+        given = {n: a for n, a in zip(names, (a for a in expr.args if a.name is None))}
+        given.update({a.name: a for a in expr.args if a.name is not None})
+        args = tuple(flat(given[n].value) for n in names)
+        if fn is None:
+            table = env.tables[expr.func].data
             if all(isinstance(a, bg.FConst) for a in args):
                 try:
-                    value = float(FUNCTIONS[expr.func].impl(*(a.value for a in args)))
-                except (ValueError, OverflowError, ZeroDivisionError) as exc:
-                    raise _fail("EU003", f"`{expr.func}` is not defined here ({exc})", expr.span) from None
-                return bg.FConst(_folded(value, [a.value for a in args], expr.span))
-            return bg.FCall(expr.func, args)
-        raise _fail("EU003", "cannot compile this expression", getattr(expr, "span", None))
+                    return bg.FConst(interpolate(table, *(a.value for a in args)))
+                except TableRangeError as exc:
+                    raise _fail("EU044", str(exc), expr.span) from None
+            return bg.FTable(table, args)
+        bound: dict[str, bg.FExpr] = dict(zip(names, args))
+        for local in fn.locals:
+            bound[local.name] = self._flatten(local.value, None, None, bound)
+        return self._flatten(fn.value, None, None, bound)
 
     def _ref(self, ref: ast.Ref, ctx: _Ctx, law_var: str | None) -> bg.FExpr:
         head = ref.parts[0]
@@ -470,15 +505,18 @@ def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:
     """`expr` with its law variable replaced by `value`."""
     if isinstance(expr, bg.FLaw):
         return value
-    if isinstance(expr, bg.FBin):
-        return bg.FBin(expr.op, _substitute_law(expr.left, value), _substitute_law(expr.right, value))
-    if isinstance(expr, bg.FNeg):
-        return bg.FNeg(_substitute_law(expr.operand, value))
-    if isinstance(expr, bg.FCall):
-        return bg.FCall(expr.func, tuple(_substitute_law(a, value) for a in expr.args))
-    if isinstance(expr, bg.FExt):
-        return bg.FExt(expr.ref, expr.params, tuple(_substitute_law(a, value) for a in expr.args))
-    return expr
+    return bg.map_args(expr, lambda a: _substitute_law(a, value))
+
+
+def _call_node(func: str, args: tuple[bg.FExpr, ...], span: Span) -> bg.FExpr:
+    """A call of a built-in function or an operator, folded when every argument is constant."""
+    if all(isinstance(a, bg.FConst) for a in args):
+        try:
+            value = float(spec_of(func).impl(*(a.value for a in args)))
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            raise _fail("EU003", f"`{func}` is not defined here ({exc})", span) from None
+        return bg.FConst(_folded(value, [a.value for a in args], span))
+    return bg.FCall(func, args)
 
 
 def _fold(op: str, a: float, b: float, span: Span) -> float:
@@ -554,7 +592,8 @@ def elaborate(program: Program, variant: str | None = None, uses: Sequence[tuple
     """Flatten `program` for `variant` (see the module docstring). Raises CompileError."""
     if variant not in (None, "default") and variant not in program.variants:
         raise _fail("EV005", f"model `{program.name}` has no variant `{variant}`", program.root.name_span)
-    return Elaborator(program, variant, uses, sets).run()
+    with using(program.callables):
+        return Elaborator(program, variant, uses, sets).run()
 
 
 __all__ = ["elaborate", "evaluate_settings", "math"]

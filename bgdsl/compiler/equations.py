@@ -107,15 +107,7 @@ class _Builder:
         if isinstance(expr, bg.FLaw):
             assert law_value is not None
             return law_value
-        if isinstance(expr, bg.FBin):
-            return bg.FBin(expr.op, self.sub(expr.left, law_value), self.sub(expr.right, law_value))
-        if isinstance(expr, bg.FNeg):
-            return bg.FNeg(self.sub(expr.operand, law_value))
-        if isinstance(expr, bg.FCall):
-            return bg.FCall(expr.func, tuple(self.sub(a, law_value) for a in expr.args))
-        if isinstance(expr, bg.FExt):
-            return bg.FExt(expr.ref, expr.params, tuple(self.sub(a, law_value) for a in expr.args))
-        return expr
+        return bg.map_args(expr, lambda a: self.sub(a, law_value))
 
     def signal_var(self, name: str) -> str:
         return var_name("s", name)

@@ -16,6 +16,15 @@ Function rules (x, y quantities; "same" = all arguments must share one dimension
   sqrt(x) : dim^(1/2);  abs(x), sign(x)·, floor, ceil : same dim (sign → dimensionless)
   min, max (≥ 1 args), hypot : same → same;  atan2(y, x) : same → dimensionless
   x ^ y : y dimensionless; a dimensioned x needs a constant y.
+
+Conditions (`a < b`, `and`, `or`, `not`) stand only after `if`; a comparison needs one dimension
+on both sides; `if c then a else b` needs one dimension in both branches and, when `c` is known,
+evaluates only the branch it takes. A call of a name that is no built-in function is a call of a
+user function or table of the active program (`bgdsl.ir.callables`): the arguments must
+have the dimensions of the declared parameters (the table's axes), the body is evaluated with the
+parameters bound, and its result must have the declared dimension. Problems inside a body are
+reported at the body; a function that calls itself, directly or through others, is ER081 at the
+call that closes the cycle.
 """
 
 from __future__ import annotations
@@ -23,8 +32,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
+from contextvars import ContextVar
 from dataclasses import dataclass
 
+from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.ir.callables import LoadedTable, active
+from bgdsl.ir.tables import TableRangeError, interpolate
+from bgdsl.names import did_you_mean
 from bgdsl.source import Span
 from bgdsl.syntax import ast
 from bgdsl.units import DIMENSIONLESS, Dim, DimensionError, Quantity, UnitError, parse_unit
@@ -83,6 +97,29 @@ FUNCTIONS: dict[str, FunctionSpec] = {
     "hypot": FunctionSpec(2, 2, "same", math.hypot, "math.hypot", "bg_hypot"),
     "atan2": FunctionSpec(2, 2, "atan2", math.atan2, "math.atan2", "atan2"),
 }
+
+#: The conditional and the conditions, as flat calls (`bgdsl.ir.bondgraph.FCall`): no name a model
+#: can write (the words are keywords, the rest symbols). `py` and `c` are format templates of the
+#: arguments' text; `impl` folds constants (a condition is 1.0 or 0.0).
+OPERATORS: dict[str, FunctionSpec] = {
+    "if": FunctionSpec(3, 3, "operator", lambda c, a, b: a if c else b, "({1} if {0} else {2})",
+                       "({0} ? {1} : {2})"),
+    "and": FunctionSpec(2, 2, "operator", lambda a, b: float(bool(a) and bool(b)), "({0} and {1})",
+                        "({0} && {1})"),
+    "or": FunctionSpec(2, 2, "operator", lambda a, b: float(bool(a) or bool(b)), "({0} or {1})",
+                       "({0} || {1})"),
+    "not": FunctionSpec(1, 1, "operator", lambda a: float(not a), "(not {0})", "(!{0})"),
+    **{op: FunctionSpec(2, 2, "operator", fn, f"({{0}} {op} {{1}})", f"({{0}} {op} {{1}})")
+       for op, fn in (("<", lambda a, b: float(a < b)), ("<=", lambda a, b: float(a <= b)),
+                      (">", lambda a, b: float(a > b)), (">=", lambda a, b: float(a >= b)),
+                      ("==", lambda a, b: float(a == b)), ("!=", lambda a, b: float(a != b)))},
+}
+
+
+def spec_of(func: str) -> FunctionSpec:
+    """The spec of a flat call's function: a built-in function or an operator."""
+    return FUNCTIONS.get(func) or OPERATORS[func]
+
 
 #: Named constants of the language (dimensionless).
 CONSTANTS: dict[str, float] = {"pi": math.pi}
@@ -158,7 +195,205 @@ def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value | Unknown]) -> Va
         return _binop(expr, lookup)
     if isinstance(expr, ast.Call):
         return _call(expr, lookup)
+    if isinstance(expr, ast.If):
+        return _if(expr, lookup)
+    if isinstance(expr, ast.Compare | ast.Logic | ast.Not):
+        raise ExprError("EU043", "a condition is not a number", expr.span,
+                        help="use it as the condition of `if … then … else …`")
     raise ExprError("EU003", f"cannot evaluate {type(expr).__name__}", getattr(expr, "span", None))
+
+
+def annotation_dim(unit: ast.UnitAnnotation) -> Dim:
+    """The dimension of a unit annotation (raises ExprError EU001 for an unknown unit)."""
+    try:
+        return parse_unit(unit.text)[1]
+    except UnitError as exc:
+        raise ExprError("EU001", exc.message, unit.span, exc.hint) from None
+    except DimensionError as exc:  # defensive: parse_unit reports through UnitError
+        raise ExprError("EU001", str(exc), unit.span) from None
+
+
+# ---------------------------------------------------------------- conditions
+
+
+def condition(expr: ast.Expr, lookup: Callable[[ast.Ref], Value | Unknown]) -> bool | None:
+    """The truth of a condition; None when it depends on run-time values."""
+    if isinstance(expr, ast.Not):
+        inner = condition(expr.operand, lookup)
+        return None if inner is None else not inner
+    if isinstance(expr, ast.Logic):
+        a, b = condition(expr.left, lookup), condition(expr.right, lookup)
+        if expr.op == "and":
+            return False if a is False or b is False else (None if a is None or b is None else True)
+        return True if a is True or b is True else (None if a is None or b is None else False)
+    if isinstance(expr, ast.Compare):
+        left = _number(evaluate(expr.left, lookup), expr.left.span, "a comparison")
+        right = _number(evaluate(expr.right, lookup), expr.right.span, "a comparison")
+        if isinstance(left, Unknown) or isinstance(right, Unknown):
+            return None
+        if left.dim != right.dim:
+            raise ExprError("EU002", f"dimension mismatch: `{expr.op}` compares {left.dim} with {right.dim}",
+                            expr.span, help="both sides of a comparison need the same dimension "
+                                            "(write `x > 0 N*m`, not `x > 0`, for a torque)")
+        if math.isnan(left.value) or math.isnan(right.value):
+            return None
+        return bool(OPERATORS[expr.op].impl(left.value, right.value))
+    raise ExprError("EU043", "a condition is needed here: a comparison (`<`, `<=`, `>`, `>=`, `==`, `!=`), "
+                    "possibly joined by `and`, `or`, `not`", getattr(expr, "span", None))
+
+
+def _if(expr: ast.If, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
+    taken = condition(expr.cond, lookup)
+    if taken is not None:  # a known condition: the other branch is never evaluated (it may be undefined)
+        branch = expr.then if taken else expr.orelse
+        return _number(evaluate(branch, lookup), branch.span, "`if`")
+    a = _number(evaluate(expr.then, lookup), expr.then.span, "`if`")
+    b = _number(evaluate(expr.orelse, lookup), expr.orelse.span, "`if`")
+    if isinstance(a, Quantity) and isinstance(b, Quantity):
+        if a.dim != b.dim:
+            raise ExprError("EU002", f"dimension mismatch: the branches of `if` are in {a.dim} and {b.dim}",
+                            expr.span, help="both branches need the same dimension")
+        return Quantity(math.nan, a.dim)
+    known = a if isinstance(a, Quantity) else b
+    return Quantity(math.nan, known.dim) if isinstance(known, Quantity) else UNKNOWN
+
+
+# ---------------------------------------------------------------- user functions and tables
+
+#: The user functions being evaluated, outermost first (a call of one of them again is recursion).
+_CALLING: ContextVar[tuple[str, ...]] = ContextVar("bgdsl_calling", default=())
+
+
+def _bind(expr: ast.Call, names: list[str], what: str) -> list[ast.Arg]:
+    """The arguments of a call in the order of `names` (positional first, then by name)."""
+    bound: dict[str, ast.Arg] = {}
+    positional = True
+    for i, arg in enumerate(expr.args):
+        if arg.name is None:
+            if not positional:
+                raise ExprError("EU040", "a positional argument after a named one", arg.span,
+                                help="write the named arguments last")
+            if i >= len(names):
+                raise ExprError("EU040", f"{what} takes {len(names)} argument{'s' if len(names) != 1 else ''}, "
+                                f"got {len(expr.args)}", expr.func_span,
+                                help=f"its parameters: {', '.join(names) or 'none'}")
+            bound[names[i]] = arg
+            continue
+        positional = False
+        if arg.name not in names:
+            raise ExprError("EU040", f"{what} has no parameter `{arg.name}`", arg.name_span or arg.span,
+                            help=did_you_mean(arg.name, names) or f"its parameters: {', '.join(names) or 'none'}")
+        if arg.name in bound:
+            raise ExprError("EU040", f"`{arg.name}` is given twice", arg.name_span or arg.span)
+        bound[arg.name] = arg
+    missing = [n for n in names if n not in bound]
+    if missing:
+        raise ExprError("EU040", f"{what} is missing the argument{'s' if len(missing) > 1 else ''} "
+                        + ", ".join(f"`{n}`" for n in missing), expr.func_span,
+                        help=f"its parameters: {', '.join(names)}")
+    return [bound[n] for n in names]
+
+
+def _argument(arg: ast.Arg, want: Dim, lookup, what: str, declared: str) -> Quantity:
+    """One argument, checked against the dimension of its parameter (NaN when only known at run time)."""
+    value = _number(evaluate(arg.value, lookup), arg.span, what)
+    if isinstance(value, Unknown):
+        return Quantity(math.nan, want)
+    if value.dim != want:
+        raise ExprError("EU041", f"dimension mismatch: {what} takes {want} here, this argument is in "
+                        f"{value.dim}", arg.value.span, help=f"the parameter is declared `{declared}`")
+    return value
+
+
+def apply_function(fn: ast.Function, args: list[Quantity]) -> Quantity:
+    """The value of `fn` at `args` (dimensions already checked): locals in order, then the result,
+    which must have the declared dimension (EU042, at the `return` expression)."""
+    bindings: dict[str, Value | Unknown] = {p.name: a for p, a in zip(fn.params, args)}
+
+    def lookup(ref: ast.Ref) -> Value | Unknown:
+        if len(ref.parts) == 1 and ref.parts[0] in bindings:
+            return bindings[ref.parts[0]]
+        raise ExprError("ER080", f"`{ref.dotted}` is not defined in function `{fn.name}`", ref.span,
+                        help=did_you_mean(ref.dotted, list(bindings)) or
+                        "a function sees only its parameters, its locals defined above the use, the "
+                        "constants and other functions; pass anything else as a parameter")
+
+    for local in fn.locals:
+        bindings[local.name] = _number(evaluate(local.value, lookup), local.value.span, "a local definition")
+    result = _number(evaluate(fn.value, lookup), fn.value.span, "the result")
+    want = annotation_dim(fn.result)
+    if isinstance(result, Unknown):
+        return Quantity(math.nan, want)
+    if result.dim != want:
+        raise ExprError("EU042", f"dimension mismatch: `{fn.name}` is declared to return {want}, this is "
+                        f"{result.dim}", fn.value.span,
+                        help=f"write the result so that it comes out in `{fn.result.text}`, or declare that unit")
+    return result
+
+
+def check_function(fn: ast.Function) -> list[Diagnostic]:
+    """The problems of a function body on its own (its parameters at run time, value unknown):
+    units of the signature, names and dimensions inside, recursion, repeated names."""
+    seen: dict[str, Span] = {}
+    diags: list[Diagnostic] = []
+    for item in (*fn.params, *fn.locals):
+        if item.name in seen:
+            diags.append(error("ER002", f"duplicate name `{item.name}` in function `{fn.name}`", item.name_span,
+                               notes=[Note(f"`{item.name}` is first defined here", seen[item.name])],
+                               help="parameters and locals of a function need distinct names"))
+        seen.setdefault(item.name, item.name_span)
+    if diags:
+        return diags
+    token = _CALLING.set((fn.name,))
+    try:
+        args = [Quantity(math.nan, annotation_dim(p.unit)) for p in fn.params]
+        apply_function(fn, args)
+    except ExprError as exc:
+        diags.append(error(exc.code, exc.message, exc.span, help=exc.help))
+    finally:
+        _CALLING.reset(token)
+    return diags
+
+
+def _user_call(expr: ast.Call, lookup) -> Operand | None:
+    """A call of a user function or table of the active program; None when there is no such name."""
+    env = active()
+    fn = env.functions.get(expr.func)
+    if fn is not None:
+        calling = _CALLING.get()
+        if fn.name in calling:
+            chain = " → ".join([*calling[calling.index(fn.name):], fn.name])
+            raise ExprError("ER081", f"recursive call of `{fn.name}` ({chain})", expr.func_span,
+                            help="functions cannot call themselves, directly or through others; "
+                                 "write the steps out, or tabulate the law with a `table`")
+        what = f"function `{fn.name}`"
+        args = [_argument(a, annotation_dim(p.unit), lookup, what, f"{p.name} : {p.unit.text}")
+                for a, p in zip(_bind(expr, [p.name for p in fn.params], what), fn.params)]
+        token = _CALLING.set((*calling, fn.name))
+        try:
+            return apply_function(fn, args)
+        finally:
+            _CALLING.reset(token)
+    table = env.tables.get(expr.func)
+    if table is not None:
+        return _table_call(table, expr, lookup)
+    return None
+
+
+def _table_call(table: LoadedTable, expr: ast.Call, lookup) -> Quantity:
+    data = table.data
+    what = f"table `{data.name}`"
+    args = [_argument(a, dim, lookup, what, f"{n} [{dim}]")
+            for a, dim, n in zip(_bind(expr, list(data.axis_names), what), table.axis_dims, data.axis_names)]
+    values = [a.value for a in args]
+    if any(math.isnan(v) for v in values):
+        return Quantity(math.nan, table.value_dim)
+    try:
+        return Quantity(interpolate(data, *values), table.value_dim)
+    except TableRangeError as exc:
+        raise ExprError("EU044", str(exc), expr.span,
+                        help="the table's policy is `outside error`; use values within its axes, or "
+                             "declare `outside clamp` or `outside extrapolate`") from None
 
 
 def _binop(expr: ast.BinOp, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
@@ -226,11 +461,14 @@ def _dim_product(a: Dim, b: Dim, sign: int) -> Dim:
 def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
     spec = FUNCTIONS.get(expr.func)
     if spec is None:
-        from bgdsl.names import did_you_mean
-
+        user = _user_call(expr, lookup)
+        if user is not None:
+            return user
+        env = active()
+        known = [*FUNCTIONS, *env.functions, *env.tables]
         raise ExprError("EU003", f"unknown function `{expr.func}`", expr.func_span,
-                        help=did_you_mean(expr.func, FUNCTIONS) or
-                        f"the functions are {', '.join(sorted(FUNCTIONS))}")
+                        help=did_you_mean(expr.func, known) or
+                        f"the functions are {', '.join(sorted(known))}")
     for arg in expr.args:
         if arg.name is not None:
             raise ExprError("EU003", f"`{expr.func}` takes no named arguments", arg.span)
@@ -280,10 +518,12 @@ def references(expr: ast.Expr) -> list[ast.Ref]:
         if isinstance(node, ast.Ref):
             if not (len(node.parts) == 1 and node.parts[0] in CONSTANTS):
                 out.append(node)
-        elif isinstance(node, ast.BinOp):
+        elif isinstance(node, ast.BinOp | ast.Compare | ast.Logic):
             stack.extend((node.right, node.left))
-        elif isinstance(node, ast.Neg):
+        elif isinstance(node, ast.Neg | ast.Not):
             stack.append(node.operand)
+        elif isinstance(node, ast.If):
+            stack.extend((node.orelse, node.then, node.cond))
         elif isinstance(node, ast.Call):
             stack.extend(a.value for a in reversed(node.args))
     return out

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import math
 
-from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.compiler.expr import spec_of
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.tables import interpolate
 
 
 class NotConstant(ValueError):
@@ -26,5 +27,7 @@ def fold_constant(e: bg.FExpr) -> float:
         a, b = fold_constant(e.left), fold_constant(e.right)
         return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else math.nan, "^": a ** b}[e.op]
     if isinstance(e, bg.FCall):
-        return float(FUNCTIONS[e.func].impl(*(fold_constant(a) for a in e.args)))
+        return float(spec_of(e.func).impl(*(fold_constant(a) for a in e.args)))
+    if isinstance(e, bg.FTable):
+        return interpolate(e.table, *(fold_constant(a) for a in e.args))
     raise NotConstant

@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from bgdsl.compiler.equations import Assignment, EquationSystem
-from bgdsl.compiler.expr import FUNCTIONS
 from bgdsl.compiler.fold import fold_constant
 from bgdsl.ir import bondgraph as bg
 
@@ -93,12 +92,13 @@ class _Extractor:
                 elif e.op == "^" and not fa[0] and not fb[0]:
                     return ({}, fa[1] ** fb[1])
                 raise _NotLinear
-        if isinstance(e, bg.FCall):
+        if isinstance(e, bg.FCall | bg.FTable):
             if _time_only(e):
                 return self._input(e) if bg.fexpr_refs(e) else ({}, fold_constant(e))
             forms = [self.form(a) for a in e.args]
             if all(not f[0] for f in forms):
-                return ({}, float(FUNCTIONS[e.func].impl(*(f[1] for f in forms))))
+                consts = iter([f[1] for f in forms])
+                return ({}, fold_constant(bg.map_args(e, lambda _a: bg.FConst(next(consts)))))
         raise _NotLinear
 
 

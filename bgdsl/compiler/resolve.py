@@ -19,14 +19,17 @@ import contextlib
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from bgdsl.compiler import dims as dimcheck
-from bgdsl.compiler.expr import ExprError, Value, evaluate, references
+from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, check_function, evaluate, references
 from bgdsl.compiler.loader import gc_paused
 from bgdsl.compiler.primitives import ELEMENT_VARIABLES, PRIMITIVES
 from bgdsl.compiler.rtcheck import check_runtime
 from bgdsl.compiler.scope import ParamScope, annotation_dim, check_annotation
+from bgdsl.compiler.tables import load_table
 from bgdsl.diagnostics import Diagnostic, DiagnosticBag, Note, error, warning
+from bgdsl.ir.callables import Callables, LoadedTable, using
 from bgdsl.ir.program import ComponentType, Program, frozen
 from bgdsl.ir.registry import lookup_builtin
 from bgdsl.names import did_you_mean
@@ -97,6 +100,42 @@ class Resolver:
 
     # ------------------------------------------------------------ entry
     def run(self, root_key: str) -> Program | None:
+        callables = self._callables()
+        with using(callables):
+            return self._run(root_key, callables)
+
+    def _callables(self) -> Callables:
+        """The functions and tables of every loaded file (one namespace, like component types),
+        each table read and checked, each function body checked once on its own."""
+        functions: dict[str, ast.Function] = {}
+        tables: dict[str, LoadedTable] = {}
+        seen: dict[str, Span] = {}
+        for key, module in self.modules.items():
+            for stmt in module.body:
+                if not isinstance(stmt, ast.Function | ast.TableDecl):
+                    continue
+                if stmt.name in FUNCTIONS or stmt.name in CONSTANTS or stmt.name == "t":
+                    self.bag.add(error("ER082", f"`{stmt.name}` is a built-in name of the language",
+                                       stmt.name_span, help="give the function or table another name"))
+                    continue
+                if stmt.name in seen:
+                    self._duplicate(stmt.name, stmt.name_span, seen[stmt.name])
+                    continue
+                seen[stmt.name] = stmt.name_span
+                if isinstance(stmt, ast.Function):
+                    functions[stmt.name] = stmt
+                    continue
+                table, diags = load_table(stmt, Path(key).parent)
+                self.bag.extend(diags)
+                if table is not None:
+                    tables[stmt.name] = table
+        callables = Callables(frozen(functions), frozen(tables))
+        with using(callables):
+            for fn in functions.values():
+                self.bag.extend(check_function(fn))
+        return callables
+
+    def _run(self, root_key: str, callables: Callables) -> Program | None:
         for key, module in self.modules.items():
             self._declare_module(key, module)
         root = self.modules[root_key]
@@ -120,7 +159,8 @@ class Resolver:
             signals=frozen(body.signals), variants=frozen(variants),
             simulate=tuple(s for st in root.body if isinstance(st, ast.Simulate) for s in st.settings),
             component_scopes=frozen({k: frozen(v) for k, v in self.visible_components.items()}),
-            module_params=frozen({k: frozen(v) for k, v in self.module_params.items()}))
+            module_params=frozen({k: frozen(v) for k, v in self.module_params.items()}),
+            callables=callables)
         self.bag.extend(check_variants(program, self._instance_types(body, root_key)))
         sim_scope = ParamScope(dict(program.params))
         self.bag.extend(check_simulate(program.simulate, scope=sim_scope))
@@ -139,8 +179,9 @@ class Resolver:
         params: dict[str, ast.Param] = {}
         components: dict[str, ast.Component] = {}
         for stmt in module.body:
-            if module.kind == "library" and not isinstance(stmt, ast.Import | ast.Param | ast.Component):
-                self.bag.add(error("ER009", f"a library holds components and parameters; "
+            if module.kind == "library" and not isinstance(stmt, ast.Import | ast.Param | ast.Component
+                                                           | ast.Function | ast.TableDecl):
+                self.bag.add(error("ER009", f"a library holds components, parameters, functions and tables; "
                                    f"{_describe(stmt)} belongs in a model", stmt.span,
                                    help="move it into the model that imports this library"))
                 continue

@@ -15,10 +15,10 @@ import contextlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from bgdsl.compiler.expr import ExprError, Value, evaluate, references
+from bgdsl.compiler.expr import ExprError, Value, annotation_dim, evaluate, references
 from bgdsl.names import did_you_mean
 from bgdsl.syntax import ast
-from bgdsl.units import DimensionError, Quantity, UnitError, parse_unit
+from bgdsl.units import Quantity
 
 
 @dataclass(frozen=True)
@@ -235,11 +235,4 @@ def check_annotation(decl: ast.Param | ast.SignalDecl, value: Value, expr: ast.E
                         help=f"write the value with a unit of {want}")
 
 
-def annotation_dim(unit: ast.UnitAnnotation):
-    """The dimension of a unit annotation (raises ExprError EU001 for an unknown unit)."""
-    try:
-        return parse_unit(unit.text)[1]
-    except UnitError as exc:
-        raise ExprError("EU001", exc.message, unit.span, exc.hint) from None
-    except DimensionError as exc:  # defensive: parse_unit reports through UnitError
-        raise ExprError("EU001", str(exc), unit.span) from None
+__all__ = ["Override", "ParamScope", "annotation_dim", "check_annotation"]

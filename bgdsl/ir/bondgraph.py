@@ -13,9 +13,10 @@ the power across every component port stays visible (`gear.a.e`, `gear.a.f`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+from bgdsl.ir.tables import TableData
 from bgdsl.source import Span
 
 # ---------------------------------------------------------------- resolved expressions
@@ -81,6 +82,16 @@ class FExt:
 
 
 @dataclass(frozen=True, slots=True)
+class FTable:
+    """An interpolation in a table of the model (`bgdsl.ir.tables`) at the run-time `args`, one
+    per axis: both back ends emit the table as constant arrays and call their one interpolation
+    helper."""
+
+    table: TableData
+    args: tuple[FExpr, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class FInput:
     """A value received from a co-simulated unit (`mech.omega_crank`): set by the co-simulation
     runner before every evaluation (the master's input polynomial at that time), read-only here."""
@@ -88,7 +99,23 @@ class FInput:
     name: str
 
 
-FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall | FExt | FInput
+FExpr = FConst | FTime | FVar | FSig | FLaw | FBin | FNeg | FCall | FExt | FTable | FInput
+
+
+def map_args(expr: FExpr, f: Callable[[FExpr], FExpr]) -> FExpr:
+    """`expr` with `f` applied to each direct sub-expression (a leaf is returned as it is): the one
+    place that knows the shape of every compound node, for the passes that rewrite leaves."""
+    if isinstance(expr, FBin):
+        return FBin(expr.op, f(expr.left), f(expr.right))
+    if isinstance(expr, FNeg):
+        return FNeg(f(expr.operand))
+    if isinstance(expr, FCall):
+        return FCall(expr.func, tuple(f(a) for a in expr.args))
+    if isinstance(expr, FExt):
+        return FExt(expr.ref, expr.params, tuple(f(a) for a in expr.args))
+    if isinstance(expr, FTable):
+        return FTable(expr.table, tuple(f(a) for a in expr.args))
+    return expr
 
 
 def fexpr_refs(expr: FExpr) -> list[FExpr]:
@@ -103,7 +130,7 @@ def fexpr_refs(expr: FExpr) -> list[FExpr]:
             stack.extend((node.left, node.right))
         elif isinstance(node, FNeg):
             stack.append(node.operand)
-        elif isinstance(node, FCall | FExt):
+        elif isinstance(node, FCall | FExt | FTable):
             stack.extend(node.args)
     return out
 

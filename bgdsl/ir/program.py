@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+from bgdsl.ir.callables import Callables
 from bgdsl.syntax import ast
 
 
@@ -50,6 +51,8 @@ class Program:
     component_scopes: Mapping[str, Mapping[str, ComponentType]] = field(default_factory=dict)
     #: per loaded file: its own parameters (the scope of the components it declares)
     module_params: Mapping[str, Mapping[str, ast.Param]] = field(default_factory=dict)
+    #: the functions and tables of the model and every file it imports
+    callables: Callables = field(default_factory=Callables)
 
     @property
     def name(self) -> str:

@@ -19,11 +19,12 @@ module makes, float literals and a fixed set of C functions — never from model
 from __future__ import annotations
 
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
-from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.compiler.expr import FUNCTIONS, OPERATORS
 from bgdsl.compiler.linear import extract_lti
 from bgdsl.constants import LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.tables import OUTSIDE_POLICIES, TableData
 from bgdsl.native.registry import kernels, packed
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2}
@@ -45,6 +46,10 @@ class _Names:
         self.externs: dict[tuple, int] = {}
         self.inputs = {name: i for i, name in enumerate(inputs)}
         self.constant: dict[int, object] = {}  # extern index → its packed block, emitted as a C constant
+        self.tables: dict[TableData, int] = {}  # table → the index of its constant arrays BGT<i>_…
+
+    def table(self, data: TableData) -> int:
+        return self.tables.setdefault(data, len(self.tables))
 
     def __call__(self, var: str) -> str:
         ident = self.ids.get(var)
@@ -105,11 +110,19 @@ def emit(expr: bg.FExpr, names: _Names, parent: int = 0) -> str:
         args = ", ".join(emit(a, names) for a in expr.args) or "0.0"
         block = f"BGP{i}" if i in names.constant else f"P[{i}]"
         return f"{kernel.c_name}({block}, (const double[]){{{args}}})"
+    if isinstance(expr, bg.FTable):
+        i = names.table(expr.table)
+        args = ", ".join(emit(a, names) for a in expr.args)
+        policy = OUTSIDE_POLICIES.index(expr.table.outside)
+        return (f"bg_table({len(expr.args)}, BGT{i}_N, BGT{i}_AX, BGT{i}_V, {policy}, "
+                f"(const double[]){{{args}}})")
     if isinstance(expr, bg.FCall):
         args = [emit(a, names) for a in expr.args]
-        spec = FUNCTIONS.get(expr.func)
+        spec = FUNCTIONS.get(expr.func) or OPERATORS.get(expr.func)
         if spec is None:
             raise NativeUnsupported(f"function `{expr.func}` has no C form")
+        if spec.rule == "operator":  # a conditional or a condition: a template of the arguments
+            return spec.c.format(*args)
         if expr.func in ("min", "max"):  # 1..16 arguments, folded by the two-argument form
             text = args[0]
             for a in args[1:]:  # left to right, as Python's min/max compare
@@ -117,6 +130,16 @@ def emit(expr: bg.FExpr, names: _Names, parent: int = 0) -> str:
             return text
         return f"{spec.c}({', '.join(args)})"
     raise NativeUnsupported(f"cannot emit {type(expr).__name__}")
+
+
+def _table_arrays(data: TableData, i: int) -> list[str]:
+    """The constant arrays of one table, for `bg_table` (bgdsl/native/kernels/00_common.c)."""
+    out = [f"static const int BGT{i}_N[] = {{{', '.join(str(len(a)) for a in data.axes)}}};"]
+    out += [f"static const double BGT{i}_A{k}[] = {{{', '.join(_const(v) for v in a)}}};"
+            for k, a in enumerate(data.axes)]
+    out.append(f"static const double *const BGT{i}_AX[] = {{{', '.join(f'BGT{i}_A{k}' for k in range(len(data.axes)))}}};")
+    out.append(f"static const double BGT{i}_V[] = {{{', '.join(_const(v) for v in data.values)}}};")
+    return out
 
 
 def _body(system: EquationSystem, names: _Names) -> list[str]:
@@ -157,4 +180,5 @@ def generate_c(system: EquationSystem, ledger: bool, inputs: tuple[str, ...],
     externs = sorted(names.externs, key=names.externs.get)
     consts = [f"static const double BGP{i}[] = {{{', '.join(_const(v) for v in block) or '0.0'}}};"
               for i, block in sorted(names.constant.items())]
+    consts += [line for data, i in names.tables.items() for line in _table_arrays(data, i)]
     return "\n".join([*consts, "", *lines]) + "\n", externs

@@ -65,7 +65,43 @@ class Call:
     func_span: Span
 
 
-Expr = Number | String | Ref | BinOp | Neg | Call
+@dataclass(frozen=True, slots=True)
+class Compare:
+    """`a < b` (also `<=`, `>`, `>=`, `==`, `!=`): a condition, only inside `if … then … else`."""
+
+    op: Literal["<", "<=", ">", ">=", "==", "!="]
+    left: Expr
+    right: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Logic:
+    """`a and b`, `a or b` of conditions."""
+
+    op: Literal["and", "or"]
+    left: Expr
+    right: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Not:
+    operand: Expr
+    span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class If:
+    """`if cond then a else b`: both branches have one dimension."""
+
+    cond: Expr
+    then: Expr
+    orelse: Expr
+    span: Span
+
+
+Expr = Number | String | Ref | BinOp | Neg | Call | Compare | Logic | Not | If
 
 
 @dataclass(frozen=True, slots=True)
@@ -323,7 +359,58 @@ class Simulate:
     span: Span
 
 
-Statement = Import | Param | Element | Connection | Signal | Component | Variant | Simulate
+# ---------------------------------------------------------------- functions and tables
+
+
+@dataclass(frozen=True, slots=True)
+class FuncParam:
+    """A parameter of a function, `nu : m^2/s` (its unit is its type)."""
+
+    name: str
+    unit: UnitAnnotation
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Local:
+    """A local definition inside a function, `x = expr`."""
+
+    name: str
+    value: Expr
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class Function:
+    """`function NAME(params) : unit ["doc"]`, locals, `return expr`, `end`."""
+
+    name: str
+    params: tuple[FuncParam, ...]
+    result: UnitAnnotation
+    doc: str | None
+    locals: tuple[Local, ...]
+    value: Expr
+    span: Span
+    name_span: Span
+
+
+@dataclass(frozen=True, slots=True)
+class TableDecl:
+    """`table NAME = "file.csv" [outside clamp|extrapolate|error]`; the path as written."""
+
+    name: str
+    path: str
+    outside: str | None
+    span: Span
+    name_span: Span
+    path_span: Span
+    outside_span: Span | None
+
+
+Statement = (Import | Param | Element | Connection | Signal | Component | Variant | Simulate | Function
+             | TableDecl)
 
 
 @dataclass(frozen=True, slots=True)

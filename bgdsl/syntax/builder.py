@@ -39,6 +39,7 @@ _ESCAPES = {'"': '"', "\\": "\\", "n": "\n", "t": "\t"}
 KEYWORDS = frozenset({
     "model", "library", "import", "param", "signal", "component", "port", "input", "output",
     "category", "fidelity", "default", "end", "variant", "extends", "use", "set", "simulate", "via",
+    "function", "return", "if", "then", "else", "and", "or", "not",
 })
 
 
@@ -211,6 +212,30 @@ class AstBuilder:
         name, value = children
         return ast.Signal(self._name(name), value, self._span(meta), self._tok(name))
 
+    # ------------------------------------------------------------ functions and tables
+    def function_def(self, meta, children):
+        name, params, unit, doc, *body = children
+        *locals_, value = body
+        return ast.Function(self._name(name), params, unit, self._doc(doc), tuple(locals_), value,
+                            self._span(meta), self._tok(name))
+
+    def func_params(self, meta, children):
+        return tuple(c for c in children if c is not None)
+
+    def func_param(self, meta, children):
+        name, unit = children
+        return ast.FuncParam(self._name(name), unit, self._span(meta), self._tok(name))
+
+    def local_def(self, meta, children):
+        name, value = children
+        return ast.Local(self._name(name), value, self._span(meta), self._tok(name))
+
+    def table_def(self, meta, children):
+        name, path, outside = children
+        return ast.TableDecl(self._name(name), self._string(path), outside.value if outside else None,
+                             self._span(meta), self._tok(name), self._tok(path),
+                             self._tok(outside) if outside else None)
+
     # ------------------------------------------------------------ components
     def component_def(self, meta, children):
         name, params, doc, *items = children
@@ -338,6 +363,25 @@ class AstBuilder:
         left, op, right = children
         node, meta.depth = self.chains.binop(left, op.value, right, self._span(meta))
         return node
+
+    def if_expr(self, meta, children):
+        cond, then, orelse = children
+        return ast.If(cond, then, orelse, self._span(meta))
+
+    def compare(self, meta, children):
+        left, op, right = children
+        return ast.Compare(op.value, left, right, self._span(meta))
+
+    def logic_or(self, meta, children):
+        left, right = children
+        return ast.Logic("or", left, right, self._span(meta))
+
+    def logic_and(self, meta, children):
+        left, right = children
+        return ast.Logic("and", left, right, self._span(meta))
+
+    def logic_not(self, meta, children):
+        return ast.Not(children[0], self._span(meta))
 
     def neg(self, meta, children):
         op, operand = children

@@ -1,0 +1,183 @@
+"""Reading and checking the CSV file of a `table` declaration, when the model is checked.
+
+Contract: `load_table(decl, model_dir)` returns a `LoadedTable` and no diagnostics, or None and
+the problems found, each at the file and row (and cell) where it is. The file format:
+
+  * `#` comment lines and blank lines are skipped;
+  * the first other line is the header: one column per axis, then one value column, each
+    `name [unit]` (`n [rpm], T [degC], factor [1]`); 1 to 3 axes;
+  * every other line one grid point: the axis values then the value, numbers only;
+  * the rows cover the full grid in order — the last axis changes fastest, each axis strictly
+    increasing, at least two points per axis.
+
+The path is relative to the directory of the file that declares the table.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+from bgdsl.diagnostics import Diagnostic, error
+from bgdsl.ir.callables import LoadedTable
+from bgdsl.ir.tables import MAX_AXES, OUTSIDE_POLICIES, TableData
+from bgdsl.source import SourceFile, SourceReadError, Span, read_source
+from bgdsl.syntax import ast
+from bgdsl.units import UnitError, parse_unit
+
+_HEADER_CELL = re.compile(r"^\s*([A-Za-z_][A-Za-z_0-9]*)\s*\[([^\]]*)\]\s*$")
+_MAX_CELL_ERRORS = 10  # after this many bad cells the rest of the file tells nothing new
+
+
+class _Rows:
+    """The non-comment lines of the file with the span of each line and of each cell."""
+
+    def __init__(self, src: SourceFile):
+        self.src = src
+        self.lines: list[tuple[int, list[tuple[str, int]]]] = []  # (line start, [(cell, offset)])
+        pos = 0
+        for raw in src.text.split("\n"):
+            start, pos = pos, pos + len(raw) + 1
+            if not raw.strip() or raw.lstrip().startswith("#"):
+                continue
+            cells, offset = [], start
+            for cell in raw.split(","):
+                cells.append((cell, offset))
+                offset += len(cell) + 1
+            self.lines.append((start, cells))
+
+    def line_span(self, i: int) -> Span:
+        start, cells = self.lines[i]
+        last, at = cells[-1]
+        return self.src.span(start, at + len(last))
+
+    def cell_span(self, i: int, k: int) -> Span:
+        cell, at = self.lines[i][1][k]
+        lead = len(cell) - len(cell.lstrip())
+        return self.src.span(at + lead, at + len(cell.rstrip()))
+
+
+def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None, list[Diagnostic]]:
+    """See the module docstring."""
+    outside = decl.outside or "error"
+    if outside not in OUTSIDE_POLICIES:
+        return None, [error("ER083", f"unknown out-of-range policy `{outside}`", decl.outside_span,
+                            help=f"write `outside` {' | '.join(OUTSIDE_POLICIES)}")]
+    path = base_dir / decl.path
+    try:
+        src = read_source(path, shown_as=str(path))
+    except SourceReadError as exc:
+        return None, [error("ES040", f"table `{decl.name}`: {exc.message}", decl.path_span,
+                            help="the path is relative to the file that declares the table")]
+    rows = _Rows(src)
+    if not rows.lines:
+        return None, [error("ES041", f"table file `{path}` has no header and no rows", src.span(0, 0),
+                            help="write a header `x [unit], …, value [unit]`, then one row per grid point")]
+    header, diags = _header(rows)
+    if diags:
+        return None, diags
+    names = [h[0] for h in header]
+    points, diags = _cells(rows, [(h[1], h[3]) for h in header])
+    if diags:
+        return None, diags
+    axes, diags = _grid(rows, points, names[:-1])
+    if diags:
+        return None, diags
+    values = tuple(p[-1] for p in points)
+    data = TableData(decl.name, str(path), tuple(names[:-1]), axes, values, outside)
+    return LoadedTable(data, tuple(h[2] for h in header[:-1]), header[-1][2], decl), []
+
+
+def _header(rows: _Rows) -> tuple[list[tuple[str, float, object, float]], list[Diagnostic]]:
+    """(name, factor, dimension, offset) per column."""
+    out, diags = [], []
+    cells = rows.lines[0][1]
+    if not 2 <= len(cells) <= MAX_AXES + 1:
+        return [], [error("ES041", f"a table has 1 to {MAX_AXES} axis columns and one value column; this "
+                          f"header has {len(cells)} column{'s' if len(cells) != 1 else ''}", rows.line_span(0),
+                          help="write `x [unit], value [unit]` (1-D) up to `x [u], y [u], z [u], value [u]`")]
+    for k, (cell, _) in enumerate(cells):
+        m = _HEADER_CELL.match(cell)
+        if m is None:
+            diags.append(error("ES041", f"header cell `{cell.strip()}` is not `name [unit]`", rows.cell_span(0, k),
+                               help="give every column a name and its unit in brackets, `[1]` if it has none"))
+            continue
+        try:
+            factor, dim, offset = parse_unit(m.group(2).strip() or "1")
+        except UnitError as exc:
+            diags.append(error("EU001", exc.message, rows.cell_span(0, k), help=exc.hint))
+            continue
+        out.append((m.group(1), factor, dim, offset))
+    return out, diags
+
+
+def _cells(rows: _Rows, units: list[tuple[float, float]]) -> tuple[list[tuple[float, ...]], list[Diagnostic]]:
+    """Every data row in SI; `units`: (factor, offset) per column, from the header."""
+    width = len(units)
+    points, diags = [], []
+    for i in range(1, len(rows.lines)):
+        cells = rows.lines[i][1]
+        if len(cells) != width:
+            diags.append(error("ES041", f"this row has {len(cells)} cells, the header {width}", rows.line_span(i),
+                               help="one number per column, separated by commas"))
+        else:
+            point = []
+            for k, (cell, _) in enumerate(cells):
+                try:
+                    x = float(cell)
+                except ValueError:
+                    x = math.nan
+                if not math.isfinite(x):
+                    diags.append(error("ES041", f"cell `{cell.strip()}` is not a finite number",
+                                       rows.cell_span(i, k), help="the cells hold numbers in the header's units"))
+                    break
+                factor, offset = units[k]
+                point.append(x * factor + offset)
+            else:
+                points.append(tuple(point))
+        if len(diags) >= _MAX_CELL_ERRORS:
+            break
+    return points, diags
+
+
+def _grid(rows: _Rows, points: list[tuple[float, ...]], names: list[str]
+          ) -> tuple[tuple[tuple[float, ...], ...], list[Diagnostic]]:
+    """The axes, when the rows are the full grid in order (last axis fastest, each increasing)."""
+    d = len(names)
+    axes = tuple(tuple(sorted({p[k] for p in points})) for k in range(d))
+    for k, axis in enumerate(axes):
+        if len(axis) < 2:
+            where = rows.line_span(1) if len(rows.lines) > 1 else rows.line_span(0)
+            return (), [error("ES042", f"axis `{names[k]}` has {len(axis)} value{'s' if len(axis) != 1 else ''}; "
+                              "interpolation needs at least two", where,
+                              help="give each axis two or more distinct values")]
+    shape = [len(a) for a in axes]
+    for r, p in enumerate(points):
+        index, rest = [], r
+        for n in reversed(shape):
+            index.append(rest % n)
+            rest //= n
+        want = [axes[k][j] for k, j in enumerate(reversed(index))] if r < math.prod(shape) else None
+        if want is None or list(p[:d]) != want:
+            return (), [_order_error(rows, r + 1, p, want, names, points[r - 1] if r else None)]
+    if len(points) != math.prod(shape):
+        grid = " × ".join(str(n) for n in shape)
+        return (), [error("ES042", f"the axes make a grid of {grid} = {math.prod(shape)} points, the file has "
+                          f"{len(points)} rows", rows.line_span(len(rows.lines) - 1),
+                          help="give one row for every combination of the axes' values")]
+    return axes, []
+
+
+def _order_error(rows: _Rows, i: int, point, want, names: list[str], before) -> Diagnostic:
+    d = len(names)
+    if d == 1 and before is not None and point[0] <= before[0]:
+        return error("ES042", f"axis `{names[0]}` is not strictly increasing here", rows.cell_span(i, 0),
+                     help="sort the rows by the axis and drop repeated values")
+    if want is None:
+        return error("ES042", "more rows than the axes' grid has points (a repeated row?)", rows.line_span(i),
+                     help="give each combination of the axes' values once")
+    shown = ", ".join(f"{n} = {w:g}" for n, w in zip(names, want))
+    return error("ES042", f"this row breaks the grid: expected {shown} (SI units) here", rows.line_span(i),
+                 help="rows go in grid order: the last axis changes fastest, each axis increasing, "
+                      "every combination once")
