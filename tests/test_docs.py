@@ -8,7 +8,9 @@ Conventions of the examples (fenced as ```bg):
   * `# file: PATH` (among the leading comments) is where the block is written, relative to the
     examples folder; that is how models import the libraries shown elsewhere on the page.
     Without it a block is written to `NAME.bg` after its header name;
-  * a block without a header is a fragment and must say so: its first line is `# fragment`.
+  * a block without a header is a fragment and must say so: its first line is `# fragment`;
+  * a ```csv block whose first line is `# file: PATH` is a table file (§22), written there (its
+    `#` lines are comments to the table reader).
 A library cannot be checked on its own (ER010), so it is checked through a one-line model that
 imports it. All library blocks are written before any block is checked.
 """
@@ -135,9 +137,23 @@ def test_examples_exist_and_are_marked():
             assert b.expect in CODES, f"docs/language.md:{b.line}: `# error: {b.expect}` is not a known code"
 
 
+def _data_files() -> list[tuple[str, str]]:
+    """(path, text) of the ```csv blocks that name their file."""
+    out = []
+    for m in _FENCE.finditer(TEXT):
+        f = _FILE.match(m.group("body"))
+        if m.group("lang") == "csv" and f:
+            out.append((f.group("path"), m.group("body")))
+    return out
+
+
 @pytest.fixture(scope="module")
 def examples(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("language_examples")
+    for path, text in _data_files():
+        target = root / path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text, encoding="utf-8")
     for b in FILES:
         target = root / b.path
         target.parent.mkdir(parents=True, exist_ok=True)

@@ -81,7 +81,7 @@ def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None,
     points, diags = _cells(rows, [(h[1], h[3]) for h in header])
     if diags:
         return None, diags
-    axes, diags = _grid(rows, points, names[:-1])
+    axes, diags = _grid(rows, points, header[:-1])
     if diags:
         return None, diags
     values = tuple(p[-1] for p in points)
@@ -89,8 +89,8 @@ def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None,
     return LoadedTable(data, tuple(h[2] for h in header[:-1]), header[-1][2], decl), []
 
 
-def _header(rows: _Rows) -> tuple[list[tuple[str, float, object, float]], list[Diagnostic]]:
-    """(name, factor, dimension, offset) per column."""
+def _header(rows: _Rows) -> tuple[list[tuple[str, float, object, float, str]], list[Diagnostic]]:
+    """(name, factor, dimension, offset, unit text) per column."""
     out, diags = [], []
     cells = rows.lines[0][1]
     if not 2 <= len(cells) <= MAX_AXES + 1:
@@ -103,12 +103,13 @@ def _header(rows: _Rows) -> tuple[list[tuple[str, float, object, float]], list[D
             diags.append(error("ES041", f"header cell `{cell.strip()}` is not `name [unit]`", rows.cell_span(0, k),
                                help="give every column a name and its unit in brackets, `[1]` if it has none"))
             continue
+        unit = m.group(2).strip() or "1"
         try:
-            factor, dim, offset = parse_unit(m.group(2).strip() or "1")
+            factor, dim, offset = parse_unit(unit)
         except UnitError as exc:
             diags.append(error("EU001", exc.message, rows.cell_span(0, k), help=exc.hint))
             continue
-        out.append((m.group(1), factor, dim, offset))
+        out.append((m.group(1), factor, dim, offset, unit))
     return out, diags
 
 
@@ -141,10 +142,17 @@ def _cells(rows: _Rows, units: list[tuple[float, float]]) -> tuple[list[tuple[fl
     return points, diags
 
 
-def _grid(rows: _Rows, points: list[tuple[float, ...]], names: list[str]
+def _grid(rows: _Rows, points: list[tuple[float, ...]], header: list[tuple]
           ) -> tuple[tuple[tuple[float, ...], ...], list[Diagnostic]]:
-    """The axes, when the rows are the full grid in order (last axis fastest, each increasing)."""
-    d = len(names)
+    """The axes, when the rows are the full grid in order (last axis fastest, each increasing);
+    `header`: the axis columns of `_header`."""
+    d = len(header)
+    names = [h[0] for h in header]
+
+    def shown(k: int, si: float) -> str:  # a value as the file writes it
+        _, factor, _, offset, unit = header[k]
+        return f"{names[k]} = {(si - offset) / factor:g}{'' if unit == '1' else ' ' + unit}"
+
     axes = tuple(tuple(sorted({p[k] for p in points})) for k in range(d))
     for k, axis in enumerate(axes):
         if len(axis) < 2:
@@ -152,32 +160,31 @@ def _grid(rows: _Rows, points: list[tuple[float, ...]], names: list[str]
             return (), [error("ES042", f"axis `{names[k]}` has {len(axis)} value{'s' if len(axis) != 1 else ''}; "
                               "interpolation needs at least two", where,
                               help="give each axis two or more distinct values")]
+    for r in range(1, len(points) if d == 1 else 0):  # the rows are the axis: say so where it turns
+        if points[r][0] <= points[r - 1][0]:
+            return (), [error("ES042", f"axis `{names[0]}` is not strictly increasing here ({shown(0, points[r][0])} "
+                              f"after {shown(0, points[r - 1][0])})", rows.cell_span(r + 1, 0),
+                              help="sort the rows by the axis and drop repeated values")]
     shape = [len(a) for a in axes]
+    size = math.prod(shape)
     for r, p in enumerate(points):
+        line = r + 1  # the header is line 0 of `rows`
+        if r >= size:
+            return (), [error("ES042", "more rows than the axes' grid has points (a repeated row?)",
+                              rows.line_span(line), help="give each combination of the axes' values once")]
         index, rest = [], r
         for n in reversed(shape):
             index.append(rest % n)
             rest //= n
-        want = [axes[k][j] for k, j in enumerate(reversed(index))] if r < math.prod(shape) else None
-        if want is None or list(p[:d]) != want:
-            return (), [_order_error(rows, r + 1, p, want, names, points[r - 1] if r else None)]
-    if len(points) != math.prod(shape):
+        want = [axes[k][j] for k, j in enumerate(reversed(index))]
+        if list(p[:d]) != want:
+            expected = ", ".join(shown(k, w) for k, w in enumerate(want))
+            return (), [error("ES042", f"this row breaks the grid: expected {expected} here", rows.line_span(line),
+                              help="rows go in grid order: the last axis changes fastest, each axis "
+                                   "increasing, every combination once")]
+    if len(points) != size:
         grid = " × ".join(str(n) for n in shape)
-        return (), [error("ES042", f"the axes make a grid of {grid} = {math.prod(shape)} points, the file has "
+        return (), [error("ES042", f"the axes make a grid of {grid} = {size} points, the file has "
                           f"{len(points)} rows", rows.line_span(len(rows.lines) - 1),
                           help="give one row for every combination of the axes' values")]
     return axes, []
-
-
-def _order_error(rows: _Rows, i: int, point, want, names: list[str], before) -> Diagnostic:
-    d = len(names)
-    if d == 1 and before is not None and point[0] <= before[0]:
-        return error("ES042", f"axis `{names[0]}` is not strictly increasing here", rows.cell_span(i, 0),
-                     help="sort the rows by the axis and drop repeated values")
-    if want is None:
-        return error("ES042", "more rows than the axes' grid has points (a repeated row?)", rows.line_span(i),
-                     help="give each combination of the axes' values once")
-    shown = ", ".join(f"{n} = {w:g}" for n, w in zip(names, want))
-    return error("ES042", f"this row breaks the grid: expected {shown} (SI units) here", rows.line_span(i),
-                 help="rows go in grid order: the last axis changes fastest, each axis increasing, "
-                      "every combination once")

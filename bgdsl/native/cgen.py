@@ -137,7 +137,8 @@ def _table_arrays(data: TableData, i: int) -> list[str]:
     out = [f"static const int BGT{i}_N[] = {{{', '.join(str(len(a)) for a in data.axes)}}};"]
     out += [f"static const double BGT{i}_A{k}[] = {{{', '.join(_const(v) for v in a)}}};"
             for k, a in enumerate(data.axes)]
-    out.append(f"static const double *const BGT{i}_AX[] = {{{', '.join(f'BGT{i}_A{k}' for k in range(len(data.axes)))}}};")
+    pointers = ", ".join(f"BGT{i}_A{k}" for k in range(len(data.axes)))
+    out.append(f"static const double *const BGT{i}_AX[] = {{{pointers}}};")
     out.append(f"static const double BGT{i}_V[] = {{{', '.join(_const(v) for v in data.values)}}};")
     return out
 
