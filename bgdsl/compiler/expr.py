@@ -294,14 +294,14 @@ def _bind(expr: ast.Call, names: list[str], what: str) -> list[ast.Arg]:
     return [bound[n] for n in names]
 
 
-def _argument(arg: ast.Arg, want: Dim, lookup, what: str, declared: str) -> Quantity:
+def _argument(arg: ast.Arg, want: Dim, lookup, what: str, help: str) -> Quantity:
     """One argument, checked against the dimension of its parameter (NaN when only known at run time)."""
     value = _number(evaluate(arg.value, lookup), arg.span, what)
     if isinstance(value, Unknown):
         return Quantity(math.nan, want)
     if value.dim != want:
         raise ExprError("EU041", f"dimension mismatch: {what} takes {want} here, this argument is in "
-                        f"{value.dim}", arg.value.span, help=f"the parameter is declared `{declared}`")
+                        f"{value.dim}", arg.value.span, help=help)
     return value
 
 
@@ -367,7 +367,8 @@ def _user_call(expr: ast.Call, lookup) -> Operand | None:
                             help="functions cannot call themselves, directly or through others; "
                                  "write the steps out, or tabulate the law with a `table`")
         what = f"function `{fn.name}`"
-        args = [_argument(a, annotation_dim(p.unit), lookup, what, f"{p.name} : {p.unit.text}")
+        args = [_argument(a, annotation_dim(p.unit), lookup, what,
+                          f"the parameter is declared `{p.name} : {p.unit.text}`")
                 for a, p in zip(_bind(expr, [p.name for p in fn.params], what), fn.params)]
         token = _CALLING.set((*calling, fn.name))
         try:
@@ -383,7 +384,7 @@ def _user_call(expr: ast.Call, lookup) -> Operand | None:
 def _table_call(table: LoadedTable, expr: ast.Call, lookup) -> Quantity:
     data = table.data
     what = f"table `{data.name}`"
-    args = [_argument(a, dim, lookup, what, f"{n} [{dim}]")
+    args = [_argument(a, dim, lookup, what, f"the table's axis `{n}` is in {dim} (its header)")
             for a, dim, n in zip(_bind(expr, list(data.axis_names), what), table.axis_dims, data.axis_names)]
     values = [a.value for a in args]
     if any(math.isnan(v) for v in values):
