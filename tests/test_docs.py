@@ -198,3 +198,18 @@ def test_example_checks(block: Block, examples: Path, capsys):
             f"{where} is marked `# error: {block.expect}`, but `bgdsl check` reports "
             f"{sorted(codes) or 'nothing'}:\n" + _show(diags))
         assert rc == 1, f"{where}: `bgdsl check` should exit 1 for an error, not {rc}"
+
+
+def test_user_bearing_fidelity_runs_in_the_c_back_end(examples: Path, tmp_path, monkeypatch, capsys):
+    """§22's Palmgren bearing, a user's own fidelity in a library outside the repository with its
+    measured correction table, selected by a variant's `use`: it runs in compiled C, and the
+    bearings dissipate energy in it (and none in the default, ideal fidelity)."""
+    monkeypatch.chdir(tmp_path)  # the table is found relative to the library, not to the cwd
+    out = tmp_path / "out"
+    assert bgdsl_main(["run", str(examples / "palmgren_demo.bg"), "--all-variants", "-o", str(out)]) == 0
+    capsys.readouterr()
+    summaries = {v: json.loads((out / "palmgren_demo" / v / "summary.json").read_text())
+                 for v in ("default", "measured")}
+    assert summaries["measured"]["solver"]["backend"] == "C (RK45)", summaries["measured"]["solver"]
+    assert summaries["measured"]["by_category"]["bearings"]["dissipated_J"] > 0
+    assert summaries["default"]["by_category"].get("bearings", {}).get("dissipated_J", 0.0) == 0.0

@@ -1,0 +1,138 @@
+"""Tables: interpolation against hand calculation, the out-of-range policies, the header's units,
+and the C back end's `bg_table` against the Python interpolation.
+
+The file problems (header, cells, grid, policy), each at its file:row:col, are cases in
+tests/cases/frontend (table_*/).
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bgdsl.compiler.check import check_file
+from bgdsl.compiler.pipeline import compile_model
+from bgdsl.compiler.scope import ParamScope
+from bgdsl.ir.callables import using
+from bgdsl.ir.tables import TableData, TableRangeError, interpolate
+from bgdsl.native.model import native_model, native_reason
+
+RPM = 2 * math.pi / 60
+
+
+def _table(axes, values, outside="clamp") -> TableData:
+    return TableData("t", "t.csv", tuple(f"x{k}" for k in range(len(axes))), tuple(map(tuple, axes)),
+                     tuple(values), outside)
+
+
+def test_one_axis_by_hand():
+    t = _table([[0.0, 1.0, 3.0]], [10.0, 20.0, 0.0])
+    assert interpolate(t, 0.5) == 15.0  # halfway in the first cell
+    assert interpolate(t, 2.0) == 10.0  # halfway in the second: (20 + 0) / 2
+    assert interpolate(t, 3.0) == 0.0 and interpolate(t, 1.0) == 20.0  # on the points
+    assert interpolate(t, -1.0) == 10.0 and interpolate(t, 7.0) == 0.0  # clamped
+    e = _table([[0.0, 1.0, 3.0]], [10.0, 20.0, 0.0], "extrapolate")
+    assert interpolate(e, -1.0) == 0.0  # first cell's line 10 + 10·x at x = -1
+    assert interpolate(e, 5.0) == -20.0  # last cell's line 20 - 10·(x - 1) at x = 5
+    r = _table([[0.0, 1.0, 3.0]], [10.0, 20.0, 0.0], "error")
+    with pytest.raises(TableRangeError, match=r"x0 = 3\.5 is outside \[0, 3\]"):
+        interpolate(r, 3.5)
+    assert math.isnan(interpolate(t, math.nan))
+
+
+def test_two_and_three_axes_by_hand():
+    # f(x, y) = 1 + 2x + 3y + 4xy is reproduced exactly by bilinear interpolation
+    xs, ys = [0.0, 1.0, 2.0], [0.0, 10.0]
+    t = _table([xs, ys], [1 + 2 * x + 3 * y + 4 * x * y for x in xs for y in ys])
+    for x, y in [(0.25, 2.5), (1.5, 7.0), (2.0, 10.0)]:
+        assert interpolate(t, x, y) == pytest.approx(1 + 2 * x + 3 * y + 4 * x * y, rel=1e-14)
+    # a cell by hand: at (0.5, 5) the corners f(0,0) = 1, f(0,10) = 31, f(1,0) = 3, f(1,10) = 73 weigh 1/4 each
+    assert interpolate(t, 0.5, 5.0) == pytest.approx((1 + 31 + 3 + 73) / 4, rel=1e-15)
+    assert interpolate(t, 9.0, -4.0) == pytest.approx(interpolate(t, 2.0, 0.0), rel=0)  # clamped both ways
+    zs = [0.0, 1.0]
+    f3 = [x + 10 * y + 100 * z + x * y * z for x in xs for y in ys for z in zs]
+    t3 = _table([xs, ys, zs], f3, "extrapolate")
+    for p in [(0.5, 5.0, 0.5), (1.25, 2.0, 0.75), (3.0, 12.0, 2.0)]:  # trilinear is exact on x·y·z
+        x, y, z = p
+        assert interpolate(t3, *p) == pytest.approx(x + 10 * y + 100 * z + x * y * z, rel=1e-13)
+
+
+def test_header_units_and_constant_calls(tmp_path):
+    """A call with constant arguments is folded at check time, in SI, through the header's units
+    (rpm, degC) and with the policy of the declaration."""
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "eff.csv").write_text(textwrap.dedent("""\
+        # efficiency against speed and oil temperature
+        n [rpm], T [degC], eta [%]
+        0, 20, 80
+        0, 80, 86
+        1000, 20, 90
+        1000, 80, 94
+        """))
+    model = tmp_path / "m.bg"
+    model.write_text(textwrap.dedent("""\
+        model m
+        table eff = "data/eff.csv" outside extrapolate
+        param a = eff(500 rpm, 50 degC)
+        param b = eff(T = 20 degC, n = 2000 rpm)
+        param c = eff(100 rad/s, 293.15 K)
+        """))
+    program, diags = check_file(model)
+    assert not [d for d in diags if d.is_error], diags
+    scope = ParamScope(dict(program.params))
+    with using(program.callables):
+        v = {n: scope.value(n).value for n in ("a", "b", "c")}
+    assert v["a"] == pytest.approx((0.80 + 0.86 + 0.90 + 0.94) / 4, rel=1e-14)  # the cell's centre
+    assert v["b"] == pytest.approx(1.00, rel=1e-14)  # 0.80 → 0.90 per 1000 rpm, continued to 2000 rpm
+    assert v["c"] == pytest.approx(0.80 + 0.10 * 100 / (1000 * RPM), rel=1e-14)  # 20 degC = 293.15 K
+
+
+MODEL = """
+model tab
+table f1 = "f1.csv" outside {outside}
+table f2 = "f2.csv" outside {outside}
+param J = 1 kg*m^2
+S : MSe(f1(t * 1 rad/s^2) + f2(t * 1 rad/s^2, rotor.f))
+rotor : I(J)
+w : 1
+S -> w
+w -> rotor
+simulate {{ t_end = 1 s, output_step = 0.1 s, method = "RK45" }}
+"""
+
+
+def _tab_model(tmp_path: Path, outside: str):
+    (tmp_path / "f1.csv").write_text("w [rad/s], T [N*m]\n0, 1\n2, 3\n5, -1\n10, 0.5\n")
+    (tmp_path / "f2.csv").write_text("w [rad/s], u [rad/s], T [N*m]\n0, 0, 0\n0, 4, 1\n6, 0, 2\n6, 4, -3\n")
+    (tmp_path / "tab.bg").write_text(MODEL.format(outside=outside))
+    return compile_model(tmp_path / "tab.bg")
+
+
+@pytest.mark.parametrize("outside", ["clamp", "extrapolate"])
+def test_c_table_equals_python_inside_and_outside(tmp_path, outside):
+    cm = _tab_model(tmp_path, outside)
+    nm = native_model(cm)
+    assert nm is not None, native_reason(cm)
+    for t in np.linspace(-3.0, 14.0, 35):  # before, across and beyond both tables' first axis
+        for u in (-2.0, 0.0, 1.5, 4.0, 9.0):
+            x = cm.x0.copy()
+            x[0] = u
+            # the same cell, the same weights, the same sum order: equal to the last bit or two
+            np.testing.assert_allclose(nm.rhs(t, x), cm.rhs(t, x), rtol=1e-14, atol=1e-15)
+
+
+def test_error_policy_at_run_time(tmp_path):
+    """Outside the axes the generated Python stops with the table's name; the C back end returns
+    NaN, a non-finite derivative that the integrator reports."""
+    cm = _tab_model(tmp_path, "error")
+    x = cm.x0.copy()
+    assert np.all(np.isfinite(cm.rhs(1.0, x)))
+    with pytest.raises(TableRangeError, match="table `f1`"):
+        cm.rhs(12.0, x)
+    nm = native_model(cm)
+    assert nm is not None, native_reason(cm)
+    assert np.isnan(nm.rhs(12.0, x)[0])
