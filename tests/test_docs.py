@@ -206,7 +206,9 @@ def test_user_bearing_fidelity_runs_in_the_c_back_end(examples: Path, tmp_path, 
     bearings dissipate energy in it (and none in the default, ideal fidelity)."""
     monkeypatch.chdir(tmp_path)  # the table is found relative to the library, not to the cwd
     out = tmp_path / "out"
-    assert bgdsl_main(["run", str(examples / "palmgren_demo.bg"), "--all-variants", "-o", str(out)]) == 0
+    model = str(examples / "palmgren_demo.bg")
+    assert bgdsl_main(["run", model, "-o", str(out)]) == 0
+    assert bgdsl_main(["run", model, "--variant", "measured", "-o", str(out)]) == 0
     capsys.readouterr()
     summaries = {v: json.loads((out / "palmgren_demo" / v / "summary.json").read_text())
                  for v in ("default", "measured")}
