@@ -9,7 +9,7 @@ Conventions of the examples (fenced as ```bg):
     examples folder; that is how models import the libraries shown elsewhere on the page.
     Without it a block is written to `NAME.bg` after its header name;
   * a block without a header is a fragment and must say so: its first line is `# fragment`;
-  * a ```csv block whose first line is `# file: PATH` is a table file (§22), written there (its
+  * a ```csv block whose first line is `# file: PATH` is a table file (docs/language.md §22), written there (its
     `#` lines are comments to the table reader).
 A library cannot be checked on its own (ER010), so it is checked through a one-line model that
 imports it. All library blocks are written before any block is checked.
@@ -201,7 +201,7 @@ def test_example_checks(block: Block, examples: Path, capsys):
 
 
 def test_user_bearing_fidelity_runs_in_the_c_back_end(examples: Path, tmp_path, monkeypatch, capsys):
-    """§22's Palmgren bearing, a user's own fidelity in a library outside the repository with its
+    """The Palmgren bearing of docs/language.md §22, a user's own fidelity in a library outside the repository with its
     measured correction table, selected by a variant's `use`: it runs in compiled C, and the
     bearings dissipate energy in it (and none in the default, ideal fidelity)."""
     monkeypatch.chdir(tmp_path)  # the table is found relative to the library, not to the cwd

@@ -188,3 +188,40 @@ def test_conditional_renders_lazily_in_python(tmp_path):
         dx = cm.rhs(t, cm.x0)
         assert math.isfinite(dx[0])
         assert dx[0] == pytest.approx(math.sqrt(max(math.sin(t), 0.0)), rel=1e-15)
+
+
+def test_functions_and_tables_of_a_library_on_the_search_path(tmp_path, capsys):
+    """`import NAME` finds a library on --lib-path (as it finds the standard library); its
+    functions and its tables (path relative to the library) are visible in the model, and a
+    dimension error inside its function is reported in the library's file at its line."""
+    from bgdsl.cli import main
+
+    lib = tmp_path / "company"
+    lib.mkdir()
+    (lib / "seal_curve.csv").write_text("w [rad/s], T [N*m]\n0, 0\n100, 0.3\n")
+    (lib / "laws.bg").write_text(textwrap.dedent("""\
+        library laws
+        table seal_curve = "seal_curve.csv" outside extrapolate
+        function seal(w : rad/s, k : 1) : N*m
+          return k * seal_curve(abs(w)) * sign(w)
+        end
+        """))
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "m.bg").write_text(textwrap.dedent("""\
+        model m
+        import laws
+        param T1 = seal(50 rad/s, 2)
+        rotor : I(0.1 kg*m^2, p0 = 5 N*m*s)
+        s : R(e = seal(f, 1))
+        w : 1
+        w -> rotor
+        w -> s
+        signal P_seal = seal(rotor.f, 1) * rotor.f
+        """))
+    assert main(["check", "--lib-path", str(lib), str(work / "m.bg")]) == 0
+    (lib / "laws.bg").write_text((lib / "laws.bg").read_text().replace("sign(w)", "w"))
+    capsys.readouterr()
+    assert main(["check", "--format", "concise", "--lib-path", str(lib), str(work / "m.bg")]) == 1
+    err = capsys.readouterr().err
+    assert f"{lib / 'laws.bg'}:4:10: error[EU042]" in err, err

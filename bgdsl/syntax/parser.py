@@ -38,6 +38,7 @@ _TERMINAL_NAMES = {
     "LPAR": "`(`", "RPAR": "`)`", "LBRACE": "`{`", "RBRACE": "`}`", "COMMA": "`,`", "COLON": "`:`",
     "EQUAL": "`=`", "DOT": "`.`", "PATTERN": "a name or pattern", "SIGNED_INT": "an integer",
     "MODEL": "`model`", "LIBRARY": "`library`", "$END": "the end of the file",
+    "CMPOP": "a comparison (`<`, `>`, `==` …)",
 }
 # Blocks closed by `end`; `simulate {` opens a braced block instead (closed by `_bracket_close`).
 _BLOCK_OPENERS = re.compile(r"[ \t]*(component|variant|simulate)\b(?![^\n]*\{)")
@@ -208,6 +209,8 @@ def _hint_for(tok: Token, expected: set[str], paren_open: bool) -> str | None:
         return "a declaration is `NAME : KIND(args)`; a bond is `A -> B`"
     if tok.type in ("MODEL", "LIBRARY"):
         return "a file has exactly one header, on its first line"
+    if tok.type == "CMPOP" or tok.value in ("and", "or"):
+        return "a condition is no number: it stands only after `if`, as in `if x > 0 m then a else b`"
     return None
 
 
