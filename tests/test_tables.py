@@ -136,3 +136,13 @@ def test_error_policy_at_run_time(tmp_path):
     nm = native_model(cm)
     assert nm is not None, native_reason(cm)
     assert np.isnan(nm.rhs(12.0, x)[0])
+
+
+def test_a_changed_table_file_changes_the_batch_hash(tmp_path):
+    """A resumed batch reruns its jobs when a table's CSV changed, as it does for a changed model."""
+    from bgdsl.runner.jobs import files_hash
+
+    _tab_model(tmp_path, "clamp")
+    before = files_hash(tmp_path / "tab.bg")
+    (tmp_path / "f1.csv").write_text("w [rad/s], T [N*m]\n0, 1\n2, 3\n5, -1\n10, 0.6\n")
+    assert files_hash(tmp_path / "tab.bg") != before

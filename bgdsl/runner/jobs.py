@@ -70,8 +70,10 @@ def point_label(params: tuple[tuple[str, float], ...], digits: int = 6) -> str:
 
 
 def files_hash(model: str | Path) -> str:
-    """sha256 over the text of the model file and every file it imports (in load order)."""
+    """sha256 over the text of the model file, every file it imports (in load order) and the CSV
+    file of every table they declare (a changed table changes the results as a changed model does)."""
     from bgdsl.compiler.loader import load
+    from bgdsl.syntax import ast
 
     loaded = load(model)
     h = hashlib.sha256()
@@ -80,6 +82,11 @@ def files_hash(model: str | Path) -> str:
     for key, module in loaded.modules.items():
         h.update(key.encode())
         h.update(module.source.text.encode())
+        for stmt in module.body:
+            if isinstance(stmt, ast.TableDecl):
+                table = Path(key).parent / stmt.path
+                h.update(str(table).encode())
+                h.update(table.read_bytes() if table.is_file() else b"")
     return h.hexdigest()
 
 
