@@ -697,7 +697,8 @@ def _placeholder_scope(scope: ParamScope, ctype: ComponentType) -> ParamScope:
 
 
 def _declared_name(stmt) -> tuple[str | None, Span | None]:
-    if isinstance(stmt, ast.Param | ast.Element | ast.Signal | ast.Component | ast.Variant):
+    if isinstance(stmt, ast.Param | ast.Element | ast.Signal | ast.Component | ast.Variant | ast.Function
+                  | ast.TableDecl):
         return stmt.name, stmt.name_span
     return None, None
 
