@@ -260,6 +260,9 @@ def _if(expr: ast.If, lookup: Callable[[ast.Ref], Value | Unknown]) -> Operand:
 
 # ---------------------------------------------------------------- user functions and tables
 
+#: Problems of values rather than of the law: inside a function they are reported at the call.
+_VALUE_CODES = frozenset({"EU003", "EU044"})
+
 #: The user functions being evaluated, outermost first (a call of one of them again is recursion).
 _CALLING: ContextVar[tuple[str, ...]] = ContextVar("bgdsl_calling", default=())
 
@@ -373,6 +376,13 @@ def _user_call(expr: ast.Call, lookup) -> Operand | None:
         token = _CALLING.set((*calling, fn.name))
         try:
             return apply_function(fn, args)
+        except ExprError as exc:
+            if exc.code not in _VALUE_CODES or exc.span is None:
+                raise
+            # a value the arguments make undefined (sqrt of a negative, a table's range): the call
+            # is where to look; the line inside the function goes into the message
+            raise ExprError(exc.code, f"{exc.message} (in function `{fn.name}` at {exc.span})", expr.span,
+                            help=exc.help) from None
         finally:
             _CALLING.reset(token)
     table = env.tables.get(expr.func)
