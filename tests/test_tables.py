@@ -95,8 +95,9 @@ MODEL = """
 model tab
 table f1 = "f1.csv" outside {outside}
 table f2 = "f2.csv" outside {outside}
+table f3 = "f3.csv" outside {outside}
 param J = 1 kg*m^2
-S : MSe(f1(t * 1 rad/s^2) + f2(t * 1 rad/s^2, rotor.f))
+S : MSe(f1(t * 1 rad/s^2) + f2(t * 1 rad/s^2, rotor.f) + f3(t * 1 rad/s^2, rotor.f, sin(t / 1 s)))
 rotor : I(J)
 w : 1
 S -> w
@@ -108,6 +109,8 @@ simulate {{ t_end = 1 s, output_step = 0.1 s, method = "RK45" }}
 def _tab_model(tmp_path: Path, outside: str):
     (tmp_path / "f1.csv").write_text("w [rad/s], T [N*m]\n0, 1\n2, 3\n5, -1\n10, 0.5\n")
     (tmp_path / "f2.csv").write_text("w [rad/s], u [rad/s], T [N*m]\n0, 0, 0\n0, 4, 1\n6, 0, 2\n6, 4, -3\n")
+    rows = [f"{w}, {u}, {z}, {w - 2 * u + 5 * z + w * u * z}" for w in (0, 8) for u in (-1, 3) for z in (0, 0.5)]
+    (tmp_path / "f3.csv").write_text("w [rad/s], u [rad/s], z [1], T [N*m]\n" + "\n".join(rows) + "\n")
     (tmp_path / "tab.bg").write_text(MODEL.format(outside=outside))
     return compile_model(tmp_path / "tab.bg")
 
@@ -117,7 +120,7 @@ def test_c_table_equals_python_inside_and_outside(tmp_path, outside):
     cm = _tab_model(tmp_path, outside)
     nm = native_model(cm)
     assert nm is not None, native_reason(cm)
-    for t in np.linspace(-3.0, 14.0, 35):  # before, across and beyond both tables' first axis
+    for t in np.linspace(-3.0, 14.0, 35):  # before, across and beyond the tables' first axis (1-D to 3-D)
         for u in (-2.0, 0.0, 1.5, 4.0, 9.0):
             x = cm.x0.copy()
             x[0] = u
@@ -130,7 +133,7 @@ def test_error_policy_at_run_time(tmp_path):
     NaN, a non-finite derivative that the integrator reports."""
     cm = _tab_model(tmp_path, "error")
     x = cm.x0.copy()
-    assert np.all(np.isfinite(cm.rhs(1.0, x)))
+    assert np.all(np.isfinite(cm.rhs(0.3, x)))  # every argument inside its axis
     with pytest.raises(TableRangeError, match="table `f1`"):
         cm.rhs(12.0, x)
     nm = native_model(cm)
