@@ -225,3 +225,24 @@ def test_functions_and_tables_of_a_library_on_the_search_path(tmp_path, capsys):
     assert main(["check", "--format", "concise", "--lib-path", str(lib), str(work / "m.bg")]) == 1
     err = capsys.readouterr().err
     assert f"{lib / 'laws.bg'}:4:10: error[EU042]" in err, err
+
+
+def test_a_sweep_of_a_parameter_defined_by_a_function(tmp_path):
+    """Planning a sweep reads the swept parameter's declared value, which may call a function."""
+    from bgdsl.runner.batch import parse_sweep, plan
+
+    model = tmp_path / "sw.bg"
+    model.write_text(textwrap.dedent("""\
+        model sw
+        function half(x : kg*m^2) : kg*m^2
+          return x / 2
+        end
+        param J = half(0.2 kg*m^2)
+        M : I(J, p0 = 1 N*m*s)
+        D : R(0.1 N*m*s)
+        w : 1
+        w -> M
+        w -> D
+        """))
+    jobs = plan(model, None, [parse_sweep("J=0.05 kg*m^2..0.2 kg*m^2:2")], out_root=tmp_path / "out")
+    assert sorted(dict(j.params)["J"] for j in jobs) == [0.05, 0.2]

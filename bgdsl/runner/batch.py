@@ -110,6 +110,7 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         if problems:
             raise BatchError("; ".join(d.message + (f" ({d.help})" if d.help else "") for d in problems), "use")
     from bgdsl.compiler.scope import ParamScope
+    from bgdsl.ir.callables import using
 
     scope = ParamScope(dict(program.params))
     for i, s in enumerate(sweeps):
@@ -122,7 +123,8 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         if any(t.name == s.name for t in sweeps[:i]):
             raise BatchError(f"sweep {s.text!r}: `{s.name}` is swept twice; give all its values in one sweep",
                              f"sweeps[{i}]")
-        base = scope.value(s.name)
+        with using(program.callables):  # a parameter's value may call the model's functions
+            base = scope.value(s.name)
         if not isinstance(base, Quantity) or any(v.dim != base.dim for v in s.values):
             raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
                              "give the values in a unit of that dimension", f"sweeps[{i}]")
