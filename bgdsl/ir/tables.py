@@ -46,7 +46,7 @@ def _cell(axis: tuple[float, ...], x: float, outside: str, table: TableData, k: 
     lo, hi = axis[0], axis[-1]
     if not lo <= x <= hi:  # NaN falls here too and stays NaN through every policy
         if outside == "error" and not math.isnan(x):
-            raise TableRangeError(f"table `{table.name}`: {table.axis_names[k]} = {x:g} is outside "
+            raise TableRangeError(f"table `{table.name}`: {table.axis_names[k]} = {x:.10g} is outside "
                                   f"[{lo:g}, {hi:g}] (SI units)")
         if outside == "clamp":
             x = lo if x < lo else hi if x > hi else x
