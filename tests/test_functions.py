@@ -246,3 +246,35 @@ def test_a_sweep_of_a_parameter_defined_by_a_function(tmp_path):
         """))
     jobs = plan(model, None, [parse_sweep("J=0.05 kg*m^2..0.2 kg*m^2:2")], out_root=tmp_path / "out")
     assert sorted(dict(j.params)["J"] for j in jobs) == [0.05, 0.2]
+
+
+def test_a_repeated_argument_is_computed_once_in_python(tmp_path):
+    """Inlining writes an argument out at each use of its parameter; the Python generator computes
+    a repeated part once (the C compiler does so itself) — but never one that only a branch uses."""
+    from bgdsl.compiler.codegen import generate_source
+
+    path = tmp_path / "m.bg"
+    path.write_text(textwrap.dedent("""\
+        model m
+        function cubic(x : 1) : 1
+          return x + x^2 + x^3
+        end
+        function guarded(x : 1) : 1
+          return if x > 0 then sqrt(x) + sqrt(x) else 0
+        end
+        S : MSe(cubic(sin(t / 1 s)) * 1 N + guarded(cos(t / 1 s)) * 1 N)
+        M : I(1 kg)
+        v : 1
+        S -> v
+        v -> M
+        """))
+    cm = compile_model(path)
+    source = generate_source(cm.system)
+    rhs = source[source.index("def rhs"):source.index("def outputs")]
+    assert rhs.count("math.sin(") == 1 and rhs.count("math.cos(") == 1
+    assert rhs.count("math.sqrt(") == 2  # inside the branch: written out, evaluated only when taken
+    for t in (0.3, 2.0):  # cos(2) < 0: the branch is not taken
+        x = cm.x0.copy()
+        s, c = math.sin(t), math.cos(t)
+        want = s + s ** 2 + s ** 3 + (2 * math.sqrt(c) if c > 0 else 0.0)
+        assert cm.rhs(t, x)[0] == pytest.approx(want, rel=1e-15)

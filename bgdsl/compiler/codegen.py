@@ -46,6 +46,7 @@ class Names:
         self.externs: dict[tuple, str] = {}  # (ref, params) → module-level name of the bound function
         self.inputs: dict[str, int] = {}  # co-simulation input → index in the module's `_U`
         self.tables: dict[TableData, str] = {}  # table → module-level name of its interpolation
+        self.temps: dict[bg.FExpr, str] = {}  # while one assignment is written: its shared parts
 
     def table(self, data: TableData) -> str:
         if data not in self.tables:
@@ -94,6 +95,9 @@ def py_floats(values) -> str:
 
 def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
     """Python text for an expression (parenthesised only where precedence needs it)."""
+    temps = getattr(names, "temps", None)
+    if temps and expr in temps:
+        return temps[expr]
     if isinstance(expr, bg.FConst):
         return py_float(expr.value)
     if isinstance(expr, bg.FTime):
@@ -137,7 +141,51 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
 
 
 def _assign_lines(a: Assignment, names: Names, indent: str, target: str | None = None) -> str:
-    return f"{indent}{target or names(a.target)} = {emit_expr(a.expr, names)}  # {a.element}"
+    """The assignment, after one line per sub-expression it repeats (`_repeated`): a function's
+    argument or local is written out at each use when the function is inlined, and Python, unlike
+    the C compiler, would compute it again each time."""
+    lines = []
+    for sub in _repeated(a.expr):
+        temp = names(f"~cse{len(names.ids)}")
+        lines.append(f"{indent}{temp} = {emit_expr(sub, names)}")
+        names.temps[sub] = temp
+    lines.append(f"{indent}{target or names(a.target)} = {emit_expr(a.expr, names)}  # {a.element}")
+    names.temps.clear()
+    return "\n".join(lines)
+
+
+def _repeated(expr: bg.FExpr) -> list[bg.FExpr]:
+    """The compound sub-expressions that occur more than once in `expr`, each once, inner ones
+    first — of those, only the ones that are evaluated whatever the conditions: one that stands
+    only in a branch of a conditional or on the right of `and`/`or` is computed by Python only
+    when it is taken (it may be undefined elsewhere), so it is never moved in front."""
+    counts: dict[bg.FExpr, int] = {}
+    eager: set[bg.FExpr] = set()
+    order: list[bg.FExpr] = []
+
+    def visit(e: bg.FExpr, always: bool) -> None:
+        if not isinstance(e, bg.FBin | bg.FCall | bg.FExt | bg.FTable):
+            return
+        seen = counts.get(e, 0)
+        counts[e] = seen + 1
+        if always:
+            eager.add(e)
+        if seen:  # its parts were counted with its first occurrence
+            return
+        if isinstance(e, bg.FBin):
+            visit(e.left, always)
+            visit(e.right, always)
+        elif isinstance(e, bg.FCall) and e.func in ("if", "and", "or"):
+            visit(e.args[0], always)
+            for arg in e.args[1:]:
+                visit(arg, False)
+        else:
+            for arg in e.args:
+                visit(arg, always)
+        order.append(e)
+
+    visit(expr, True)
+    return [e for e in order if counts[e] > 1 and e in eager]
 
 
 def _body(system: EquationSystem, names: Names) -> list[str]:
