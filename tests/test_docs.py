@@ -8,7 +8,9 @@ Conventions of the examples (fenced as ```bg):
   * `# file: PATH` (among the leading comments) is where the block is written, relative to the
     examples folder; that is how models import the libraries shown elsewhere on the page.
     Without it a block is written to `NAME.bg` after its header name;
-  * a block without a header is a fragment and must say so: its first line is `# fragment`.
+  * a block without a header is a fragment and must say so: its first line is `# fragment`;
+  * a ```csv block whose first line is `# file: PATH` is a table file (docs/language.md §22), written there (its
+    `#` lines are comments to the table reader).
 A library cannot be checked on its own (ER010), so it is checked through a one-line model that
 imports it. All library blocks are written before any block is checked.
 """
@@ -135,9 +137,23 @@ def test_examples_exist_and_are_marked():
             assert b.expect in CODES, f"docs/language.md:{b.line}: `# error: {b.expect}` is not a known code"
 
 
+def _data_files() -> list[tuple[str, str]]:
+    """(path, text) of the ```csv blocks that name their file."""
+    out = []
+    for m in _FENCE.finditer(TEXT):
+        f = _FILE.match(m.group("body"))
+        if m.group("lang") == "csv" and f:
+            out.append((f.group("path"), m.group("body")))
+    return out
+
+
 @pytest.fixture(scope="module")
 def examples(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("language_examples")
+    for path, text in _data_files():
+        target = root / path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text, encoding="utf-8")
     for b in FILES:
         target = root / b.path
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -182,3 +198,20 @@ def test_example_checks(block: Block, examples: Path, capsys):
             f"{where} is marked `# error: {block.expect}`, but `bgdsl check` reports "
             f"{sorted(codes) or 'nothing'}:\n" + _show(diags))
         assert rc == 1, f"{where}: `bgdsl check` should exit 1 for an error, not {rc}"
+
+
+def test_user_bearing_fidelity_runs_in_the_c_back_end(examples: Path, tmp_path, monkeypatch, capsys):
+    """The Palmgren bearing of docs/language.md §22, a user's own fidelity in a library outside the repository with its
+    measured correction table, selected by a variant's `use`: it runs in compiled C, and the
+    bearings dissipate energy in it (and none in the default, ideal fidelity)."""
+    monkeypatch.chdir(tmp_path)  # the table is found relative to the library, not to the cwd
+    out = tmp_path / "out"
+    model = str(examples / "palmgren_demo.bg")
+    assert bgdsl_main(["run", model, "-o", str(out)]) == 0
+    assert bgdsl_main(["run", model, "--variant", "measured", "-o", str(out)]) == 0
+    capsys.readouterr()
+    summaries = {v: json.loads((out / "palmgren_demo" / v / "summary.json").read_text())
+                 for v in ("default", "measured")}
+    assert summaries["measured"]["solver"]["backend"] == "C (RK45)", summaries["measured"]["solver"]
+    assert summaries["measured"]["by_category"]["bearings"]["dissipated_J"] > 0
+    assert summaries["default"]["by_category"].get("bearings", {}).get("dissipated_J", 0.0) == 0.0

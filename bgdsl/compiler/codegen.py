@@ -21,11 +21,12 @@ from pathlib import Path
 from types import ModuleType
 
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
-from bgdsl.compiler.expr import FUNCTIONS
+from bgdsl.compiler.expr import spec_of
 from bgdsl.compiler.linear import LtiForm, extract_lti
 from bgdsl.constants import LTI_MIN_STATES
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
+from bgdsl.ir.tables import TableData
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2, "^": 4}
 
@@ -38,6 +39,13 @@ class Names:
         self.used: set[str] = {"t", "x", "math", "np", "rt"}
         self.externs: dict[tuple, str] = {}  # (ref, params) → module-level name of the bound function
         self.inputs: dict[str, int] = {}  # co-simulation input → index in the module's `_U`
+        self.tables: dict[TableData, str] = {}  # table → module-level name of its interpolation
+        self.temps: dict[bg.FExpr, str] = {}  # while one assignment is written: its shared parts
+
+    def table(self, data: TableData) -> str:
+        if data not in self.tables:
+            self.tables[data] = f"_tab{len(self.tables)}"
+        return self.tables[data]
 
     def extern(self, ref: str, params: tuple[tuple[str, float], ...]) -> str:
         key = (ref, params)
@@ -81,6 +89,9 @@ def py_floats(values) -> str:
 
 def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
     """Python text for an expression (parenthesised only where precedence needs it)."""
+    temps = getattr(names, "temps", None)
+    if temps and expr in temps:
+        return temps[expr]
     if isinstance(expr, bg.FConst):
         return py_float(expr.value)
     if isinstance(expr, bg.FTime):
@@ -112,13 +123,63 @@ def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
     if isinstance(expr, bg.FCall):
         if expr.func in ("min", "max") and len(expr.args) == 1:  # Python's min(x) wants an iterable
             return emit_expr(expr.args[0], names, parent)
-        spec = FUNCTIONS[expr.func]
-        return f"{spec.py}({', '.join(emit_expr(a, names) for a in expr.args)})"
+        spec = spec_of(expr.func)
+        args = [emit_expr(a, names) for a in expr.args]
+        if spec.rule == "operator":  # a conditional or a condition: a template, never a call
+            return spec.py.format(*args)
+        return f"{spec.py}({', '.join(args)})"
+    if isinstance(expr, bg.FTable):
+        fn = names.table(expr.table) if isinstance(names, Names) else expr.table.name
+        return f"{fn}({', '.join(emit_expr(a, names) for a in expr.args)})"
     raise TypeError(f"cannot emit {expr!r}")
 
 
 def _assign_lines(a: Assignment, names: Names, indent: str, target: str | None = None) -> str:
-    return f"{indent}{target or names(a.target)} = {emit_expr(a.expr, names)}  # {a.element}"
+    """The assignment, after one line per sub-expression it repeats (`_repeated`): a function's
+    argument or local is written out at each use when the function is inlined, and Python, unlike
+    the C compiler, would compute it again each time."""
+    lines = []
+    for sub in _repeated(a.expr):
+        temp = names(f"~cse{len(names.ids)}")
+        lines.append(f"{indent}{temp} = {emit_expr(sub, names)}")
+        names.temps[sub] = temp
+    lines.append(f"{indent}{target or names(a.target)} = {emit_expr(a.expr, names)}  # {a.element}")
+    names.temps.clear()
+    return "\n".join(lines)
+
+
+def _repeated(expr: bg.FExpr) -> list[bg.FExpr]:
+    """The compound sub-expressions that occur more than once in `expr`, each once, inner ones
+    first — of those, only the ones that are evaluated whatever the conditions: one that stands
+    only in a branch of a conditional or on the right of `and`/`or` is computed by Python only
+    when it is taken (it may be undefined elsewhere), so it is never moved in front."""
+    counts: dict[bg.FExpr, int] = {}
+    eager: set[bg.FExpr] = set()
+    order: list[bg.FExpr] = []
+
+    def visit(e: bg.FExpr, always: bool) -> None:
+        if not isinstance(e, bg.FBin | bg.FCall | bg.FExt | bg.FTable):
+            return
+        seen = counts.get(e, 0)
+        counts[e] = seen + 1
+        if always:
+            eager.add(e)
+        if seen:  # its parts were counted with its first occurrence
+            return
+        if isinstance(e, bg.FBin):
+            visit(e.left, always)
+            visit(e.right, always)
+        elif isinstance(e, bg.FCall) and e.func in ("if", "and", "or"):
+            visit(e.args[0], always)
+            for arg in e.args[1:]:
+                visit(arg, False)
+        else:
+            for arg in e.args:
+                visit(arg, always)
+        order.append(e)
+
+    visit(expr, True)
+    return [e for e in order if counts[e] > 1 and e in eager]
 
 
 def _body(system: EquationSystem, names: Names) -> list[str]:
@@ -162,6 +223,17 @@ def _loop_lines(loop: Loop, n: int, names: Names, ind: str) -> list[str]:
     lhs_vals = ", ".join(vals) + ("," if vals else "")
     out.append(f"{ind}({', '.join(tears)},), ({lhs_vals}) = _sol" if vals else
                f"{ind}({', '.join(tears)},), _ = _sol")
+    return out
+
+
+def _table_lines(names: Names) -> list[str]:
+    """Every table once, as constant tuples bound to the one interpolation (`rt.table`); the text
+    is floats, the policy word and the table's name (an identifier)."""
+    out = []
+    for data, ident in names.tables.items():
+        axes = ", ".join(py_floats(a) for a in data.axes)
+        out.append(f"{ident} = rt.table({data.name!r}, {data.axis_names!r}, ({axes},), "
+                   f"{py_floats(data.values)}, {data.outside!r})")
     return out
 
 
@@ -224,6 +296,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         f"VARIABLES = {tuple(var_list)!r}",
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
         *_extern_lines(names),
+        *_table_lines(names),
         f"EXT_INPUTS = {tuple(sorted(names.inputs, key=names.inputs.get))!r}",
         f"_U = [0.0] * {len(names.inputs)}  # co-simulation inputs, set by the runner before each call",
         "",
