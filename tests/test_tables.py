@@ -149,3 +149,19 @@ def test_a_changed_table_file_changes_the_batch_hash(tmp_path):
     before = files_hash(tmp_path / "tab.bg")
     (tmp_path / "f1.csv").write_text("w [rad/s], T [N*m]\n0, 1\n2, 3\n5, -1\n10, 0.6\n")
     assert files_hash(tmp_path / "tab.bg") != before
+
+
+def test_table_files_are_refused_like_the_other_data_files(tmp_path, monkeypatch):
+    """A table must be a .csv file (ER052), and with confined reads inside the model's tree (ER050);
+    either is refused at the path before the file is opened."""
+    (tmp_path / "c.xlsx").write_text("x [1], y [1]\n0, 1\n1, 2\n", encoding="utf-8")
+    outside = tmp_path.parent / f"{tmp_path.name}_outside.csv"
+    outside.write_text("x [1], y [1]\n0, 1\n1, 2\n", encoding="utf-8")
+    for path, code, confine in (("c.xlsx", "ER052", False), (str(outside), "ER050", True)):
+        if confine:
+            monkeypatch.setenv("BGDSL_CONFINE", "1")
+        model = tmp_path / "m.bg"
+        model.write_text(f'model m\ntable c = "{path}"\nM : I(1 kg)\nv : 1\nv -> M\n', encoding="utf-8")
+        _program, diags = check_file(model)
+        found = [d for d in diags if d.code == code]
+        assert found and found[0].span.line == 2, [f"{d.code} {d.message}" for d in diags]

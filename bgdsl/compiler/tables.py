@@ -22,6 +22,7 @@ from pathlib import Path
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.ir.callables import LoadedTable
 from bgdsl.ir.tables import MAX_AXES, OUTSIDE_POLICIES, TableData
+from bgdsl.paths import CONFINE_HELP, confinement, table_refusal
 from bgdsl.source import SourceFile, SourceReadError, Span, read_source
 from bgdsl.syntax import ast
 from bgdsl.units import UnitError, parse_unit
@@ -65,6 +66,12 @@ def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None,
         return None, [error("ER083", f"unknown out-of-range policy `{outside}`", decl.outside_span,
                             help=f"write `outside` {' | '.join(OUTSIDE_POLICIES)}")]
     path = base_dir / decl.path
+    source = decl.path_span.source if decl.path_span is not None else None
+    root = Path(source.root) if source is not None and getattr(source, "root", "") else base_dir
+    for code, refused, hint in (("ER052", table_refusal(decl.path), "save the table as CSV text with a .csv name"),
+                                ("ER050", confinement(decl.path, path, root), CONFINE_HELP)):
+        if refused:  # refused before it is opened: nothing of it is read or quoted
+            return None, [error(code, refused, decl.path_span, help=hint)]
     try:
         src = read_source(path, shown_as=str(path))
     except SourceReadError as exc:
