@@ -47,6 +47,9 @@ CODES: dict[str, str] = {
     "ER016": "invalid simulate setting",
     "ER017": "interface port not connected exactly once inside a fidelity",
     "ER018": "invalid `via` loop-breaker",
+    "ER090": "invalid `cycle` setting (a period, or an angle per cycle of a flow)",
+    "ER091": "`cycle` counts the angle of an unknown signal or element",
+    "ER092": "invalid `steady` setting",
     "ER020": "library not found on the search path (`import NAME`)",
     "ER030": "unknown key in an operating point (`--at`)",
     "ER031": "missing or repeated key in an operating point (`--at`)",
@@ -106,6 +109,9 @@ CODES: dict[str, str] = {
     "WX052": "bearing rating life below the threshold",
     "WX053": "bearing static safety below the threshold",
     "WX054": "component energy residual large against its own energy",
+    "WX080": "cyclic steady state not reached within `max_cycles`",
+    "WX081": "cycle boundaries between output steps: energies there interpolated",
+    "WX082": "fewer whole cycles in the run than asked for",
 }
 
 

@@ -91,6 +91,7 @@ class Elaborator:
         except ExprError as exc:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
+        self._check_cycle(settings)
         return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
                             self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
                             self._postprocessed(), tuple(self.loop_breakers))
@@ -385,6 +386,15 @@ class Elaborator:
                                                      ("e", "f", bg.FConst(0.0)), el.initial, el.dim, el.role)
                 out[name] = shadow
         return out
+
+    def _check_cycle(self, settings: Mapping[str, object]) -> None:
+        from bgdsl.compiler.cycletarget import cycle_target_diagnostics
+
+        blocks = [self.program.simulate] + [item.settings for v in self.chain for item in v.items
+                                            if isinstance(item, ast.Simulate)]
+        diags = cycle_target_diagnostics(blocks, settings, self.elements, self.signals)
+        if diags:
+            raise CompileError(diags)
 
     def _check_ports(self) -> None:
         count: dict[str, int] = {}

@@ -35,12 +35,17 @@ SIMULATE_KEYS: dict[str, str] = {
     "t_start": "time", "t_end": "time", "output_step": "time", "max_step": "time", "first_step": "time",
     "method": "method", "rtol": "number", "atol": "number", "ledger": "name:exact|postprocess",
     "balance_tol": "number", "cosim": "block", "bearing_life_min": "time", "bearing_s0_min": "number",
-    "max_steps": "number",
+    "max_steps": "number", "cycle": "cycle", "steady": "block",
 }
 COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
     "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
 }
+#: `cycle { angle = 2*pi rad, of = w_main }`: the angle per cycle of a flow (bgdsl.energy.cycles)
+CYCLE_KEYS: dict[str, str] = {"angle": "number", "of": "name"}
+#: `steady { tol = 1e-4, max_cycles = 50, last = 3 }` (bgdsl.energy.cycles)
+STEADY_KEYS: dict[str, str] = {"tol": "number", "max_cycles": "number", "last": "number"}
+BLOCK_KEYS: dict[str, Mapping[str, str]] = {"cosim": COSIM_KEYS, "steady": STEADY_KEYS, "cycle": CYCLE_KEYS}
 METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -245,16 +250,71 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
             out.append(error("ER016", f"unknown {where} setting `{s.key}`", s.key_span,
                              help=did_you_mean(s.key, keys) or f"the settings are {', '.join(keys)}"))
             continue
+        if kind == "cycle":
+            out.extend(_check_cycle(s, scope))
+            continue
         if kind == "block":
             if not isinstance(s.value, tuple):
                 out.append(error("ER016", f"`{s.key}` is a block: `{s.key} {{ key = value, … }}`", s.span))
             else:
-                out.extend(check_simulate(s.value, COSIM_KEYS, where=s.key, scope=scope))
+                inner = check_simulate(s.value, BLOCK_KEYS[s.key], where=s.key, scope=scope)
+                out.extend(inner or (_check_steady(s, scope) if s.key == "steady" else []))
             continue
         if isinstance(s.value, tuple):
             out.append(error("ER016", f"`{s.key}` takes a value, not a block", s.span))
             continue
         out.extend(_check_setting_value(s, kind, scope))
+    return out
+
+
+_CYCLE_HELP = "write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, `cycle { angle = 2*pi rad, of = w_main }`"
+
+
+def _check_cycle(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:
+    """`cycle = PERIOD` (a positive time) or `cycle { angle = ANGLE, of = NAME }` (both given, the
+    angle positive). Whether NAME exists is decided per variant, at elaboration (ER091)."""
+    if not isinstance(s.value, tuple):
+        try:
+            q = scope.evaluate(s.value)
+        except ExprError as exc:
+            return [error(exc.code, exc.message, exc.span, help=exc.help)]
+        if not isinstance(q, Quantity) or q.dim != TIME or not q.value > 0:
+            what = f", this is {q.dim.in_words()}" if isinstance(q, Quantity) and q.dim != TIME else ""
+            return [error("ER090", f"`cycle` should be a positive time (the period){what}", s.value.span,
+                          help=_CYCLE_HELP)]
+        return []
+    out = check_simulate(s.value, CYCLE_KEYS, where="cycle", scope=scope)
+    if out:
+        return out
+    given = {x.key: x for x in s.value}
+    missing = [k for k in CYCLE_KEYS if k not in given]
+    if missing:
+        return [error("ER090", f"`cycle {{ … }}` needs {' and '.join(f'`{k}`' for k in missing)}", s.span,
+                      help=_CYCLE_HELP)]
+    angle = scope.evaluate(given["angle"].value)
+    if not (isinstance(angle, Quantity) and angle.value > 0):
+        return [error("ER090", "the `angle` of a cycle must be positive", given["angle"].value.span,
+                      help=_CYCLE_HELP)]
+    return []
+
+
+def _check_steady(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:
+    """`steady { tol, max_cycles, last }`: 0 < tol < 1, max_cycles a whole number ≥ 2,
+    1 ≤ last < max_cycles (a whole number)."""
+    values = {x.key: (x, scope.evaluate(x.value).value) for x in s.value}
+    out: list[Diagnostic] = []
+    if "tol" in values and not 0 < values["tol"][1] < 1:
+        out.append(error("ER092", "`tol` of `steady` must lie between 0 and 1 (a relative change per cycle)",
+                         values["tol"][0].value.span, help="e.g. `steady { tol = 1e-4 }`"))
+    for key, low in (("max_cycles", 2), ("last", 1)):
+        if key in values:
+            v = values[key][1]
+            if v != int(v) or v < low:
+                out.append(error("ER092", f"`{key}` of `steady` must be a whole number ≥ {low}",
+                                 values[key][0].value.span))
+    if not out and "last" in values and "max_cycles" in values and values["last"][1] >= values["max_cycles"][1]:
+        out.append(error("ER092", "`last` must be smaller than `max_cycles`", values["last"][0].value.span,
+                         help="steady state needs `last` cycles after the first one that each change less than `tol`"))
     return out
 
 

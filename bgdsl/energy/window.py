@@ -128,7 +128,23 @@ def energy_window(run: StoredRun | str | Path, t1: float, t2: float) -> Window:
     if abs(g1 - t1) > slack or abs(g2 - t2) > slack:
         notes.append(("WX050", f"the window {t1:g} … {t2:g} s was moved to the stored output times "
                                f"{g1:.9g} … {g2:.9g} s (energies are exact at grid points only)"))
-    duration = g2 - g1
+    ledger, left_out = ledger_between(stored, g1, g2)
+    if left_out:
+        notes.append(("WX051", "left out (their energies are stored for the whole run only): "
+                               + ", ".join(f"`{n}`" for n in left_out)
+                               + " — the window's residual includes their change of energy"))
+    return Window((t1, t2), ledger, tuple(notes))
+
+
+def ledger_between(stored: StoredRun, t1: float, t2: float) -> tuple[Ledger, list[str]]:
+    """The ledger over [t1, t2] (s, inside the stored run) and the elements left out (energies
+    stored for the whole run only). The cumulative columns are read at t1 and t2 by linear
+    interpolation on the output grid: exact at grid points, between them in error by the curvature
+    of the cumulative energy over one output step (bgdsl.energy.cycles uses this for boundaries
+    that fall between steps)."""
+    table, summary = stored.table, stored.summary
+    t = table["time"].to_numpy(dtype=float)
+    duration = t2 - t1
     rows = []
     left_out = []
     for rec in stored.energy.to_dict("records"):
@@ -140,11 +156,8 @@ def energy_window(run: StoredRun | str | Path, t1: float, t2: float) -> Window:
         e = table[col].to_numpy(dtype=float)
         a = table[name + ACTIVITY_SUFFIX].to_numpy(dtype=float)
         rows.append(element_energy(name, rec["kind"], rec["role"], rec["component"], rec["category"],
-                                   float(e[i2] - e[i1]), float(a[i2] - a[i1]), duration))
-    if left_out:
-        notes.append(("WX051", "left out (their energies are stored for the whole run only): "
-                               + ", ".join(f"`{n}`" for n in left_out)
-                               + " — the window's residual includes their change of energy"))
+                                   float(np.interp(t2, t, e) - np.interp(t1, t, e)),
+                                   float(np.interp(t2, t, a) - np.interp(t1, t, a)), duration))
     instances = [(n, f["type"], f["category"], f["fidelity"]) for n, f in (summary.get("fidelity") or {}).items()]
     method = (summary.get("ledger") or {}).get("method", "exact")
-    return Window((t1, t2), assemble(method, g1, g2, rows, instances), tuple(notes))
+    return assemble(method, t1, t2, rows, instances), left_out

@@ -8,6 +8,7 @@ variant's directory:
   energy_share.png  relative dissipation per category (the seed paper's fig. 11)
   power.png         power per category over time
   sankey.png        energy flow from sources through categories to losses and storage
+  cycles.csv        with a declared cycle: every whole cycle's energies (summary.json `cycles`)
   bearings.csv      every rolling bearing: loads, rating life, static safety, loss parts (when any)
   graph.svg         the bond graph (graph.dot too; only graph.dot when no Graphviz renderer exists)
 and returns the summary dict. `write_comparison(model_dir, summaries)` writes comparison.csv and
@@ -75,13 +76,30 @@ def _analysis(compiled, run, ledger, doc: dict, directory: Path, files: dict[str
     from bgdsl.report.bearings import bearing_frame, bearing_rows, bearings_summary, limits_of
     from bgdsl.report.sections import bearings_md, throughput_md
 
+    lines = _cycles(run, ledger, doc, directory, files)
     limits = limits_of(compiled.graph.settings)
     rows = bearing_rows(run.table, doc["fidelity"], ledger, limits)
     if rows:
         files["bearings"] = "bearings.csv"
         write_csv(bearing_frame(rows), directory / files["bearings"])
     doc["bearings"] = bearings_summary(rows, limits)
-    return throughput_md(doc["throughput"], ledger.duration) + bearings_md(rows, limits, files.get("bearings"))
+    return lines + throughput_md(doc["throughput"], ledger.duration) + bearings_md(rows, limits, files.get("bearings"))
+
+
+def _cycles(run, ledger, doc: dict, directory: Path, files: dict[str, str]) -> list[str]:
+    """With a declared cycle: cycles.csv, summary.json's `cycles` and the report's "Per cycle"."""
+    from bgdsl.energy.cycles import analyse, cycle_spec
+    from bgdsl.energy.window import StoredRun
+    from bgdsl.report.cycles import cycles_frame, cycles_md, cycles_section
+
+    spec = cycle_spec(run.compiled.graph.settings)
+    if spec is None:
+        return []
+    c = analyse(StoredRun(directory, run.table, energy_frame(ledger), doc), spec)
+    files["cycles"] = "cycles.csv"
+    write_csv(cycles_frame(c), directory / files["cycles"])
+    doc["cycles"] = cycles_section(c)
+    return cycles_md(doc["cycles"], files["cycles"])
 
 
 def write_stopped_reports(doc: dict, directory: str | Path) -> dict:

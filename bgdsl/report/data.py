@@ -43,7 +43,7 @@ ENERGY_COLUMNS = (
 )
 
 SUMMARY_KEYS = ("bgdsl_version", "model", "variant", "fidelity", "status", "failure", "t_start", "t_end", "ledger",
-                "solver", "totals", "by_category", "balance", "throughput", "bearings", "files", "cosim",
+                "solver", "totals", "by_category", "balance", "throughput", "bearings", "cycles", "files", "cosim",
                 "loop_breakers", "postprocessed_losses")
 
 
@@ -255,6 +255,7 @@ def summary(run, ledger: Ledger, uses: Sequence[tuple[str, str]] = (), files: di
         "balance": balance_section(ledger, tol),
         "throughput": throughput_section(ledger),
         "bearings": None,  # filled by write_variant_reports (bgdsl.report.bearings)
+        "cycles": None,  # with a declared cycle, filled by write_variant_reports (bgdsl.report.cycles)
         "files": dict(files or {}),
         "cosim": _cosim_dict(run, ledger),
         "loop_breakers": list(graph.loop_breakers),

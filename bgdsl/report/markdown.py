@@ -87,6 +87,11 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
         ["solver", _solver_line(s["solver"])],
         ["bgdsl", s["bgdsl_version"]],
     ], "ll")
+    cyc = s.get("cycles") or {}
+    if cyc.get("per_cycle"):  # a declared cycle: the headline is over whole cycles, start-up left out
+        out += ["", f"**Mean input power over the last {cyc['last']} whole cycle(s): "
+                f"{num(cyc['mean_input_power_W'])} W** net, {num(cyc['per_cycle']['supplied_J'])} J per cycle "
+                "(section Per cycle); over the whole run, start-up included:"]
     out += ["", f"**Mean input power: {num(tot['mean_input_power_W'])} W** net"
             + (f", **{num(s['throughput']['gross_input_power_W'])} W** gross (what the sources delivered, "
                f"{num(s['throughput']['gross_supplied_J'])} J)" if s.get("throughput") else "")

@@ -3,6 +3,7 @@ jobs share.
 
 Contract: `run_and_report(cm, directory, run_id, …)` claims the variant directory
 (bgdsl.runner.outdir: lock, the earlier run's files removed), simulates (bgdsl.runner.simulate),
+to cyclic steady state when the model asks for it (bgdsl.runner.periodic),
 builds the ledger, writes the reports (bgdsl.report) and, last, the manifest (status "ok" or
 "failed"; a failed run's time series is listed as partial) and returns (run, ledger, summary).
 When a stop signal ends the variant (`VariantInterrupted`, or `RunStopped` while the results are
@@ -19,23 +20,22 @@ from pathlib import Path
 
 from bgdsl.runner.interrupt import RunStopped
 from bgdsl.runner.outdir import Claim, claim
-from bgdsl.runner.simulate import VariantInterrupted, run_variant, solver_settings
+from bgdsl.runner.simulate import VariantInterrupted, solver_settings
 
 
 def run_and_report(cm, directory: str | Path, run_id: str, *, fmt: str = "csv",
                    uses: Sequence[tuple[str, str]] = (), timeout: float | None = None,
                    on_previous: Callable[[Claim], None] | None = None):
     """(VariantRun, Ledger, summary dict) of one published variant (see the module contract)."""
-    from bgdsl.energy.ledger import build_ledger
     from bgdsl.report import write_variant_reports
+    from bgdsl.runner.periodic import run_cycles
 
     with claim(directory, run_id) as owned:
         if owned.previous and on_previous is not None:
             on_previous(owned)
         run = None
         try:
-            run = run_variant(cm, None, fmt=fmt, directory=owned.directory, timeout=timeout)
-            ledger = build_ledger(cm, run.ode, run.table, run.cosim_energy)
+            run, ledger = run_cycles(cm, owned.directory, fmt=fmt, timeout=timeout)  # to steady state if asked
             doc = write_variant_reports(cm, run, ledger, owned.directory, uses)
         except (VariantInterrupted, RunStopped) as exc:
             if isinstance(exc, RunStopped):  # after the integration: while the results were written
