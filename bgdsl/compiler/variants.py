@@ -41,7 +41,7 @@ COSIM_KEYS: dict[str, str] = {
     "scheme": "name:gauss_seidel|jacobi", "macro_step": "macro", "extrapolation":
     "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
 }
-#: `cycle { angle = 2*pi rad, of = w_main }`: the angle per cycle of a flow (bgdsl.energy.cycles)
+#: `cycle { angle = 360 deg, of = w_main }`: the angle per cycle of a flow (bgdsl.energy.cycles)
 CYCLE_KEYS: dict[str, str] = {"angle": "number", "of": "name"}
 #: `steady { tol = 1e-4, max_cycles = 50, last = 3 }` (bgdsl.energy.cycles)
 STEADY_KEYS: dict[str, str] = {"tol": "number", "max_cycles": "number", "last": "number"}
@@ -267,7 +267,7 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
     return out
 
 
-_CYCLE_HELP = "write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, `cycle { angle = 2*pi rad, of = w_main }`"
+_CYCLE_HELP = "write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, `cycle { angle = 360 deg, of = w_main }`"
 
 
 def _check_cycle(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:

@@ -2,7 +2,8 @@
 
 Contract: writes `<out>/<model>/study.csv` (one row per job: variant, sweep parameters, status,
 error, supplied/stored/dissipated energy, mean input power, relative balance residual, dissipated
-energy and share per category), `study.md` (the same as a table, failures listed with their error)
+energy and share per category; `basis` says whether these are over the whole run or, with a declared
+cycle, per cycle over the job's last whole cycles — bgdsl.runner.worker), `study.md` (the same as a table, failures listed with their error)
 and, when the batch swept parameters, `sweep.png`: total dissipation and the category shares
 against the first swept parameter, one line per variant (and per value of further parameters).
 All files are written atomically.
@@ -27,7 +28,7 @@ def study_table(jobs: Sequence[Job], records: Sequence[dict]) -> pd.DataFrame:
                if rec.get("error") else "", "skipped": bool(rec.get("skipped")),
                "wall_s": rec.get("wall_s"), "supplied_J": rec.get("supplied_J"), "stored_J": rec.get("stored_J"),
                "dissipated_J": rec.get("dissipated_J"), "mean_input_power_W": rec.get("mean_input_power_W"),
-               "relative_residual": rec.get("relative_residual")}
+               "relative_residual": rec.get("relative_residual"), "basis": rec.get("basis", "run")}
         cats = rec.get("dissipated_by_category_J") or {}
         total = sum(cats.values()) or None
         for cat, value in sorted(cats.items()):

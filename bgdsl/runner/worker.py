@@ -24,11 +24,23 @@ from pathlib import Path
 from bgdsl.runner.jobs import Job, write_json_atomic
 
 
-def _headline(ledger) -> dict:
-    return {"supplied_J": ledger.balance.supplied_J, "stored_J": ledger.balance.stored_J,
-            "dissipated_J": ledger.balance.dissipated_J, "residual_J": ledger.balance.residual_J,
-            "relative_residual": ledger.balance.relative, "mean_input_power_W": ledger.mean_input_power_W,
-            "dissipated_by_category_J": dict(ledger.by_category), "duration_s": ledger.duration}
+def _headline(ledger, doc: dict | None = None) -> dict:
+    """The job's headline numbers; with a declared cycle (summary.json `cycles`) the energies are
+    per cycle and the mean power is over the last whole cycles, so sweep points at different speeds
+    (different periods) compare like with like."""
+    out = {"supplied_J": ledger.balance.supplied_J, "stored_J": ledger.balance.stored_J,
+           "dissipated_J": ledger.balance.dissipated_J, "residual_J": ledger.balance.residual_J,
+           "relative_residual": ledger.balance.relative, "mean_input_power_W": ledger.mean_input_power_W,
+           "dissipated_by_category_J": dict(ledger.by_category), "duration_s": ledger.duration,
+           "basis": "run"}
+    cyc = (doc or {}).get("cycles") or {}
+    pc = cyc.get("per_cycle")
+    if pc:
+        out.update({"supplied_J": pc["supplied_J"], "stored_J": pc["stored_J"], "dissipated_J": pc["dissipated_J"],
+                    "mean_input_power_W": cyc["mean_input_power_W"], "dissipated_by_category_J": pc["by_category_J"],
+                    "duration_s": cyc["mean_period_s"], "basis": f"per cycle (last {cyc['last']} of {cyc['count']})",
+                    "run_mean_input_power_W": ledger.mean_input_power_W})
+    return out
 
 
 def execute_job(job: Job) -> dict:
@@ -59,11 +71,11 @@ def execute_job(job: Job) -> dict:
         if problems:  # an output that would not fit: refused before it eats the memory
             raise CompileError(problems)
         record["compile_s"] = time.perf_counter() - t0
-        run, ledger, _doc = run_and_report(cm, directory, job.key()[:16], fmt=job.ts_format, uses=job.uses)
+        run, ledger, doc = run_and_report(cm, directory, job.key()[:16], fmt=job.ts_format, uses=job.uses)
         if run.ode.failure is not None and run.ode.failure.reason == "interrupted":
             raise KeyboardInterrupt  # the solver returns partial results on Ctrl-C: not a result of this job
         record["simulate_s"] = run.ode.stats.wall_time_s
-        record.update(_headline(ledger))
+        record.update(_headline(ledger, doc))
         if run.ok:
             record["status"] = "ok"
         else:
