@@ -267,7 +267,8 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
     return out
 
 
-_CYCLE_HELP = "write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, `cycle { angle = 360 deg, of = w_main }`"
+_CYCLE_HELP = ("write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, "
+               "`cycle { angle = 360 deg, of = w_main }`")
 
 
 def _check_cycle(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:

@@ -107,14 +107,14 @@ def boundaries(stored: StoredRun, spec: CycleSpec) -> np.ndarray:
     t0, t1 = float(t[0]), float(t[-1])
     slack = 1e-9 * max(t1 - t0, 1e-300)
     if spec.period is not None:
-        n = int(math.floor((t1 - t0 + slack) / spec.period))
+        n = math.floor((t1 - t0 + slack) / spec.period)
         return t0 + spec.period * np.arange(n + 1)
     flow = stored.table[column_of(stored, str(spec.of))].to_numpy(dtype=float)
     theta = np.concatenate([[0.0], np.cumsum(0.5 * (flow[1:] + flow[:-1]) * np.diff(t))])
     if theta[-1] < 0:  # a shaft that turns backwards still counts whole turns
         theta = -theta
     reached = np.maximum.accumulate(theta)  # first time each level is reached
-    levels = spec.angle * np.arange(1, int(math.floor(reached[-1] / spec.angle * (1 + 1e-12))) + 1)
+    levels = spec.angle * np.arange(1, math.floor(reached[-1] / spec.angle * (1 + 1e-12)) + 1)
     out = [t0]
     for level in levels:
         i = int(np.searchsorted(reached, level))

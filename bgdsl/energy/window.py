@@ -105,7 +105,7 @@ def _grid_index(t: np.ndarray, when: float) -> int:
 def energy_window(run: StoredRun | str | Path, t1: float, t2: float) -> Window:
     """The ledger over [t1, t2] (s) from stored results; see the module contract."""
     stored = run if isinstance(run, StoredRun) else load_run(run)
-    table, summary = stored.table, stored.summary
+    table = stored.table
     t = table["time"].to_numpy(dtype=float)
     if not any(c.endswith(ENERGY_SUFFIX) for c in table.columns):
         raise WindowError("EX053", "the stored time series has no cumulative energy columns (`X.energy`)",

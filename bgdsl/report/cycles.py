@@ -42,7 +42,8 @@ def cycles_section(c: Cycles) -> dict:
     if w is not None:
         b, k, d = w.balance, c.last, w.duration
         doc.update({
-            "per_cycle": {"supplied_J": b.supplied_J / k, "stored_J": b.stored_J / k, "dissipated_J": b.dissipated_J / k,
+            "per_cycle": {"supplied_J": b.supplied_J / k, "stored_J": b.stored_J / k,
+                          "dissipated_J": b.dissipated_J / k,
                           "by_category_J": {cat: v / k for cat, v in sorted(w.by_category.items())}},
             "mean_input_power_W": b.supplied_J / d, "mean_dissipated_power_W": b.dissipated_J / d,
             "mean_stored_power_W": b.stored_J / d,
@@ -90,7 +91,7 @@ def cycles_md(doc: dict, csv_name: str | None = "cycles.csv") -> list[str]:
              fmt_pct(doc["shares"][cat]) if doc["shares"][cat] is not None else "—"]
             for cat, j in pc["by_category_J"].items()]
     if rows:
-        out += md_table(["category", "dissipated per cycle [J]", "mean power [W]", "share"], rows, "lrrr") + [""]
+        out += [*md_table(["category", "dissipated per cycle [J]", "mean power [W]", "share"], rows, "lrrr"), ""]
     return out
 
 

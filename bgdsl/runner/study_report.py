@@ -2,10 +2,10 @@
 
 Contract: writes `<out>/<model>/study.csv` (one row per job: variant, sweep parameters, status,
 error, supplied/stored/dissipated energy, mean input power, relative balance residual, dissipated
-energy and share per category; `basis` says whether these are over the whole run or, with a declared
-cycle, per cycle over the job's last whole cycles — bgdsl.runner.worker), `study.md` (the same as a table, failures listed with their error)
-and, when the batch swept parameters, `sweep.png`: total dissipation and the category shares
-against the first swept parameter, one line per variant (and per value of further parameters).
+energy and share per category; `basis` says whether these are over the whole run or, with a
+declared cycle, per cycle over the job's last whole cycles — bgdsl.runner.worker), `study.md`
+(the same as a table, failures listed with their error) and, when the batch swept parameters,
+`sweep.png`: total dissipation and the category shares against the first swept parameter, one line per variant (and per value of further parameters).
 All files are written atomically.
 """
 
