@@ -5,7 +5,8 @@ error, supplied/stored/dissipated energy, mean input power, relative balance res
 energy and share per category; `basis` says whether these are over the whole run or, with a
 declared cycle, per cycle over the job's last whole cycles — bgdsl.runner.worker), `study.md`
 (the same as a table, failures listed with their error) and, when the batch swept parameters,
-`sweep.png`: total dissipation and the category shares against the first swept parameter, one line per variant (and per value of further parameters).
+`sweep.png`: total dissipation and the category shares against the first swept parameter, one
+line per variant (and per value of further parameters).
 All files are written atomically.
 """
 
