@@ -97,6 +97,9 @@ PREFIX = "simulate { t_end = 3 s, "
     ("cycle { angle = 1, of = W }, steady { max_cycles = 2.5 }", "ER092", "2.5", "whole number"),
     ("cycle = 1 s, steady { tol = 2 }", "ER092", "2 }", "between 0 and 1"),
     ("cycle = 1 s, steady { last = 5, max_cycles = 5 }", "ER092", "5,", "smaller than"),
+    ("steady { tol = 1e-3 }", "ER092", "steady", "needs a declared cycle"),
+    ("cycle { angle = 1 m, of = w }", "ER090", "1 m", "should be dimensionless"),
+    ("cycle { angle = 1, of = ww }", "ER091", "ww", "did you mean `w`"),
 ])
 def test_bad_cycle_settings_at_the_line(tmp_path: Path, setting: str, code: str, at: str, needle: str) -> None:
     """Each diagnostic points at the value (or the block) at fault: line 8, column of `at`."""

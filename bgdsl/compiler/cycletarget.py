@@ -1,50 +1,80 @@
-"""Which flow a `cycle { angle = …, of = NAME }` counts: checked against one variant's flat graph.
+"""A variant's declared cycle against its flat graph: which flow `cycle { angle = …, of = NAME }`
+counts, whether the angle has the dimension of that flow's integral, and that `steady` has a cycle.
 
-Contract: `cycle_target_diagnostics(blocks, settings, elements, signals)` returns ER091 at the
-`of` of the setting that decides the cycle (the nearest variant's, else the model's) when NAME is
-neither a signal nor an element with one flow (a 1-junction or a one-port element); nothing when
-the cycle is a period or none is declared. The time-series column it names is `NAME` (a signal) or
-`NAME.f` (bgdsl.compiler.columns), which `bgdsl.energy.cycles` integrates.
+Contract: `cycle_diagnostics(blocks, graph, scope)` takes the `simulate` settings in the order
+they apply (the model's, then the variants' base first), the variant's `BondGraph` and the scope
+its values were evaluated in, and returns:
+  ER091 at the `of` of the deciding `cycle` when NAME is neither a signal nor an element with one
+        flow (a 1-junction or a one-port element);
+  ER090 at the `angle` when it does not have the dimension of flow × time of an element's flow
+        (an angle for a shaft speed, a length for a linear speed; a signal's unit is not tracked,
+        so its cycle angle is taken as given);
+  ER092 at `steady` when no cycle is declared for the variant.
+The time-series column the cycle integrates is `NAME` (a signal) or `NAME.f` (bgdsl.compiler.columns).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
+from bgdsl.compiler.expr import ExprError
+from bgdsl.compiler.flatdims import bond_dims
+from bgdsl.compiler.scope import ParamScope
 from bgdsl.diagnostics import Diagnostic, error
+from bgdsl.ir.bondgraph import BondGraph
 from bgdsl.names import did_you_mean
 from bgdsl.syntax import ast
+from bgdsl.units import TIME, Quantity
 
 #: kinds whose flow is one column `X.f` (two-ports have f1/f2, a 0-junction only an effort)
 ONE_FLOW_KINDS = frozenset({"1", "Se", "Sf", "MSe", "MSf", "R", "MR", "C", "I"})
+_HELP = "name a 1-junction (a shaft speed), a one-port element or a signal"
 
 
-def _deciding(blocks: Sequence[Sequence[ast.Setting]]) -> ast.Setting | None:
-    """The `of` setting of the last `cycle` block (blocks: the model's first, then the variants'
-    base first), or None when the deciding `cycle` is a period."""
-    found: ast.Setting | None = None
+def _last(blocks: Sequence[Sequence[ast.Setting]], key: str) -> ast.Setting | None:
+    found = None
     for block in blocks:
         for s in block:
-            if s.key == "cycle":
-                found = next((x for x in s.value if x.key == "of"), None) if isinstance(s.value, tuple) else None
+            if s.key == key:
+                found = s
     return found
 
 
-def cycle_target_diagnostics(blocks: Sequence[Sequence[ast.Setting]], settings: Mapping[str, object],
-                             elements: Mapping[str, object], signals: Mapping[str, object]) -> list[Diagnostic]:
-    cycle = settings.get("cycle")
-    if not isinstance(cycle, dict) or "of" not in cycle:
+def cycle_diagnostics(blocks: Sequence[Sequence[ast.Setting]], graph: BondGraph,
+                      scope: ParamScope) -> list[Diagnostic]:
+    cycle = graph.settings.get("cycle")
+    if cycle is None:
+        steady = _last(blocks, "steady")
+        if steady is not None:
+            return [error("ER092", "`steady` needs a declared cycle to compare", steady.key_span,
+                          help="declare it beside: `cycle = 0.1 s` or `cycle { angle = 360 deg, of = w_main }`")]
         return []
+    if not isinstance(cycle, dict):
+        return []
+    deciding = _last(blocks, "cycle")
+    inner = {s.key: s for s in deciding.value} if deciding is not None and isinstance(deciding.value, tuple) else {}
     name = str(cycle["of"])
-    el = elements.get(name)
-    if name in signals or (el is not None and getattr(el, "kind", "") in ONE_FLOW_KINDS):
+    el = graph.elements.get(name)
+    span = inner["of"].value.span if "of" in inner else None
+    if name in graph.signals:
         return []
-    where = _deciding(blocks)
-    span = where.value.span if where is not None else None
-    if el is not None:
-        return [error("ER091", f"`cycle` counts the flow of `{name}`, a `{el.kind}` that has no single flow",
-                      span, help="name a 1-junction (a shaft speed), a one-port element or a signal")]
-    choices = [n for n, e in elements.items() if getattr(e, "kind", "") == "1"] + list(signals)
-    return [error("ER091", f"`cycle` counts the flow of `{name}`, which is no signal or element of this model",
-                  span, help=did_you_mean(name, choices)
-                  or "name a 1-junction (a shaft speed), a one-port element or a signal")]
+    if el is None or el.kind not in ONE_FLOW_KINDS:
+        what = (f"a `{el.kind}` that has no single flow" if el is not None
+                else "which is no signal or element of this model")
+        choices = [n for n, e in graph.elements.items() if e.kind == "1"] + list(graph.signals)
+        return [error("ER091", f"`cycle` counts the flow of `{name}`, {what}", span,
+                      help=(did_you_mean(name, choices) if el is None else None) or _HELP)]
+    bond = graph.bonds_of()[name]
+    flow = bond_dims(graph)[bond[0].index][1] if bond else None
+    if flow is None or "angle" not in inner:
+        return []
+    try:
+        angle = scope.evaluate(inner["angle"].value)
+    except ExprError:
+        return []
+    want = flow * TIME
+    if isinstance(angle, Quantity) and angle.dim != want:
+        return [error("ER090", f"the `angle` of a cycle of `{name}` should be {want.in_words()} (its flow × time), "
+                               f"this is {angle.dim.in_words()}", inner["angle"].value.span,
+                      help="a shaft's cycle is an angle (`360 deg`), a linear drive's a length (`0.2 m`)")]
+    return []

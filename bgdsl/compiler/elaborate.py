@@ -91,10 +91,11 @@ class Elaborator:
         except ExprError as exc:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
-        self._check_cycle(settings)
-        return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
-                            self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
-                            self._postprocessed(), tuple(self.loop_breakers))
+        graph = bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
+                             self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
+                             self._postprocessed(), tuple(self.loop_breakers))
+        self._check_cycle(graph, scope)
+        return graph
 
     def _root_scope(self) -> ParamScope:
         params = dict(self.program.params)
@@ -387,12 +388,13 @@ class Elaborator:
                 out[name] = shadow
         return out
 
-    def _check_cycle(self, settings: Mapping[str, object]) -> None:
-        from bgdsl.compiler.cycletarget import cycle_target_diagnostics
+    def _check_cycle(self, graph: bg.BondGraph, scope: ParamScope) -> None:
+        """The declared cycle against this variant's graph (bgdsl.compiler.cycletarget)."""
+        from bgdsl.compiler.cycletarget import cycle_diagnostics
 
         blocks = [self.program.simulate] + [item.settings for v in self.chain for item in v.items
                                             if isinstance(item, ast.Simulate)]
-        diags = cycle_target_diagnostics(blocks, settings, self.elements, self.signals)
+        diags = cycle_diagnostics(blocks, graph, scope)
         if diags:
             raise CompileError(diags)
 

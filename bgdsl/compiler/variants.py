@@ -30,7 +30,7 @@ VIA_KINDS: dict[str, dict[str, object]] = {
     "postprocess": {}, "solve": {},
 }
 
-#: simulate settings: key → ("time" | "number" | "method" | "name:a|b" | "block")
+#: simulate settings: key → ("time" | "number" | "quantity" | "method" | "name:a|b" | "block" | "cycle")
 SIMULATE_KEYS: dict[str, str] = {
     "t_start": "time", "t_end": "time", "output_step": "time", "max_step": "time", "first_step": "time",
     "method": "method", "rtol": "number", "atol": "number", "ledger": "name:exact|postprocess",
@@ -42,7 +42,7 @@ COSIM_KEYS: dict[str, str] = {
     "name:constant|linear|quadratic", "master": "name:units|model", "method": "method",
 }
 #: `cycle { angle = 360 deg, of = w_main }`: the angle per cycle of a flow (bgdsl.energy.cycles)
-CYCLE_KEYS: dict[str, str] = {"angle": "number", "of": "name"}
+CYCLE_KEYS: dict[str, str] = {"angle": "quantity", "of": "name"}
 #: `steady { tol = 1e-4, max_cycles = 50, last = 3 }` (bgdsl.energy.cycles)
 STEADY_KEYS: dict[str, str] = {"tol": "number", "max_cycles": "number", "last": "number"}
 BLOCK_KEYS: dict[str, Mapping[str, str]] = {"cosim": COSIM_KEYS, "steady": STEADY_KEYS, "cycle": CYCLE_KEYS}
@@ -352,7 +352,10 @@ def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[D
     except ExprError as exc:
         return [error(exc.code, exc.message, exc.span, help=exc.help)]
     want = TIME if kind == "time" else DIMENSIONLESS
-    if not isinstance(q, Quantity) or q.dim != want:
+    if kind == "quantity":  # any dimension: the caller relates it to something else
+        if not isinstance(q, Quantity):
+            return [error("ER016", f"`{s.key}` should be a number with a unit", value.span)]
+    elif not isinstance(q, Quantity) or q.dim != want:
         return [error("EU002" if isinstance(q, Quantity) else "ER016",
                       f"`{s.key}` should be {'a time' if kind == 'time' else 'a plain number'}"
                       + (f", this is {q.dim.in_words()}" if isinstance(q, Quantity) else ""), value.span,

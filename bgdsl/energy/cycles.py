@@ -160,9 +160,15 @@ def analyse(stored: StoredRun, spec: CycleSpec) -> Cycles:
     step = float(np.min(np.diff(t))) if len(t) > 1 else 0.0
     tol_grid = 1e-6 * step
     on_grid = bool(all(np.min(np.abs(t - b)) <= tol_grid for b in edges))
-    ledgers = tuple(ledger_between(stored, float(a), float(b))[0] for a, b in zip(edges, edges[1:]))
+    pairs = [ledger_between(stored, float(a), float(b)) for a, b in zip(edges, edges[1:])]
+    ledgers = tuple(lg for lg, _ in pairs)
     changes = relative_changes(ledgers)
     notes: list[tuple[str, str]] = []
+    left_out = sorted({n for _, names in pairs for n in names})
+    if left_out:
+        notes.append(("WX051", "left out of the per-cycle ledgers (their energies are stored for the whole run "
+                               "only): " + ", ".join(f"`{n}`" for n in left_out)
+                               + " — each cycle's residual includes their change of energy"))
     if not on_grid and spec.period is not None:
         notes.append(("WX081", f"the period {spec.period:g} s is not a multiple of the output step {step:g} s: "
                                "energies at the cycle boundaries are interpolated between output times"))
