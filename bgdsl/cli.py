@@ -667,6 +667,8 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     if not run.ok:
         emit([diagnose.failure_diagnostic(cm, run, timeout)], args.messages)
         return EXIT_SIM, doc
+    from bgdsl.report.cycles import cycles_line
+
     stats, bal = run.ode.stats, ledger.balance
     balance = doc["balance"]["global"]
     print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
@@ -676,6 +678,11 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
           f"dissipated, {bal.stored_J:.4g} J stored; balance {balance['judged_relative']:.2g} "
           f"({'ok' if balance['ok'] else '⚠ over the tolerance ' + format(balance['tolerance'], 'g')}) "
           f"→ {run.directory / 'report.md'}")
+    cyc = doc.get("cycles")
+    if cyc:  # the per-cycle headline, and the cycles' warnings (WX080 …): details in report.md
+        print("  " + cycles_line(cyc))
+        for w in cyc["warnings"]:
+            print(f"  ⚠ {w['code']}: {w['message']}")
     warned = (doc.get("bearings") or {}).get("warnings") or []
     if warned:  # WX052/WX053: the details are in report.md and bearings.csv
         print(f"  ⚠ bearings: {len(warned)} check{'s' if len(warned) != 1 else ''} below the thresholds "

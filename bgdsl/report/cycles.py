@@ -4,7 +4,7 @@ report.md section, from a `Cycles` analysis (bgdsl.energy.cycles) of stored resu
 Contract: `cycles_section(c)` is the JSON-ready `cycles` document (keys in docs/outputs.md), in
 which every mean power is over the last K whole cycles; `cycles_frame(c)` has one row per whole
 cycle (columns `CYCLE_COLUMNS`, then `dissipated_J:<category>`); `cycles_md(doc, csv_name)` the
-Markdown lines.
+Markdown lines, `cycles_line(doc)` the console's line.
 """
 
 from __future__ import annotations
@@ -93,6 +93,16 @@ def cycles_md(doc: dict, csv_name: str | None = "cycles.csv") -> list[str]:
     if rows:
         out += [*md_table(["category", "dissipated per cycle [J]", "mean power [W]", "share"], rows, "lrrr"), ""]
     return out
+
+
+def cycles_line(doc: dict) -> str:
+    """One line for the console: the mean input power over whole cycles and the steady state."""
+    st = doc["steady"]
+    state = "" if st is None else (f", steady at cycle {st['at_cycle']}" if st["reached"] else ", not steady")
+    if doc["per_cycle"] is None:
+        return f"cycles: {doc['count']} whole cycle(s){state}: too few for the per-cycle figures"
+    return (f"per cycle (last {doc['last']} of {doc['count']} whole cycles{state}): "
+            f"{doc['per_cycle']['supplied_J']:.4g} J supplied, mean input power {doc['mean_input_power_W']:.4g} W")
 
 
 def _window(doc: dict) -> str:
