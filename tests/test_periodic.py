@@ -137,5 +137,12 @@ def test_loom_sweep_point_per_cycle_energy_equals_plain_run(tmp_path: Path) -> N
     # each point's turns: 0.1 s at 600 rpm, 60/650 s at 650 rpm (within the speed ripple, 2 %)
     assert at600["mean_period_s"] == pytest.approx(0.1, rel=0.02)
     assert at650["mean_period_s"] == pytest.approx(60 / 650, rel=0.02)
-    study = (tmp_path / "sweep" / "loom" / "study.csv").read_text(encoding="utf-8")
-    assert "per cycle (last 3 of 6)" in study
+    import pandas as pd
+
+    study = pd.read_csv(tmp_path / "sweep" / "loom" / "study.csv").sort_values("param:n_op")
+    assert list(study["basis"]) == ["per cycle (last 3 of 6)"] * 2
+    # the study's figures are the points' per-cycle ones, and its loss power is over their own turns
+    assert study["dissipated_J"].iloc[0] == pytest.approx(ref["per_cycle"]["dissipated_J"], rel=1e-9)
+    assert study["mean_loss_power_W"].iloc[0] == pytest.approx(ref["mean_dissipated_power_W"], rel=1e-9)
+    assert study["mean_loss_power_W"].iloc[1] == pytest.approx(at650["mean_dissipated_power_W"], rel=1e-9)
+    assert (tmp_path / "sweep" / "loom" / "sweep.png").is_file()

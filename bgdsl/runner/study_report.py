@@ -2,10 +2,10 @@
 
 Contract: writes `<out>/<model>/study.csv` (one row per job: variant, sweep parameters, status,
 error, supplied/stored/dissipated energy, mean input power, relative balance residual, dissipated
-energy and share per category; `basis` says whether these are over the whole run or, with a
+energy and share per category, mean loss power; `basis` says whether these are over the whole run or, with a
 declared cycle, per cycle over the job's last whole cycles — bgdsl.runner.worker), `study.md`
 (the same as a table, failures listed with their error) and, when the batch swept parameters,
-`sweep.png`: total dissipation and the category shares against the first swept parameter, one
+`sweep.png`: the mean loss power and the category shares against the first swept parameter, one
 line per variant (and per value of further parameters).
 All files are written atomically.
 """
@@ -29,7 +29,8 @@ def study_table(jobs: Sequence[Job], records: Sequence[dict]) -> pd.DataFrame:
                if rec.get("error") else "", "skipped": bool(rec.get("skipped")),
                "wall_s": rec.get("wall_s"), "supplied_J": rec.get("supplied_J"), "stored_J": rec.get("stored_J"),
                "dissipated_J": rec.get("dissipated_J"), "mean_input_power_W": rec.get("mean_input_power_W"),
-               "relative_residual": rec.get("relative_residual"), "basis": rec.get("basis", "run")}
+               "relative_residual": rec.get("relative_residual"), "basis": rec.get("basis", "run"),
+               "mean_loss_power_W": _per_time(rec.get("dissipated_J"), rec.get("duration_s"))}
         cats = rec.get("dissipated_by_category_J") or {}
         total = sum(cats.values()) or None
         for cat, value in sorted(cats.items()):
@@ -37,6 +38,10 @@ def study_table(jobs: Sequence[Job], records: Sequence[dict]) -> pd.DataFrame:
             row[f"share:{cat}"] = value / total if total else None
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _per_time(energy: float | None, duration: float | None) -> float | None:
+    return energy / duration if energy is not None and duration else None
 
 
 def write_study_report(jobs: Sequence[Job], records: Sequence[dict]) -> Path:
@@ -88,12 +93,13 @@ def _sweep_plot(df: pd.DataFrame, params: list[str], path: Path) -> Path | None:
         key = key if isinstance(key, tuple) else (key,)
         label = ", ".join(str(k) for k in key)
         g = g.sort_values(x)
-        ax1.plot(g[x], g["dissipated_J"], marker="o", label=label)
+        ax1.plot(g[x], g["mean_loss_power_W"], marker="o", label=label)
         for c in shares:
             ax2.plot(g[x], 100 * g[c], marker=".", label=f"{c[6:]} ({label})")
     ax1.set_xlabel(f"{x[6:]} (SI)")
-    ax1.set_ylabel("dissipated energy [J]")
-    ax1.set_title("total losses")
+    cyclic = ok["basis"].astype(str).str.startswith("per cycle").all()
+    ax1.set_ylabel("mean loss power [W]")  # comparable across points of different duration or period
+    ax1.set_title("total losses" + (" (over whole cycles)" if cyclic else ""))
     ax1.grid(alpha=0.3)
     ax1.legend(fontsize=8)
     ax2.set_xlabel(f"{x[6:]} (SI)")
