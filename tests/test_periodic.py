@@ -146,3 +146,17 @@ def test_loom_sweep_point_per_cycle_energy_equals_plain_run(tmp_path: Path) -> N
     assert study["mean_loss_power_W"].iloc[0] == pytest.approx(ref["mean_dissipated_power_W"], rel=1e-9)
     assert study["mean_loss_power_W"].iloc[1] == pytest.approx(at650["mean_dissipated_power_W"], rel=1e-9)
     assert (tmp_path / "sweep" / "loom" / "sweep.png").is_file()
+
+
+def test_output_budget_counts_the_run_to_steady_state(tmp_path: Path) -> None:
+    """A period cycle's steady-state run may last max_cycles periods: the output-size check (EX010)
+    counts that end, not t_end (1 s at 1 ms is 1001 rows: far under the limit on its own)."""
+    model = tmp_path / "long.bg"
+    body = "model long\nW : Sf(10 rad/s)\nD : R(0.5 N*m*s/rad)\nw : 1\nW -> w\nw -> D\n"
+    model.write_text(body + "simulate { t_end = 1 s, output_step = 1 ms, cycle = 1 s, "
+                            "steady { max_cycles = 100000000 } }\n", encoding="utf-8")
+    proc = bgdsl("check", model, "--format", "concise")
+    assert proc.returncode == 1 and "error[EX010]" in proc.stderr + proc.stdout
+    model.write_text(body + "simulate { t_end = 1 s, output_step = 1 ms, cycle = 1 s, "
+                            "steady { max_cycles = 10 } }\n", encoding="utf-8")
+    assert bgdsl("check", model).returncode == 0

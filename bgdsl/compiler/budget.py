@@ -3,7 +3,8 @@
 Contract: `budget_diagnostics(program, variant, system)` returns the errors `check` and `run` give
 for one variant before anything is integrated:
   EX010  the time series would exceed `max_output_bytes()`: estimated as output points
-         ((t_end − t_start) / output_step + 1) × columns (bgdsl.compiler.columns) × `BYTES_PER_VALUE`;
+         ((end − t_start) / output_step + 1, end = `run_end`: t_end, or the longest
+         run to cyclic steady state) × columns (bgdsl.compiler.columns) × `BYTES_PER_VALUE`;
   EX011  `simulate { max_steps = … }` is not a whole number ≥ 1.
 Each points at the setting that decides the value (the variant's own, else the model's `simulate`
 block, else the model header). The defaults of the output grid and of the step budget live here
@@ -46,10 +47,24 @@ def max_output_bytes() -> int:
     return int(mb * 1024 * 1024)
 
 
+def run_end(settings: Mapping[str, object]) -> float:
+    """The latest end time a run may reach (s): `t_end`, or, running on to cyclic steady state with
+    a period cycle, `t_start` + max_cycles · period when that is later (bgdsl.runner.periodic). An
+    angle cycle's period is known only from the run, so its estimate stays at `t_end`."""
+    from bgdsl.energy.cycles import cycle_spec
+
+    t0 = float(settings.get("t_start", 0.0) or 0.0)
+    t1 = float(settings.get("t_end", 1.0) or 1.0)
+    spec = cycle_spec(settings)
+    if spec is not None and spec.steady is not None and spec.period is not None:
+        return max(t1, t0 + spec.steady.max_cycles * spec.period)
+    return t1
+
+
 def output_points(settings: Mapping[str, object]) -> float:
     """Rows of the time series for evaluated `simulate` settings (SI), as a float (it may be huge)."""
     t0 = float(settings.get("t_start", 0.0) or 0.0)
-    t1 = float(settings.get("t_end", 1.0) or 1.0)
+    t1 = run_end(settings)
     step = settings.get("output_step")
     if step is None or not float(step) > 0:
         return DEFAULT_OUTPUT_INTERVALS + 1.0
@@ -109,11 +124,12 @@ def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]
     limit = max_output_bytes()
     if size > limit:
         t0 = float(settings.get("t_start", 0.0) or 0.0)
-        t1 = float(settings.get("t_end", 1.0) or 1.0)
+        t1 = run_end(settings)
         fit = (t1 - t0) * n_cols * BYTES_PER_VALUE / limit
         out.append(error(
             "EX010", f"the time series would be about {_human(size)} ({points:.3g} output points × {n_cols} "
             f"columns), over the limit of {_human(limit)}", setting_span(program, variant, "output_step"),
             label="output step", help=f"give `output_step` of at least {fit:.3g} s (the integrator's own "
-            "step is not affected), or shorten the run; BGDSL_MAX_OUTPUT_MB raises the limit"))
+            "step is not affected), or shorten the run (or lower `steady { max_cycles }`); "
+            "BGDSL_MAX_OUTPUT_MB raises the limit"))
     return out
