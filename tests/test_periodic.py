@@ -160,3 +160,21 @@ def test_output_budget_counts_the_run_to_steady_state(tmp_path: Path) -> None:
     model.write_text(body + "simulate { t_end = 1 s, output_step = 1 ms, cycle = 1 s, "
                             "steady { max_cycles = 10 } }\n", encoding="utf-8")
     assert bgdsl("check", model).returncode == 0
+
+
+def test_angle_cycle_run_on_to_steady_state(tmp_path: Path) -> None:
+    """A flywheel run up by 1 N·m against 0.1 N·m·s/rad: ω → 10 rad/s with τ = J/c = 0.1 s. The run
+    starts with 1 s (about one turn) and goes on, at the period estimated from the turns so far,
+    until the turns repeat. In steady state a turn takes 2π/10 s and the drag takes the torque's
+    work per turn, 2π J. Tolerance 1e-9: at constant speed the trapezoidal angle and the linear
+    interpolation of the cumulative energy are exact, and the transient left is below e^-30."""
+    proc = bgdsl("run", REPO / "tests" / "models" / "flywheel_runup.bg", "-o", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    s = summary(tmp_path, "flywheel")
+    c = s["cycles"]
+    assert c["steady"]["reached"] and s["t_end"] > 1.0
+    assert c["count"] >= c["steady"]["at_cycle"] >= 4
+    assert c["mean_period_s"] == pytest.approx(2 * math.pi / 10, rel=1e-9)
+    assert c["per_cycle"]["dissipated_J"] == pytest.approx(2 * math.pi, rel=1e-9)
+    assert c["mean_input_power_W"] == pytest.approx(10.0, rel=1e-9)
+    assert "steady at cycle" in proc.stdout
