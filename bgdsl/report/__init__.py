@@ -88,17 +88,19 @@ def _analysis(compiled, run, ledger, doc: dict, directory: Path, files: dict[str
 
 def _cycles(run, ledger, doc: dict, directory: Path, files: dict[str, str]) -> list[str]:
     """With a declared cycle: cycles.csv, summary.json's `cycles` and the report's "Per cycle"."""
-    from bgdsl.energy.cycles import analyse, cycle_spec
+    from bgdsl.energy.cycles import analyse, column_of, cycle_spec
     from bgdsl.energy.window import StoredRun
     from bgdsl.report.cycles import cycles_frame, cycles_md, cycles_section
 
     spec = cycle_spec(run.compiled.graph.settings)
     if spec is None:
         return []
-    c = analyse(StoredRun(directory, run.table, energy_frame(ledger), doc), spec)
+    stored = StoredRun(directory, run.table, energy_frame(ledger), doc)
+    c = analyse(stored, spec)
     files["cycles"] = "cycles.csv"
     write_csv(cycles_frame(c), directory / files["cycles"])
-    doc["cycles"] = cycles_section(c)
+    units = {col.name: col.unit for col in run.columns}
+    doc["cycles"] = cycles_section(c, units.get(column_of(stored, spec.of), "") if spec.of else "")
     return cycles_md(doc["cycles"], files["cycles"])
 
 

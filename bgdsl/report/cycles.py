@@ -9,6 +9,8 @@ Markdown lines, `cycles_line(doc)` the console's line.
 
 from __future__ import annotations
 
+import math
+
 import pandas as pd
 
 from bgdsl.energy.cycles import Cycles
@@ -25,10 +27,12 @@ def _shares(ledger: Ledger) -> dict[str, float | None]:
     return {c: (v / total if total > 0 else None) for c, v in sorted(ledger.by_category.items())}
 
 
-def cycles_section(c: Cycles) -> dict:
+def cycles_section(c: Cycles, flow_unit: str = "") -> dict:
+    """`flow_unit`: the unit of the counted flow's column (columns.csv), which names the angle's."""
     spec, w = c.spec, c.window
     doc: dict = {
         "kind": spec.kind, "period_s": spec.period, "angle_rad": spec.angle, "of": spec.of,
+        "angle_unit": flow_unit.removesuffix("/s") if spec.kind == "angle" and flow_unit.endswith("/s") else None,
         "boundaries": "output grid" if c.on_grid else "interpolated",
         "count": c.count, "last": c.last, "window": None if w is None else [w.t_start, w.t_end],
         "mean_period_s": c.mean_period_s,
@@ -67,7 +71,7 @@ def cycles_frame(c: Cycles) -> pd.DataFrame:
 def cycles_md(doc: dict, csv_name: str | None = "cycles.csv") -> list[str]:
     """The report.md section "Per cycle" (the headline mean powers are these)."""
     what = (f"a period of {num(doc['period_s'])} s" if doc["kind"] == "period"
-            else f"{num(doc['angle_rad'])} rad of `{doc['of']}` per cycle")
+            else f"{_amount(doc)} of `{doc['of']}` per cycle")
     out = ["## Per cycle", "",
            f"The cycle is {what}; the run holds {doc['count']} whole cycle(s). Every mean power here is over the "
            f"last {doc['last']} whole cycle(s) ({_window(doc)}), energies at the cycle boundaries are read "
@@ -103,6 +107,14 @@ def cycles_line(doc: dict) -> str:
         return f"cycles: {doc['count']} whole cycle(s){state}: too few for the per-cycle figures"
     return (f"per cycle (last {doc['last']} of {doc['count']} whole cycles{state}): "
             f"{doc['per_cycle']['supplied_J']:.4g} J supplied, mean input power {doc['mean_input_power_W']:.4g} W")
+
+
+def _amount(doc: dict) -> str:
+    """The angle per cycle in the unit of the flow's integral; a shaft's in degrees too."""
+    unit = doc.get("angle_unit")
+    if unit == "rad":
+        return f"{num(doc['angle_rad'])} rad ({num(math.degrees(doc['angle_rad']))}°)"
+    return f"{num(doc['angle_rad'])} {unit}" if unit else num(doc["angle_rad"])
 
 
 def _window(doc: dict) -> str:
