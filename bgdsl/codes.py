@@ -70,6 +70,9 @@ CODES: dict[str, str] = {
     "ER081": "recursive function call",
     "ER082": "function or table named like a built-in function or constant",
     "ER083": "unknown out-of-range policy of a table",
+    "ER090": "invalid `cycle` setting (a period, or an angle per cycle of a flow)",
+    "ER091": "`cycle` counts the angle of an unknown signal or element",
+    "ER092": "invalid `steady` setting",
     # ---- EU: units, dimensions, expressions
     "EU001": "unknown unit",
     "EU002": "dimension mismatch",
@@ -134,6 +137,9 @@ CODES: dict[str, str] = {
     "WX052": "bearing rating life below the threshold",
     "WX053": "bearing static safety below the threshold",
     "WX054": "component energy residual large against its own energy",
+    "WX080": "cyclic steady state not reached within `max_cycles`",
+    "WX081": "cycle boundaries between output steps: energies there interpolated",
+    "WX082": "fewer whole cycles in the run than asked for",
 }
 
 

@@ -97,9 +97,11 @@ class Elaborator:
         except ExprError as exc:
             raise _fail(exc.code, exc.message, exc.span, exc.help) from None
         self._check_ports()
-        return bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
-                            self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
-                            self._postprocessed(), tuple(self.loop_breakers))
+        graph = bg.BondGraph(self.program.name, self.variant or "default", self.elements, tuple(self.bonds),
+                             self.signals, self.filters, self.instances, settings, self.cosim, self.holds,
+                             self._postprocessed(), tuple(self.loop_breakers))
+        self._check_cycle(graph, scope)
+        return graph
 
     def _check_instance_sets(self) -> None:
         """The variant's own `set drive.gear.p` / `use drive.gear = …` name an instance nested in a
@@ -443,6 +445,16 @@ class Elaborator:
                                                      ("e", "f", bg.FConst(0.0)), el.initial, el.dim, el.role)
                 out[name] = shadow
         return out
+
+    def _check_cycle(self, graph: bg.BondGraph, scope: ParamScope) -> None:
+        """The declared cycle against this variant's graph (bgdsl.compiler.cycletarget)."""
+        from bgdsl.compiler.cycletarget import cycle_diagnostics
+
+        blocks = [self.program.simulate] + [item.settings for v in self.chain for item in v.items
+                                            if isinstance(item, ast.Simulate)]
+        diags = cycle_diagnostics(blocks, graph, scope)
+        if diags:
+            raise CompileError(diags)
 
     def _check_ports(self) -> None:
         count: dict[str, int] = {}
