@@ -305,6 +305,7 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
             continue
         if kind == "coupling":
             out.extend(check_coupling_setting(s, scope))
+            continue
         if kind == "cycle":
             out.extend(_check_cycle(s, scope))
             continue
