@@ -137,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run every variant the model declares (the model as written if it declares none)")
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
                    help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter or inst.param for every variant run (repeatable; "
+                        "units as in the language: --set n_op=650 rpm, --set motor.ie_class=IE4)")
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="time-series file format: timeseries.csv (default) or timeseries.parquet")
@@ -203,6 +206,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full, concise (one line each), json (JSON lines)")
     p.set_defaults(func=cmd_energy)
+
+    p = sub.add_parser("plot", help="plot chosen signals of a stored run to a PNG (units on the axes)",
+                       description="Read a run directory written by `bgdsl run` (OUT/<model>/<variant>) and draw "
+                       "the named columns of its time series against time, one panel per unit. "
+                       "Exit 0 ok, 2 for an unknown signal or a directory that holds no run.")
+    p.add_argument("run", metavar="RUN_DIR")
+    p.add_argument("signals", nargs="+", metavar="SIGNAL", help="time-series columns, e.g. motor.shaft.f")
+    p.add_argument("-o", "--output", default=None, metavar="FILE.png",
+                   help="the PNG to write (default: RUN_DIR/plot.png)")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full, concise (one line each), json (JSON lines)")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("components", help="browse the component library: types, fidelities, parameters, built-ins",
                        description="List the component types of the standard library (or of the libraries "
@@ -402,13 +417,15 @@ def _compile(args: argparse.Namespace, seen: set[str] | None = None):
 
     uses = _parse_uses(args.use)
     try:
-        cm = compile_model(args.model, args.variant, uses)
+        cm = compile_model(args.model, args.variant, uses, set_texts=getattr(args, "set", None) or ())
     except CompileError as exc:
         emit(exc.diagnostics, args.format)
         return None, EXIT_MODEL
+    from bgdsl.compiler.overrides import check_sets
     from bgdsl.compiler.variants import check_cli_uses
 
     problems = check_cli_uses(cm.program, cm.graph.instances, uses)
+    problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
     if problems:
         emit(problems, args.format)
         return None, EXIT_MODEL
@@ -617,7 +634,9 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
     run_id, started = new_run_id(), time.time()
     code, summaries, seen = EXIT_OK, [], set()
     model_dir = None
-    for variant in variants:
+    for i, variant in enumerate(variants, 1):
+        _progress_line(f"[{i}/{len(variants)}] {Path(args.model).stem}/{variant or 'default'}: compiling and "
+                       "simulating …")
         cm, _ = _compile(argparse.Namespace(**{**vars(args), "variant": variant, "format": args.messages}), seen)
         if cm is None:
             code = EXIT_MODEL
@@ -645,6 +664,19 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
     return code
 
 
+def _cost_text(stats, cosim: dict | None) -> str:
+    """Steps and rhs calls, or a co-simulation's macro steps (its master counts no rhs calls)."""
+    if cosim:
+        return f"co-simulated: {cosim.get('macro_steps')} macro steps"
+    return f"{stats.n_steps} steps, {stats.nfev} rhs calls"
+
+
+def _progress_line(text: str) -> None:
+    """Which variant runs now — on a terminal only (a CI log gets the one result line per variant)."""
+    if sys.stderr.isatty():
+        print(text, file=sys.stderr, flush=True)
+
+
 def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:
     """Simulate one compiled variant into its directory (bgdsl.runner.publish) and say how it went;
     returns (exit code for this variant, its summary or None)."""
@@ -670,7 +702,7 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     stats, bal = run.ode.stats, ledger.balance
     balance = doc["balance"]["global"]
     print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
-          f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "
+          f"{cm.system.n_states} states, {_cost_text(stats, doc.get('cosim'))}, "
           f"{stats.wall_time_s:.3f} s → {run.timeseries}")
     print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
           f"dissipated, {bal.stored_J:.4g} J stored; balance {balance['judged_relative']:.2g} "
@@ -681,6 +713,40 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
         print(f"  ⚠ bearings: {len(warned)} check{'s' if len(warned) != 1 else ''} below the thresholds "
               f"(rating life, static safety) → {run.directory / 'bearings.csv'}")
     return EXIT_OK, doc
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """`bgdsl plot RUN_DIR SIGNAL… [-o FILE]` (bgdsl.report.plot)."""
+    from bgdsl.diagnostics import error
+    from bgdsl.energy.window import WindowError, load_run
+    from bgdsl.report.plot import plot_signals, unknown_signals
+
+    try:
+        stored = load_run(args.run)
+    except WindowError as exc:
+        emit([error(exc.code, str(exc), help=exc.help)], args.messages)
+        return EXIT_USAGE
+    missing = unknown_signals(list(stored.table.columns), args.signals)
+    if missing:
+        emit([error("EX090", f"`{name}` is not a signal of the stored run `{args.run}`",
+                    help=hint or "columns.csv of the run lists every column") for name, hint in missing],
+             args.messages)
+        return EXIT_USAGE
+    out = Path(args.output) if args.output else Path(args.run) / "plot.png"
+    if (refused := _output_refused(str(out), file=True)) is not None:
+        return refused
+    columns = Path(args.run) / "columns.csv"
+    import pandas as pd
+
+    units = {}
+    if columns.is_file():
+        cols = pd.read_csv(columns, keep_default_na=False)
+        units = dict(zip(cols["column"], cols["unit"]))
+    s = stored.summary
+    plot_signals(stored.table, units, args.signals, out,
+                 f"{s.get('model', {}).get('name', '')} / {s.get('variant', {}).get('name', '')}")
+    print(f"{len(args.signals)} signal{'s' if len(args.signals) != 1 else ''} → {out}")
+    return EXIT_OK
 
 
 def cmd_draw(args: argparse.Namespace) -> int:

@@ -86,6 +86,12 @@ CODES: dict[str, str] = {
     "EX013": "wall-time budget exceeded (`run --timeout`)",
     "EX014": "run interrupted (Ctrl-C, SIGTERM)",
     "EX015": "output directory locked by another run",
+    # ---- ER095–ER097: command-line parameter overrides (`run --set`, study `set:`)
+    "ER095": "malformed `--set NAME=VALUE`",
+    "ER096": "`--set` of a parameter the model or instance does not have",
+    "ER097": "`--set` of an instance the model does not have",
+    # ---- EX09x: plots of stored runs
+    "EX090": "`bgdsl plot` of a signal the stored run does not have",
     # ---- EX05x: analysis of stored results (bgdsl energy, bearing diagnostics)
     "EX050": "energy window outside the stored run",
     "EX051": "empty or reversed energy window",

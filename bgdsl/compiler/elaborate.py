@@ -59,7 +59,8 @@ class Elaborator:
                  sets: Mapping[str, float | Quantity] | None = None):
         self.program = program
         self.variant = variant if variant not in (None, "default") else None
-        self.chain = program.variant_chain(self.variant) if self.variant else ()
+        # `run --set` lines (bgdsl.compiler.overrides) apply last, over any variant's own `set`
+        self.chain = (program.variant_chain(self.variant) if self.variant else ()) + program.cli_variants
         self.variant_uses = [i for v in self.chain for i in v.items if isinstance(i, ast.Use)]
         self.cli_uses = list(uses)
         self.sets = dict(sets or {})

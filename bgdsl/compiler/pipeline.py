@@ -107,8 +107,20 @@ def compile_program(program: Program, variant: str | None = None, uses: Sequence
 
 
 def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
-                  sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None) -> CompiledModel:
+                  sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None,
+                  set_texts: Sequence[str] = ()) -> CompiledModel:
+    """`set_texts`: `--set NAME=VALUE` overrides (bgdsl.compiler.overrides), applied after the
+    variant's own lines; a malformed one raises CompileError (ER095). Names that match nothing are
+    the caller's to check (`overrides.check_sets`), as for `--use`."""
     program, warns = front_end(path, variant)
+    if set_texts:
+        from bgdsl.compiler.overrides import check_sets, parse_sets, with_sets
+
+        items, problems = parse_sets(set_texts, list(program.params))
+        problems += check_sets(program, None, items)  # model parameters: known before elaboration
+        if problems:
+            raise CompileError([*warns, *problems])
+        program = with_sets(program, items)
     try:
         return compile_program(program, variant, uses, sets, warns, ledger)
     except CompileError as exc:  # keep the front end's warnings with the later stage's errors

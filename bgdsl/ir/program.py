@@ -50,6 +50,8 @@ class Program:
     component_scopes: Mapping[str, Mapping[str, ComponentType]] = field(default_factory=dict)
     #: per loaded file: its own parameters (the scope of the components it declares)
     module_params: Mapping[str, Mapping[str, ast.Param]] = field(default_factory=dict)
+    #: `run --set` overrides: variants applied after the chosen variant's own chain, as its last word
+    cli_variants: tuple[ast.Variant, ...] = ()
 
     @property
     def name(self) -> str:

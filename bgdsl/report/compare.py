@@ -1,14 +1,18 @@
 """Comparing the variants of one model: comparison.csv and comparison.md, from their summaries.
 
 Contract: `comparison_frame(summaries)` is one row per variant (in run order) with its totals, the
-dissipated energy and share of every category, and the deltas against the baseline — the variant
-named `baseline` if it ran, else the first one. Failed runs keep their row (status "failed") but
-get no deltas. `write_comparison(model_dir, summaries)` writes both files atomically and returns
-their paths. Columns are documented in docs/outputs.md.
+dissipated energy and share of every category, and the deltas against two references: the
+baseline (`delta.*`) — the variant named `baseline` if it ran, else the first one — and the
+variant's parent (`parent`, `delta_parent.*`), the variant it `extends`, when that ran too.
+Failed runs keep their row (status "failed") but get no deltas; a missing number is empty in the
+CSV and "—" in the Markdown, never `nan`. `write_comparison(model_dir, summaries)` writes both
+files and comparison.png (dissipation by category across variants) atomically and returns the
+paths of the CSV and the Markdown. Columns are documented in docs/outputs.md.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -48,55 +52,101 @@ def comparison_frame(summaries: list[dict]) -> pd.DataFrame:
             row[f"{c}.dissipated_J"] = v.get("dissipated_J", 0.0)
             row[f"{c}.share"] = v.get("dissipated_share") if v else (0.0 if t["dissipated_J"] > 0 else None)
         rows.append(row)
-    base = rows[bi]
-    base["baseline"] = True
-    for row in rows:
-        ok = row["status"] == "ok" and base["status"] == "ok"
-        for k in TOTALS:
-            row[f"delta.{k}"] = row[k] - base[k] if ok else None
-        for c in cats:
-            row[f"delta.{c}.dissipated_J"] = row[f"{c}.dissipated_J"] - base[f"{c}.dissipated_J"] if ok else None
-            a, b = row[f"{c}.share"], base[f"{c}.share"]
-            row[f"delta.{c}.share"] = a - b if ok and a is not None and b is not None else None
+    rows[bi]["baseline"] = True
+    names = [r["variant"] for r in rows]
+    for row, s in zip(rows, summaries):
+        parent = (s["variant"].get("extends") or [None])[0]
+        row["parent"] = parent or ""
+        _deltas(row, rows[bi], cats, "delta")
+        _deltas(row, rows[names.index(parent)] if parent in names else None, cats, "delta_parent")
     return pd.DataFrame(rows)
 
 
-def _signed(x: float | None, unit: str = "") -> str:
+def _deltas(row: dict, ref: dict | None, cats: list[str], prefix: str) -> None:
+    """`prefix.*` columns of `row`: its totals and categories minus those of `ref` (None when
+    either run failed or there is no reference)."""
+    ok = ref is not None and row["status"] == "ok" and ref["status"] == "ok"
+    for k in TOTALS:
+        row[f"{prefix}.{k}"] = row[k] - ref[k] if ok else None
+    for c in cats:
+        row[f"{prefix}.{c}.dissipated_J"] = row[f"{c}.dissipated_J"] - ref[f"{c}.dissipated_J"] if ok else None
+        a, b = row[f"{c}.share"], ref[f"{c}.share"] if ok else None
+        row[f"{prefix}.{c}.share"] = a - b if ok and a is not None and b is not None else None
+
+
+def _value(x) -> float | None:
+    """A cell of the frame as a number, or None for a missing one (pandas keeps None as NaN)."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return None
+    return float(x)
+
+
+#: Significant digits of the comparison: energies to 4, their differences to 3 (the ledger's own
+#: accuracy is about 1e-6 relative, and a designer reads a change to 0.1 %).
+DIGITS, DELTA_DIGITS = 4, 3
+
+
+def _signed(x, unit: str = "") -> str:
+    x = _value(x)
     if x is None:
         return "—"
-    return ("+" if x > 0 else "") + num(x) + unit
+    if x == 0:
+        return "±0" + unit
+    return ("+" if x > 0 else "") + num(x, DELTA_DIGITS) + unit
 
 
-def comparison_md(summaries: list[dict], df: pd.DataFrame) -> str:
+def _pp(x) -> str:
+    """A change of share in percentage points, to 0.1 pp (a finer change is not a design result)."""
+    x = _value(x)
+    if x is None:
+        return "—"
+    pp = 100 * x
+    return "±0.0 pp" if abs(pp) < 0.05 else f"{pp:+.1f} pp"
+
+
+def _share(x) -> str:
+    x = _value(x)
+    return "—" if x is None else fmt_pct(x)
+
+
+def comparison_md(summaries: list[dict], df: pd.DataFrame, chart: str | None = None) -> str:
     cats = categories(summaries)
     bi = baseline_index(summaries)
     model = summaries[0]["model"]["name"]
     base = df.iloc[bi]["variant"]
     out = [f"# Variant comparison: {model}", "",
-           f"{len(summaries)} variants; baseline `{base}` (deltas are variant − baseline). "
-           "Each variant's own report is in its directory.", ""]
+           f"{len(summaries)} variants; baseline `{base}`. Δ base is variant − baseline, Δ parent is variant − "
+           "the variant it extends (— when that did not run). Each variant's own report is in its directory.", ""]
     rows = []
     for (_, r), s in zip(df.iterrows(), summaries):
         name = f"[`{r['variant']}`]({r['variant']}/report.md)" + (" (baseline)" if r["baseline"] else "")
         status = "ok" if r["status"] == "ok" else f"{WARN} failed"
-        rows.append([name, status, num(r["supplied_J"]), _signed(r["delta.supplied_J"]), num(r["dissipated_J"]),
-                     _signed(r["delta.dissipated_J"]), num(r["stored_J"]), num(r["mean_input_power_W"]),
-                     num(r["balance_relative"], 2), _defn(s)])
+        rows.append([name, status, num(_value(r["supplied_J"]), DIGITS), _signed(r["delta_parent.supplied_J"]),
+                     _signed(r["delta.supplied_J"]), num(_value(r["dissipated_J"]), DIGITS),
+                     _signed(r["delta_parent.dissipated_J"]), _signed(r["delta.dissipated_J"]),
+                     num(_value(r["stored_J"]), DIGITS), num(_value(r["mean_input_power_W"]), DIGITS),
+                     num(_value(r["balance_relative"]), 2), _defn(s)])
     out += ["## Totals", ""]
-    out += _table(["variant", "status", "supplied [J]", "Δ supplied", "dissipated [J]", "Δ dissipated",
-                   "Δ stored [J]", "mean input power [W]", "balance (rel.)", "definition"], rows, "llrrrrrrrl")
+    out += _table(["variant", "status", "supplied [J]", "Δ parent", "Δ base", "dissipated [J]", "Δ parent",
+                   "Δ base", "Δ stored [J]", "mean input power [W]", "balance (rel.)", "definition"], rows,
+                  "llrrrrrrrrrl")
     out += ["", "## Dissipation by category", "",
-            "Dissipated energy [J] and its share of the variant's total dissipation; below each, the change "
-            "against the baseline (J, percentage points).", ""]
+            "Dissipated energy [J] and its share of the variant's total dissipation; below it, the change "
+            "against the parent and against the baseline (J, percentage points of share).", ""]
+    if chart:
+        out += [f"![dissipated energy by category across variants]({chart})", ""]
     rows = []
-    for c in (c for c in cats if any(r[f"{c}.dissipated_J"] for _, r in df.iterrows())):
+    for c in (c for c in cats if any(_value(r[f"{c}.dissipated_J"]) for _, r in df.iterrows())):
         row = [f"`{c}`"]
         for _, r in df.iterrows():
-            share = r[f"{c}.share"]
-            cell = f"{num(r[f'{c}.dissipated_J'])} ({fmt_pct(share) if share is not None else '—'})"
-            if not r["baseline"]:
-                d, ds = r[f"delta.{c}.dissipated_J"], r[f"delta.{c}.share"]
-                cell += f"<br>Δ {_signed(d)}" + (f", {_signed(100 * ds)} pp" if ds is not None else "")
+            cell = f"{num(_value(r[f'{c}.dissipated_J']), DIGITS)} ({_share(r[f'{c}.share'])})"
+            for prefix, what in (("delta_parent", "parent"), ("delta", "base")):
+                if r["baseline"] or (prefix == "delta_parent" and not r["parent"]):
+                    continue
+                if prefix == "delta" and r["parent"] == base:
+                    continue  # the parent is the baseline: one line says it
+                cell += (f"<br>Δ {what} {_signed(r[f'{prefix}.{c}.dissipated_J'])}, "
+                         f"{_pp(r[f'{prefix}.{c}.share'])}")
             row.append(cell)
         rows.append(row)
     out += _table(["category", *[f"`{v}`" for v in df["variant"]]], rows, "l" + "r" * len(df))
@@ -105,15 +155,24 @@ def comparison_md(summaries: list[dict], df: pd.DataFrame) -> str:
 
 
 def _defn(s: dict) -> str:
+    """The variant's own lines (what it changes over its parent), after "extends …"."""
     v = s["variant"]
-    parts = [d["text"] for d in v["definition"]] + [f"--use {u}" for u in v["cli_use"]]
-    return "; ".join(f"`{p}`" for p in parts) if parts else "the model as written"
+    own = [d["text"] for d in v["definition"] if d.get("variant", v["name"]) == v["name"]]
+    parts = [f"`{p}`" for p in own] + [f"`--use {u}`" for u in v["cli_use"]]
+    parts += [f"`--set {x}`" for x in v.get("cli_set", [])]
+    head = f"extends `{v['extends'][0]}`" if v.get("extends") else ""
+    if not parts and not head:
+        return "the model as written"
+    return "; ".join(filter(None, [head, *parts]))
 
 
 def write_comparison(model_dir: str | Path, summaries: list[dict]) -> tuple[Path, Path]:
+    from bgdsl.report.figures import comparison_png
+
     model_dir = Path(model_dir)
     df = comparison_frame(summaries)
-    csv, md = model_dir / "comparison.csv", model_dir / "comparison.md"
+    csv, md, png = model_dir / "comparison.csv", model_dir / "comparison.md", model_dir / "comparison.png"
     write_csv(df, csv)
-    write_text(comparison_md(summaries, df), md)
+    comparison_png(png, summaries, categories(summaries))
+    write_text(comparison_md(summaries, df, png.name), md)
     return csv, md

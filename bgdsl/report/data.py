@@ -178,9 +178,13 @@ def file_hashes(program) -> tuple[str, list[dict[str, str]]]:
 
 def variant_definition(program, name: str, uses: Sequence[tuple[str, str]] = ()) -> dict:
     """The variant's name, doc, extends chain (nearest ancestor first) and its `use`/`set` lines as
-    written, ancestors' first (the order they apply in); `cli_use` lists `--use` overrides."""
+    written, ancestors' first (the order they apply in); `cli_use` lists `--use` overrides and
+    `cli_set` the `--set` ones (`NAME = VALUE`, applied after all of them)."""
+    from bgdsl.compiler.overrides import set_text
+
     out: dict = {"name": name, "doc": None, "extends": [], "definition": [],
-                 "cli_use": [f"{p}={f}" for p, f in uses]}
+                 "cli_use": [f"{p}={f}" for p, f in uses],
+                 "cli_set": [set_text(i) for v in getattr(program, "cli_variants", ()) for i in v.items]}
     if name in program.variants:
         chain = program.variant_chain(name)
         out["doc"] = chain[-1].doc

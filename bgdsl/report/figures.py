@@ -3,7 +3,8 @@
 Contract: each function takes stored results (the summary's category table, the ledger, the time
 series) and writes one PNG atomically:
   energy_share_png  relative dissipation per category (the seed paper's fig. 11), horizontal bars
-  power_png         dissipated power per category (stacked) and supplied power over time
+  power_png         dissipated power per category (stacked) and supplied power over time; the
+                    net power into storage in a panel of its own (its swings dwarf the losses)
   sankey_png        energy from the sources through the categories to losses and net storage
 Non-finite data (a run that blew up) never reach matplotlib: non-finite samples are left out of
 the curves, non-finite energies out of the bars and bands, and the figure says what was left out;
@@ -32,6 +33,12 @@ SOURCE_COLOR, LOSS_COLOR, STORE_COLOR, RELEASE_COLOR = "#59a14f", "#e15759", "#4
 PALETTE = ("#f28e2b", "#b07aa1", "#edc948", "#9c755f", "#ff9da7", "#76b7b2", "#8cd17d", "#d4a6c8",
            "#bab0ac", "#86bcb6", "#f1ce63", "#a0cbe8")
 #: The categories the ledger gives to model-level elements (bgdsl.energy.ledger.MODEL_CATEGORIES).
+OTHER_COLOR = "#bab0ac"
+#: Sankey: categories taking less than this fraction of the energy in each are merged into one
+#: "other" node — their bands would be hairlines whose labels collide.
+SANKEY_GROUP_SHARE = 0.02
+#: Sankey: bands carrying less than this fraction of the energy in get no label (the node says it).
+SANKEY_LABEL_SHARE = 0.01
 FIXED_COLORS = {"sources": SOURCE_COLOR, "losses": LOSS_COLOR, "storage": STORE_COLOR, "transmission": "#79706e"}
 
 
@@ -193,29 +200,48 @@ def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str, note
             return
     colors = category_colors(cats)
     order = [c for c in cats if c in per_cat]
-    fig = Figure(figsize=(9, 5))
+    has_store = bool(np.any(np.nan_to_num(stored)))
+    fig = Figure(figsize=(9, 7.2 if has_store else 5))
     _title(fig, f"Power over time — {label}",
-           "dissipated power per category (stacked areas), power supplied by the sources and net power "
-           "into storage (lines)")
-    ax = fig.add_axes((0.1, 0.12, 0.64, 0.72))
+           "dissipated power per category (stacked areas) and power supplied by the sources (line)"
+           + ("; below: net power into storage" if has_store else ""))
+    h = fig.get_figheight()
+    top_in, bottom_in = 0.85, 0.6  # inches for the title and the time axis
+    if has_store:
+        gap_in, store_in = 0.35, 1.9
+        main_h = h - top_in - bottom_in - gap_in - store_in
+        ax = fig.add_axes((0.1, (bottom_in + store_in + gap_in) / h, 0.62, main_h / h))
+        ax_s = fig.add_axes((0.1, bottom_in / h, 0.62, store_in / h), sharex=ax)
+    else:
+        ax = fig.add_axes((0.1, bottom_in / h, 0.62, (h - top_in - bottom_in) / h))
+        ax_s = None
     if order:
         ax.stackplot(t[sl], *[per_cat[c][sl] for c in order], labels=[f"dissipated: {c}" for c in order],
                      colors=[colors[c] for c in order], alpha=0.85, linewidth=0)
     if np.any(supplied):
         ax.plot(t[sl], supplied[sl], color="black", linewidth=1.3, label="supplied")
-    if np.any(stored):
-        ax.plot(t[sl], stored[sl], color=STORE_COLOR, linewidth=1.0, linestyle="--", label="into storage (net)")
-    ax.set_xlabel("time [s]")
     ax.set_ylabel("power [W]")
     t_lo, t_hi = float(np.nanmin(t)), float(np.nanmax(t))
     ax.set_xlim(t_lo, t_hi if t_hi > t_lo else t_lo + 1)
     _note(fig, note)
-    ax.grid(color="#dddddd", linewidth=0.6)
-    ax.set_axisbelow(True)
-    ax.spines[["top", "right"]].set_visible(False)
-    if order or np.any(supplied) or np.any(stored):
-        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
+    for a in (ax, ax_s):
+        if a is not None:
+            a.grid(color="#dddddd", linewidth=0.6)
+            a.set_axisbelow(True)
+            a.spines[["top", "right"]].set_visible(False)
+    if ax_s is not None:
+        ax_s.plot(t[sl], stored[sl], color=STORE_COLOR, linewidth=1.0, label="into storage (net)")
+        ax_s.axhline(0.0, color="#888888", linewidth=0.6)
+        ax_s.set_ylabel("into storage [W]")
+        ax_s.set_xlabel("time [s]")
+        ax_s.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
+        for lab in ax.get_xticklabels():
+            lab.set_visible(False)
     else:
+        ax.set_xlabel("time [s]")
+    if order or np.any(supplied):
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False)
+    elif not has_store:
         ax.text(0.5, 0.5, "no power supplied or dissipated", ha="center", va="center", transform=ax.transAxes)
     _save(fig, path)
 
@@ -223,7 +249,7 @@ def power_png(path: Path, ledger, table, cats: dict[str, dict], label: str, note
 # ------------------------------------------------------------------ Sankey
 
 
-def sankey_flows(ledger, cats: dict[str, dict]):
+def sankey_flows(ledger, cats: dict[str, dict], group_below: float = SANKEY_GROUP_SHARE):
     """The three columns of the Sankey diagram and the flows between them.
 
     left:   every source that supplied energy, and energy released from storage (a category
@@ -231,7 +257,9 @@ def sankey_flows(ledger, cats: dict[str, dict]):
     middle: categories that consumed energy: their dissipation plus their net storage gain;
     right:  dissipated (heat), stored (net gain), absorbed by sources (a source that took energy in).
     Which source fed which category is not recorded by the ledger: sources feed every category in
-    proportion (exact with one source). Returns (left, middle, right, flows) where the columns are
+    proportion (exact with one source). Categories that each take less than `group_below` of the
+    energy in are merged into one node, `other_label(...)` (when there are two or more).
+    Returns (left, middle, right, flows) where the columns are
     lists of (name, energy J, color) and flows (from, to, energy J, color) by name."""
     left = [(f"{e.element} ({e.kind})", e.supplied_J, SOURCE_COLOR) for e in ledger.elements
             if e.role == "supply" and e.supplied_J > 0]
@@ -240,15 +268,23 @@ def sankey_flows(ledger, cats: dict[str, dict]):
     if sum(released.values()) > 0:
         left.append(("released from storage", sum(released.values()), RELEASE_COLOR))
     colors = category_colors(cats)
+    total_in = sum(e for _n, e, _c in left)
+    cutoff = group_below * total_in
+    parts = {c: (max(v["dissipated_J"], 0.0), max(v["stored_J"], 0.0)) for c, v in cats.items()}
+    parts = {c: ds for c, ds in parts.items() if ds[0] + ds[1] > 0}
+    small = [c for c, (d, s) in parts.items() if d + s < cutoff]
+    if len(small) > 1:  # one small category keeps its own name: grouping it would hide nothing
+        d_o, s_o = sum(parts[c][0] for c in small), sum(parts[c][1] for c in small)
+        parts = {c: ds for c, ds in parts.items() if c not in small}
+        parts[other_label(small)] = (d_o, s_o)
+        colors[other_label(small)] = OTHER_COLOR
     middle, to_right = [], []
-    for c, v in cats.items():
-        d, s = max(v["dissipated_J"], 0.0), max(v["stored_J"], 0.0)
-        if d + s > 0:
-            middle.append((c, d + s, colors[c]))
-            if d > 0:
-                to_right.append((c, "dissipated", d, LOSS_COLOR))
-            if s > 0:
-                to_right.append((c, "stored (net)", s, STORE_COLOR))
+    for c, (d, s) in parts.items():
+        middle.append((c, d + s, colors[c]))
+        if d > 0:
+            to_right.append((c, "dissipated", d, LOSS_COLOR))
+        if s > 0:
+            to_right.append((c, "stored (net)", s, STORE_COLOR))
     if absorbed > 0:
         middle.append(("sources (absorbing)", absorbed, SOURCE_COLOR))
         to_right.append(("sources (absorbing)", "absorbed by sources", absorbed, SOURCE_COLOR))
@@ -265,6 +301,11 @@ def sankey_flows(ledger, cats: dict[str, dict]):
     return left, middle, right, flows
 
 
+def other_label(names) -> str:
+    """The Sankey node that stands for several small categories."""
+    return f"other ({len(names)}: {', '.join(names)})" if len(names) <= 3 else f"other ({len(names)} categories)"
+
+
 def _band(x0: float, y0: tuple[float, float], x1: float, y1: tuple[float, float]) -> MPath:
     """A band from the vertical slot y0 = (bottom, top) at x0 to y1 at x1, with S-shaped edges."""
     xm = (x0 + x1) / 2
@@ -273,6 +314,14 @@ def _band(x0: float, y0: tuple[float, float], x1: float, y1: tuple[float, float]
     codes = [MPath.MOVETO, MPath.CURVE4, MPath.CURVE4, MPath.CURVE4, MPath.LINETO, MPath.CURVE4, MPath.CURVE4,
              MPath.CURVE4, MPath.CLOSEPOLY]
     return MPath(verts, codes)
+
+
+def _spread(ys: list[float], spacing: float) -> list[float]:
+    """Label positions near `ys` (given top to bottom) at least `spacing` apart, order kept."""
+    out: list[float] = []
+    for y in ys:
+        out.append(y if not out else min(y, out[-1] - spacing))
+    return out
 
 
 def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str | None = None) -> None:
@@ -285,7 +334,9 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str 
         return
     n = max(len(left), len(middle), len(right), 1)
     fig = Figure(figsize=(11, max(5.2, 1.8 + 0.75 * n)))
-    _title(fig, f"Energy flow — {label}", f"{fmt_J(total)} in; band widths ∝ energy; % of the energy in")
+    _title(fig, f"Energy flow — {label}", f"{fmt_J(total)} in; band widths ∝ energy; % of the energy in; "
+           f"categories under {fmt_pct(SANKEY_GROUP_SHARE)} each grouped, bands under "
+           f"{fmt_pct(SANKEY_LABEL_SHARE)} unlabelled")
     if len(left) > 1:
         fig.text(0.02, 0.015, "With several sources, each feeds every category in proportion (the ledger does not "
                  "record which source feeds which).", fontsize=8, color="#666666")
@@ -329,6 +380,8 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str 
                                edgecolor=color, linewidth=0.4))
         # the label sits on the band's centre line near its end, where the bands into one node lie
         # side by side (the first bands end left of the middle nodes, whose labels are on their right)
+        if e < SANKEY_LABEL_SHARE * total:
+            continue
         u = 0.8 if ci == 0 else 0.7
         b0, b1 = (1 - u) ** 3 + 3 * u * (1 - u) ** 2, 3 * u * u * (1 - u) + u**3
         xm = (x0 + x1) / 2
@@ -344,20 +397,82 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str 
         for x, y, text in group:
             ax.text(x, y, text, ha="center", va="center", fontsize=8,
                     bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
+    node_spacing = 2 * 9.5 * 1.3 / 72 / axis_h_in  # two lines of 9.5 pt: a node's name and energy
+    lowest = 0.0
     for ci, col in enumerate(nodes):
-        for name, (y0, y1, _f, e, color) in col.items():
+        ys = _spread([(y0 + y1) / 2 for y0, y1, _f, _e, _c in col.values()], node_spacing)
+        for (name, (y0, y1, _f, e, color)), yl in zip(col.items(), ys):
             ax.add_patch(Rectangle((xs[ci], y0), width, y1 - y0, facecolor=color, edgecolor="#333333",
                                    linewidth=0.6))
             text = f"{name}\n{fmt_J(e)} ({fmt_pct(e / total)})"
+            lowest = min(lowest, yl - node_spacing / 2)
             if ci == 0:
-                ax.text(xs[ci] - 0.015, (y0 + y1) / 2, text, ha="right", va="center", fontsize=9.5)
+                ax.text(xs[ci] - 0.015, yl, text, ha="right", va="center", fontsize=9.5)
             elif ci == 2:
-                ax.text(xs[ci] + width + 0.015, (y0 + y1) / 2, text, ha="left", va="center", fontsize=9.5)
+                ax.text(xs[ci] + width + 0.015, yl, text, ha="left", va="center", fontsize=9.5)
             else:
-                ax.text(xs[ci] + width + 0.012, (y0 + y1) / 2, text, ha="left", va="center", fontsize=9,
+                ax.text(xs[ci] + width + 0.012, yl, text, ha="left", va="center", fontsize=9,
                         fontweight="bold", bbox={"boxstyle": "round,pad=0.2", "facecolor": "white",
                                                  "edgecolor": "none", "alpha": 0.85})
+    for group in band_labels:
+        lowest = min([lowest, *(y - spacing / 2 for _x, y, _t in group)])
+    ax.set_ylim(min(-0.02, lowest - 0.01), 1.09)  # labels pushed down stay inside the figure
     for ci, head in enumerate(("sources", "categories", "where it ends")):
         ax.text(xs[ci] + width / 2, 1.06, head, ha="center", va="bottom", fontsize=10.5, color="#555555",
                 style="italic")
+    _save(fig, path)
+
+
+# ------------------------------------------------------------------ comparison across variants
+
+
+def comparison_png(path: Path, summaries: list[dict], cats: list[str]) -> None:
+    """Dissipated energy of every variant as one horizontal bar, stacked by category (`cats`, in
+    that order, the same colours as the variants' own figures); a failed run's bar is hatched and
+    labelled as partial. Non-finite energies are left out and said so."""
+    names = [s["variant"]["name"] for s in summaries]
+    colors = category_colors(cats)
+    left_out: list[str] = []
+    values = {c: [] for c in cats}
+    for s in summaries:
+        for c in cats:
+            e = (s.get("by_category") or {}).get(c, {}).get("dissipated_J", 0.0) or 0.0
+            if not _finite_number(e):
+                left_out.append(f"{s['variant']['name']}/{c}")
+                e = 0.0
+            values[c].append(max(float(e), 0.0))
+    n = max(len(names), 1)
+    top, bottom = 1.0, 0.7
+    h = top + bottom + 0.42 * n + 0.3
+    fig = Figure(figsize=(10, max(h, 3.2)))
+    h = fig.get_figheight()
+    model = summaries[0]["model"]["name"] if summaries else ""
+    _title(fig, f"Dissipated energy by category — {model}",
+           "one bar per variant, stacked by category; the total is written at the end of the bar")
+    ax = fig.add_axes((0.2, bottom / h, 0.56, 1 - (top + bottom) / h))
+    note = f"not finite, left out: {', '.join(left_out)}" if left_out else None
+    _note(fig, note)
+    y = np.arange(len(names))[::-1]  # the first variant on top
+    acc = np.zeros(len(names))
+    for c in cats:
+        v = np.array(values[c])
+        if not v.any():
+            continue
+        ax.barh(y, v, left=acc, color=colors[c], height=0.64, label=c, edgecolor="white", linewidth=0.5)
+        acc += v
+    failed = [i for i, s in enumerate(summaries) if s.get("status") != "ok"]
+    for i in failed:
+        ax.barh(y[i], acc[i], height=0.64, fill=False, hatch="//", edgecolor="#b00020", linewidth=0)
+    ax.set_yticks(y, [f"{nm} (failed: partial)" if i in failed else nm for i, nm in enumerate(names)],
+                  fontsize=10)
+    xmax = float(acc.max()) if len(acc) and acc.max() > 0 else 1.0
+    ax.set_xlim(0, 1.18 * xmax)
+    for yi, total in zip(y, acc):
+        ax.text(total + 0.01 * xmax, yi, fmt_J(total), va="center", fontsize=9)
+    ax.set_xlabel("dissipated energy [J]")
+    ax.spines[["top", "right"]].set_visible(False)
+    ax.grid(axis="x", color="#dddddd", linewidth=0.6)
+    ax.set_axisbelow(True)
+    if acc.any():
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9, frameon=False, title="category")
     _save(fig, path)

@@ -35,16 +35,41 @@ def _variant_line(v: dict) -> str:
             line += f" — {_md(v['doc'])}"
         if v["definition"]:
             line += ": " + "; ".join(f"`{d['text']}`" for d in v["definition"])
-    if v["cli_use"]:
-        line += "; on the command line: " + ", ".join(f"`--use {u}`" for u in v["cli_use"])
+    cli = [f"`--use {u}`" for u in v["cli_use"]] + [f"`--set {x}`" for x in v.get("cli_set", [])]
+    if cli:
+        line += "; on the command line: " + ", ".join(cli)
     return line
 
 
-def _solver_line(s: dict) -> str:
+def _steps_text(s: dict, cosim: dict | None) -> str:
+    """What the integration cost: steps and right-hand-side calls of the one ODE, or — co-simulated,
+    where the master counts no rhs calls of its own — macro steps and each unit's steps."""
+    if not cosim:
+        return f"{s['n_steps']} steps, {s['nfev']} rhs calls"
+    units = ", ".join(f"{_md(u)} {n}" for u, n in (cosim.get("unit_steps") or {}).items())
+    rejected = cosim.get("rejected_steps") or 0
+    return (f"co-simulated: {cosim.get('macro_steps')} macro steps"
+            + (f" ({rejected} rejected)" if rejected else "") + (f"; unit steps: {units}" if units else ""))
+
+
+def header_quote(model: dict, variant: dict) -> list[str]:
+    """The quote under the title. The model's doc string describes the model as written; a variant
+    (or a `--set`) may change what it says (the loom's "600 rpm"), so a variant's report quotes
+    the variant's own doc and what it changes instead."""
+    changes = [d["text"] for d in variant.get("definition", [])]
+    changes += [f"--set {x}" for x in variant.get("cli_set", [])] + [f"--use {u}" for u in variant.get("cli_use", [])]
+    if not changes:
+        return [f"> {_md(model['doc'])}", ""] if model.get("doc") else []
+    head = f"variant `{variant['name']}`" + (f": {_md(variant['doc'])}" if variant.get("doc") else "")
+    return [f"> **{head}** — changes to the model `{model['name']}` as written: "
+            + "; ".join(f"`{_md(c)}`" for c in changes), ""]
+
+
+def _solver_line(s: dict, cosim: dict | None = None) -> str:
     atol = num(s["atol"]) if isinstance(s["atol"], int | float) else "per state"
     where = f" in {_md(s['backend'])}" if s.get("backend") else ""
     text = (f"{s['method']}{where}, rtol {num(s['rtol'])}, atol {atol}, output step {num(s['output_step'])} s; "
-            f"{s['n_steps']} steps, {s['nfev']} rhs calls, {s['wall_time_s']:.3g} s wall time; ")
+            f"{_steps_text(s, cosim)}, {s['wall_time_s']:.3g} s wall time; ")
     if s["failure"]:
         f = s["failure"]
         return text + f"**failed** at t = {num(f['t_reached'])} s ({_md(f['reason'])})"
@@ -67,8 +92,7 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
     label = f"{s['model']['name']} / {s['variant']['name']}"
     tot = s["totals"]
     out: list[str] = [f"# Energy report: {label}", ""]
-    if s["model"]["doc"]:
-        out += [f"> {_md(s['model']['doc'])}", ""]
+    out += header_quote(s["model"], s["variant"])
     if s["status"] != "ok":
         f = s.get("failure") or s["solver"]["failure"] or {}
         wall = f" after {f['wall_time_s']:.3g} s wall time" if f.get("wall_time_s") is not None else ""
@@ -84,7 +108,7 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
         ["variant", _variant_line(s["variant"])],
         ["time", f"{num(s['t_start'])} … {num(s['t_end'])} s"],
         ["ledger", method_text],
-        ["solver", _solver_line(s["solver"])],
+        ["solver", _solver_line(s["solver"], s.get("cosim"))],
         ["bgdsl", s["bgdsl_version"]],
     ], "ll")
     out += ["", f"**Mean input power: {num(tot['mean_input_power_W'])} W** net"
