@@ -519,7 +519,9 @@ def _same_dim(name: str, before: Value, value: Value, span: Span | None) -> None
         raise _fail("EU002", f"dimension mismatch: `{name}` is in {before.dim}, the new value in {value.dim}",
                     span, help="a variant keeps the dimension of the value it changes")
     if isinstance(before, str) != isinstance(value, str):
-        raise _fail("EU005", f"`{name}` changes between string and number", span)
+        raise _fail("EU005", f"`{name}` changes between string and number", span,
+                    help="text is written in quotes: `set series = \"6206\"` "
+                         "(on the command line: --set 'B1.series=\"6206\"')")
 
 
 def merge_settings(base: dict[str, object], override: dict[str, object]) -> dict[str, object]:

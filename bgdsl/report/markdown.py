@@ -62,7 +62,7 @@ def header_quote(model: dict, variant: dict) -> list[str]:
         return [f"> {_md(model['doc'])}", ""] if model.get("doc") else []
     head = f"variant `{variant['name']}`" + (f": {_md(variant['doc'])}" if variant.get("doc") else "")
     return [f"> **{head}** — changes to the model `{model['name']}` as written: "
-            + "; ".join(f"`{_md(c)}`" for c in changes), ""]
+            + "; ".join(f"`{c.replace(chr(96), chr(39))}`" for c in changes), ""]
 
 
 def _solver_line(s: dict, cosim: dict | None = None) -> str:
