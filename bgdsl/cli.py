@@ -146,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
     p.add_argument("--sweep", action="append", default=[], metavar="NAME=START..STOP:N|NAME=a,b,c",
-                   help="sweep a model parameter (values with units; repeatable: full factorial); runs as a batch")
+                   help="sweep a model parameter or inst.param (values with units, or text: "
+                        "B1.series=6206,6206-2RS1; repeatable: full factorial); runs as a batch")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="run as a batch on N local processes (0: one per core), each job isolated")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run as a batch on a dask scheduler")
@@ -592,7 +593,7 @@ def _run_as_batch(args: argparse.Namespace) -> int:
     try:
         sweeps = [parse_sweep(text) for text in args.sweep]
         jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
-                    all_variants=args.all_variants)
+                    all_variants=args.all_variants, sets=args.set)
     except BatchError as exc:
         print(_batch_error(exc), file=sys.stderr)
         return EXIT_USAGE if exc.code == "EX031" else EXIT_MODEL

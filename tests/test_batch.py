@@ -168,9 +168,14 @@ def test_parse_sweep_range_and_list_in_si() -> None:
                                                          700 * 2 * 3.141592653589793 / 60])
     s = parse_sweep("J_out = 500 g*m^2, 2 kg*m^2")
     assert [v.value for v in s.values] == pytest.approx([0.5, 2.0])
-    for bad in ("J_out", "J_out=", "1x=2", "J_out=1 kg..2 kg:1", "J_out=1 kg..2 m:3", "J_out=1 kgg"):
+    for bad in ("J_out", "J_out=", "1x=2", "J_out=1 kg..2 kg:1", "J_out=1 kg..2 m:3"):
         with pytest.raises(BatchError):
             parse_sweep(bad)
+    # a list item that is no number with a known unit may be text (a designation): the plan, which
+    # knows the parameter is a number, refuses it with the unit's own message
+    assert parse_sweep("J_out=1 kgg").values == ("1 kgg",)
+    with pytest.raises(BatchError, match="unknown unit `kgg`"):
+        plan(DRIVETRAIN, ["baseline"], [parse_sweep("J_out=1 kgg")])
 
 
 def test_plan_is_full_factorial_with_distinct_directories(tmp_path: Path) -> None:

@@ -8,7 +8,11 @@ progress display, then writes the study report from the stored job records only.
 
 Sweep syntax (command line and study files): `NAME=START..STOP:N` (N values, linear, ends
 included) or `NAME=a,b,c`; values are .bg expressions with units (`600 rpm..700 rpm:3`,
-`0.5 kg*m^2,0.8 kg*m^2`), converted to SI once. A batch has at most `MAX_BATCH_JOBS` jobs
+`0.5 kg*m^2,0.8 kg*m^2`), converted to SI once, or text for a text parameter
+(`B1.series=6206,6206-2RS1`; quotes optional). NAME is a model parameter or `inst.param`. The
+unit the user typed is kept (`Sweep.unit`): the study report plots in it. `sets` (`--set`, a
+study's `set:`) are `NAME=VALUE` overrides applied to every job (bgdsl.compiler.overrides).
+A batch has at most `MAX_BATCH_JOBS` jobs
 (variants × sweep points): a larger sweep is refused (EX031) before any value is computed.
 """
 
@@ -38,8 +42,27 @@ def _too_many(what: str, key: str | None = None) -> BatchError:
 @dataclass(frozen=True)
 class Sweep:
     name: str
-    values: tuple[Quantity, ...]
+    values: tuple[Quantity | str, ...]  # str: a text value (or one that is not a number with a unit)
     text: str
+    unit: str | None = None  # the unit the user typed (`rpm`), when every value carries the same one
+
+
+def _typed_unit(text: str) -> str | None:
+    """The unit of a value written `NUMBER UNIT` (`650 rpm` → `rpm`), else None."""
+    m = re.fullmatch(r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*(.*?)\s*", text)
+    return (m.group(1) or None) if m else None
+
+
+def _text_or_value(text: str) -> Quantity | str:
+    """A sweep item: a quantity, or the text itself when it is quoted or not a number with a unit
+    (`6206-2RS1`); whether text is allowed is `plan`'s to say, once it knows the parameter."""
+    t = text.strip()
+    if len(t) >= 2 and t[0] == t[-1] == '"':
+        return t[1:-1]
+    try:
+        return parse_value(t)
+    except BatchError:
+        return t
 
 
 def parse_value(text: str) -> Quantity:
@@ -67,29 +90,37 @@ def parse_value(text: str) -> Quantity:
 def parse_sweep(text: str) -> Sweep:
     name, sep, rhs = text.partition("=")
     name = name.strip()
-    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", name) or not rhs.strip():
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*(\.[A-Za-z_][A-Za-z_0-9]*)*", name) or not rhs.strip():
         raise BatchError(f"sweep {text!r}: write NAME=START..STOP:N or NAME=a,b,c")
     m = re.fullmatch(r"(.+?)\.\.(.+):\s*(\d+)\s*", rhs)
     if m:
         digits = m.group(3).lstrip("0") or "0"
         if len(digits) > len(str(MAX_BATCH_JOBS)) or int(digits) > MAX_BATCH_JOBS:
             raise _too_many(f"sweep {text!r} asks for")
-        start, stop, n = parse_value(m.group(1).strip()), parse_value(m.group(2).strip()), int(digits)
+        a, b = m.group(1).strip(), m.group(2).strip()
+        ua, ub = _typed_unit(a), _typed_unit(b)
+        if ua is None and ub is not None and _typed_unit(a + " " + ub) == ub:  # `550..650 rpm`: one unit
+            a = f"{a} {ub}"
+        start, stop, n = parse_value(a), parse_value(b), int(digits)
         if start.dim != stop.dim:
             raise BatchError(f"sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
         if n < 2:
             raise BatchError(f"sweep {text!r}: a range needs N ≥ 2 points")
         values = tuple(Quantity(float(v), start.dim) for v in np.linspace(start.value, stop.value, n))
+        units = {_typed_unit(a), _typed_unit(b)}
     else:
-        values = tuple(parse_value(v.strip()) for v in rhs.split(",") if v.strip())
+        items = [v.strip() for v in rhs.split(",") if v.strip()]
+        values = tuple(_text_or_value(v) for v in items)
         if not values:
             raise BatchError(f"sweep {text!r}: no values")
-    return Sweep(name, values, text)
+        units = {_typed_unit(v) for v in items}
+    unit = units.pop() if len(units) == 1 else None
+    return Sweep(name, values, text, unit)
 
 
 def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Sweep] = (),
          uses: Sequence[tuple[str, str]] = (), out_root: str | Path = "out", fmt: str = "csv",
-         all_variants: bool = False) -> list[Job]:
+         all_variants: bool = False, sets: Sequence[str] = ()) -> list[Job]:
     from bgdsl.compiler.pipeline import front_end
     from bgdsl.diagnostics import CompileError, render_concise
 
@@ -122,30 +153,16 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
         problems = check_cli_uses(program, graph.instances, uses) if graph is not None else []
         if problems:
             raise BatchError("; ".join(d.message + (f" ({d.help})" if d.help else "") for d in problems), "use")
-    from bgdsl.compiler.scope import ParamScope
-
-    scope = ParamScope(dict(program.params))
-    for i, s in enumerate(sweeps):
-        if s.name not in program.params:
-            from bgdsl.names import did_you_mean
-
-            raise BatchError(f"sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
-                             + (f" ({did_you_mean(s.name, program.params)})"
-                                if did_you_mean(s.name, program.params) else ""), f"sweeps[{i}]")
-        if any(t.name == s.name for t in sweeps[:i]):
-            raise BatchError(f"sweep {s.text!r}: `{s.name}` is swept twice; give all its values in one sweep",
-                             f"sweeps[{i}]")
-        base = scope.value(s.name)
-        if not isinstance(base, Quantity) or any(v.dim != base.dim for v in s.values):
-            raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {getattr(base, 'dim', 'text')}; "
-                             "give the values in a unit of that dimension", f"sweeps[{i}]")
+    set_items = _set_items(program, sets)
+    kinds = _sweep_kinds(program, names, sweeps)
     total = len(names)
     for s in sweeps:
         total *= len(s.values)
     if total > MAX_BATCH_JOBS:
         raise _too_many(f"{len(names)} variant(s) × the sweep points give {total},", "sweeps")
     digest = files_hash(model)
-    points = list(itertools.product(*[[(s.name, v.value) for v in s.values] for s in sweeps])) or [()]
+    points = list(itertools.product(*[[(s.name, _job_value(s, v, kinds[s.name])) for v in s.values]
+                                      for s in sweeps])) or [()]
     if len(set(points)) < len(points):
         raise BatchError("the sweeps give the same point more than once (a value listed twice?)",
                          "sweeps[0]" if len(sweeps) == 1 else "sweeps")
@@ -157,8 +174,99 @@ def plan(model: str | Path, variants: Sequence[str] | None, sweeps: Sequence[Swe
     for v in names:
         for point, label in zip(points, labels):
             jobs.append(Job(str(model), v, tuple(point), tuple(uses), str(Path(out_root).resolve()), fmt,
-                            program.name, label, digest))
+                            program.name, label, digest, sets=tuple(set_items),
+                            units=tuple((sw.name, sw.unit) for sw in sweeps if sw.unit)))
     return jobs
+
+
+def _set_items(program, sets: Sequence[str]) -> list[str]:
+    """The `--set` texts, checked against the model's parameters (BatchError at key `set`)."""
+    from bgdsl.compiler.overrides import check_sets, parse_sets
+
+    items, problems = parse_sets(sets, list(program.params))
+    problems += check_sets(program, None, items)
+    if problems:
+        raise BatchError("; ".join(d.message + (f" ({d.help})" if d.help else "") for d in problems), "set")
+    return list(sets)
+
+
+def _sweep_kinds(program, names: Sequence[str], sweeps: Sequence[Sweep]) -> dict[str, str]:
+    """What each swept name is — "param" (a numeric model parameter, swept in SI), "text" (a text
+    parameter, model or instance) or "instance" (a numeric `inst.param`, set as typed) — after
+    checking it exists, is swept once and gets values of its own kind (BatchError at `sweeps[i]`)."""
+    from bgdsl.compiler.scope import ParamScope
+    from bgdsl.names import did_you_mean
+
+    scope = ParamScope(dict(program.params))
+    graph = None
+    kinds: dict[str, str] = {}
+    for i, s in enumerate(sweeps):
+        key = f"sweeps[{i}]"
+        if any(t.name == s.name for t in sweeps[:i]):
+            raise BatchError(f"sweep {s.text!r}: `{s.name}` is swept twice; give all its values in one sweep", key)
+        if "." in s.name:
+            graph = graph or _graph(program, names)
+            inst, pname = s.name.rsplit(".", 1)
+            if graph is None or inst not in graph.instances:
+                hint = did_you_mean(inst, graph.instances) if graph else None
+                raise BatchError(f"sweep {s.text!r}: the model has no instance `{inst}`"
+                                 + (f" ({hint})" if hint else ""), key)
+            params = graph.instances[inst].params
+            if pname not in params:
+                hint = did_you_mean(pname, params) or f"its parameters: {', '.join(params)}"
+                raise BatchError(f"sweep {s.text!r}: instance `{inst}` has no parameter `{pname}` ({hint})", key)
+            base = params[pname]
+        elif s.name not in program.params:
+            hint = did_you_mean(s.name, program.params)
+            raise BatchError(f"sweep {s.text!r}: model `{program.name}` has no parameter `{s.name}`"
+                             + (f" ({hint})" if hint else ""), key)
+        else:
+            base = scope.value(s.name)
+        if isinstance(base, str):
+            kinds[s.name] = "text"
+            continue
+        dim = getattr(base, "dim", None)
+        for v in s.values:
+            if isinstance(v, str):  # a number was meant: say what is wrong with it (`1 kgg`)
+                try:
+                    parse_value(v)
+                except BatchError as exc:
+                    raise BatchError(str(exc), key) from None
+                raise BatchError(f"sweep {s.text!r}: `{s.name}` is a number, not the text {v!r}", key)
+        if any(dim is not None and v.dim != dim for v in s.values):
+            raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {dim if dim is not None else 'SI units'}; "
+                             "give the values in a unit of that dimension", key)
+        kinds[s.name] = "param" if "." not in s.name else "instance"
+    return kinds
+
+
+def _graph(program, names: Sequence[str]):
+    """The elaborated first variant (its instances), or None when it does not elaborate."""
+    from bgdsl.compiler.elaborate import elaborate
+    from bgdsl.diagnostics import CompileError
+
+    try:
+        return elaborate(program, None if names[0] == "default" else names[0])
+    except CompileError:
+        return None
+
+
+def _job_value(sweep: Sweep, value: Quantity | str, kind: str) -> float | str:
+    """A sweep point's value as a job carries it: SI for a model parameter, else the `--set` text."""
+    if kind == "param":
+        return value.value
+    if kind == "text":
+        text = value if isinstance(value, str) else sweep_item_text(sweep, value)
+        return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    from bgdsl.units import format_si
+
+    return format_si(value.value, value.dim)
+
+
+def sweep_item_text(sweep: Sweep, value: Quantity) -> str:
+    """The text a numeric item of a list sweep was typed as (`6206` for a designation)."""
+    items = [v.strip() for v in sweep.text.partition("=")[2].split(",") if v.strip()]
+    return items[sweep.values.index(value)].strip('"')
 
 
 def run_batch(jobs: Sequence[Job], jobs_n: int = 0, dask: str | None = None, force: bool = False,

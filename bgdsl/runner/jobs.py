@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -33,13 +34,25 @@ class BatchError(Exception):
 class Job:
     model: str  # absolute path of the model file
     variant: str = "default"
-    params: tuple[tuple[str, float], ...] = ()  # sweep point: parameter → SI value
+    #: sweep point: model parameter → SI value, or NAME → the `--set` value text (a text parameter
+    #: in quotes, `"6206-2RS1"`; an instance's numeric parameter with its SI unit)
+    params: tuple[tuple[str, float | str], ...] = ()
     uses: tuple[tuple[str, str], ...] = ()  # --use PATTERN=FIDELITY
     out_root: str = "out"
     ts_format: str = "csv"
     model_name: str = ""  # the model's declared name (directory level)
     point: str = ""  # sweep point label ("" without sweeps)
     files_hash: str = field(default="", compare=False)
+    sets: tuple[str, ...] = ()  # `--set NAME=VALUE` overrides of every job of the batch
+    units: tuple[tuple[str, str], ...] = field(default=(), compare=False)  # swept name → unit typed
+
+    def set_texts(self) -> list[str]:
+        """The overrides this job compiles with: the batch's `--set`s, then its text-valued and
+        instance sweep values (the numeric model parameters go in SI, `numeric_params`)."""
+        return [*self.sets, *(f"{k}={v}" for k, v in self.params if isinstance(v, str))]
+
+    def numeric_params(self) -> dict[str, float]:
+        return {k: v for k, v in self.params if not isinstance(v, str)}
 
     @property
     def label(self) -> str:
@@ -53,6 +66,8 @@ class Job:
     def key(self) -> str:
         payload = {"files": self.files_hash, "variant": self.variant, "params": list(self.params),
                    "uses": list(self.uses), "format": self.ts_format, "version": __version__}
+        if self.sets:  # only then: the keys of batches without `--set` stay as they were
+            payload["sets"] = list(self.sets)
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
     def to_json(self) -> str:
@@ -61,14 +76,22 @@ class Job:
     @staticmethod
     def from_json(text: str) -> Job:
         d = json.loads(text)
-        d["params"] = tuple((str(k), float(v)) for k, v in d.get("params", ()))
+        d["params"] = tuple((str(k), v if isinstance(v, str) else float(v)) for k, v in d.get("params", ()))
         d["uses"] = tuple((str(k), str(v)) for k, v in d.get("uses", ()))
+        d["sets"] = tuple(str(x) for x in d.get("sets", ()))
+        d["units"] = tuple((str(k), str(v)) for k, v in d.get("units", ()))
         return Job(**d)
 
 
-def point_label(params: tuple[tuple[str, float], ...], digits: int = 6) -> str:
-    """A directory-safe label of a sweep point: `wheel_J=0.8,speed=62.8319` (`digits` significant)."""
-    return ",".join(f"{k}={v:.{digits}g}" for k, v in params)
+def point_label(params: tuple[tuple[str, float | str], ...], digits: int = 6) -> str:
+    """A directory-safe label of a sweep point: `wheel_J=0.8,speed=62.8319` (`digits` significant;
+    a text value as written, `B1.series=6206-2RS1`, characters unsafe in a file name as `_`)."""
+    def one(v: float | str) -> str:
+        if isinstance(v, str):
+            return re.sub(r"[^A-Za-z0-9._+-]", "_", v.strip('"'))
+        return f"{v:.{digits}g}"
+
+    return ",".join(f"{k}={one(v)}" for k, v in params)
 
 
 def files_hash(model: str | Path) -> str:

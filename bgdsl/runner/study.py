@@ -15,7 +15,9 @@ Paths in the study resolve relative to the study file. Schema (docs/batch.md):
     sweeps:                          # optional; full factorial
       - {param: wheel_J, start: 0.5 kg*m^2, stop: 1.0 kg*m^2, n: 6}
       - {param: speed, values: [600 rpm, 700 rpm]}
+      - {param: B1.series, values: ["6206", "6206-2RS1"]}   # text, and an instance's parameter
     use: {Bearing: skf, "mech_*": kinematic}   # optional fidelity choices
+    set: {T_m0: 11.3 N*m, motor.ie_class: IE4}  # optional overrides of every job (as `run --set`)
     output: out/study1                 # default: out
     format: csv                        # csv | parquet
     jobs: 2                            # local processes (default: one per core)
@@ -32,7 +34,8 @@ import yaml
 
 from bgdsl.runner.batch import BatchError, Sweep, parse_sweep
 
-KEYS = {"model", "variants", "sweeps", "use", "output", "format", "jobs", "dask", "job_timeout", "confine"}
+KEYS = {"model", "variants", "sweeps", "use", "set", "output", "format", "jobs", "dask", "job_timeout",
+        "confine"}
 #: Most values (scalars, lists, mappings) a study may expand to: a real study has tens.
 MAX_STUDY_NODES = 10_000
 SWEEP_KEYS = {"param", "start", "stop", "n", "values"}
@@ -57,6 +60,7 @@ class Study:
     extra: dict = field(default_factory=dict)
     job_timeout: float | None = None  # seconds; a job running longer is killed and recorded failed
     confine: bool = False  # confined reads (bgdsl.paths) for the model and its jobs
+    sets: tuple[str, ...] = ()  # `set:` as `NAME=VALUE` texts (bgdsl.compiler.overrides)
 
 
 def _line(node) -> int:
@@ -182,6 +186,7 @@ def load_study(path: str | Path) -> Study:
     if not isinstance(u, dict) or not all(isinstance(k, str) and isinstance(x, str) for k, x in u.items()):
         raise fail(nodes.get("use"), "use", "a mapping PATTERN: FIDELITY")
     uses = tuple(u.items())
+    sets = _sets(data.get("set"), nodes.get("set"), fail)
     fmt = data.get("format", "csv")
     if fmt not in ("csv", "parquet"):
         raise fail(nodes.get("format"), "format", "csv or parquet")
@@ -197,10 +202,20 @@ def load_study(path: str | Path) -> Study:
         raise fail(nodes.get("confine"), "confine", "true or false")
     output = (base / str(data.get("output", "out"))).resolve()
     lines = {"model": _line(nodes.get("model")), "variants": _line(nodes.get("variants")) or _line(root),
-             "use": _line(nodes.get("use")) or _line(root),
+             "use": _line(nodes.get("use")) or _line(root), "set": _line(nodes.get("set")) or _line(root),
              "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
     return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
-                 {"lines": lines}, job_timeout, confine)
+                 {"lines": lines}, job_timeout, confine, sets)
+
+
+def _sets(value, node, fail) -> tuple[str, ...]:
+    """`set:` — a mapping NAME: VALUE (a number with its unit, or text) → `NAME=VALUE` texts."""
+    if value is None:
+        return ()
+    if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(x, str | int | float)
+                                              and not isinstance(x, bool) for k, x in value.items()):
+        raise fail(node, "set", "a mapping NAME: VALUE, e.g. {n_op: 650 rpm, motor.ie_class: IE4}")
+    return tuple(f"{k}={x}" for k, x in value.items())
 
 
 def _timeout(value, node, fail) -> float | None:
@@ -241,7 +256,7 @@ def plan_study(study: Study) -> list:
         os.environ[CONFINE_ENV] = "1"
     try:
         return plan(study.model, study.variants, study.sweeps, study.uses, study.output, study.fmt,
-                    all_variants=study.all_variants)
+                    all_variants=study.all_variants, sets=study.sets)
     except BatchError as exc:
         lines = study.extra.get("lines", {})
         if exc.key is None or exc.key not in lines:

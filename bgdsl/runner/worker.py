@@ -48,11 +48,17 @@ def execute_job(job: Job) -> dict:
     try:
         t0 = time.perf_counter()
         cm = compile_model(job.model, None if job.variant == "default" else job.variant, job.uses,
-                           dict(job.params) or None)
+                           job.numeric_params() or None, set_texts=job.set_texts())
         if job.uses:  # compile_model ignores a choice that matches nothing: a typo must not pass
             from bgdsl.compiler.variants import check_cli_uses
 
             problems = check_cli_uses(cm.program, cm.graph.instances, job.uses)
+            if problems:
+                raise CompileError(problems)
+        if job.set_texts():  # an instance that is not there would be ignored silently, as a `--use`
+            from bgdsl.compiler.overrides import check_sets
+
+            problems = check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
             if problems:
                 raise CompileError(problems)
         problems = budget_diagnostics(cm.program, None if job.variant == "default" else job.variant, cm.system)
