@@ -8,6 +8,7 @@ failure, 70 internal error (a bgdsl bug: the traceback is shown, with a request 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -636,8 +637,6 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
     code, summaries, seen = EXIT_OK, [], set()
     model_dir = None
     for i, variant in enumerate(variants, 1):
-        _progress_line(f"[{i}/{len(variants)}] {Path(args.model).stem}/{variant or 'default'}: compiling and "
-                       "simulating …")
         cm, _ = _compile(argparse.Namespace(**{**vars(args), "variant": variant, "format": args.messages}), seen)
         if cm is None:
             code = EXIT_MODEL
@@ -647,7 +646,8 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
             emit(problems, args.messages)
             code = EXIT_MODEL
             continue
-        outcome, doc = _run_one(args, cm, run_id, timeout)
+        with _variant_progress(f"[{i}/{len(variants)}] {cm.graph.model}/{cm.graph.variant}", cm):
+            outcome, doc = _run_one(args, cm, run_id, timeout)
         if doc is not None:
             summaries.append(doc)
         if outcome >= 128:  # a signal: the whole run ends here
@@ -672,10 +672,24 @@ def _cost_text(stats, cosim: dict | None) -> str:
     return f"{stats.n_steps} steps, {stats.nfev} rhs calls"
 
 
-def _progress_line(text: str) -> None:
-    """Which variant runs now — on a terminal only (a CI log gets the one result line per variant)."""
-    if sys.stderr.isatty():
-        print(text, file=sys.stderr, flush=True)
+@contextlib.contextmanager
+def _variant_progress(label: str, cm):
+    """On a terminal, a live line while a variant runs: which one of how many, the simulated span
+    and the wall time so far (the solver runs in C or in the co-simulation master, which report no
+    intermediate time). Not on a pipe or in CI: there the result line per variant is the log."""
+    if not sys.stderr.isatty() or os.environ.get("TERM") == "dumb":
+        yield
+        return
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    t0, t_end = cm.graph.settings.get("t_start", 0.0), cm.graph.settings.get("t_end")
+    span = f"{t0:g} … {t_end:g} s" if isinstance(t_end, int | float) else "its time span"
+    how = "co-simulating" if cm.graph.cosim else "simulating"
+    with Progress(SpinnerColumn(), TextColumn(f"{label}: {how} {span}"), TimeElapsedColumn(),
+                  console=Console(file=sys.stderr), transient=True) as progress:
+        progress.add_task("run", total=None)
+        yield
 
 
 def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:

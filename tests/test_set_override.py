@@ -69,3 +69,11 @@ def test_expressions_stay_expressions():
     item = parse_set("w=0.8 * n_op", ["n_op"])
     assert isinstance(item, ast.Set) and isinstance(item.value, ast.BinOp)
     assert isinstance(parse_set("=3", []), Diagnostic)
+
+
+def test_plain_run_logs_one_result_per_variant(tmp_path, capsys):
+    # not a terminal (as in CI): no progress display, only each variant's result lines
+    assert main(["run", str(MSD), "-o", str(tmp_path)]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert [line.split(":")[0] for line in captured.out.splitlines() if not line.startswith(" ")] == ["msd/default"]
