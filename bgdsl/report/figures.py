@@ -428,7 +428,7 @@ def sankey_png(path: Path, ledger, cats: dict[str, dict], label: str, note: str 
 
 def comparison_png(path: Path, summaries: list[dict], cats: list[str]) -> None:
     """Dissipated energy of every variant as one horizontal bar, stacked by category (`cats`, in
-    that order, the same colours as the variants' own figures); a failed run's bar is hatched and
+    that order, one colour each); a failed run's bar is hatched and
     labelled as partial. Non-finite energies are left out and said so."""
     names = [s["variant"]["name"] for s in summaries]
     colors = category_colors(cats)

@@ -55,14 +55,19 @@ def _steps_text(s: dict, cosim: dict | None) -> str:
 def header_quote(model: dict, variant: dict) -> list[str]:
     """The quote under the title. The model's doc string describes the model as written; a variant
     (or a `--set`) may change what it says (the loom's "600 rpm"), so a variant's report quotes
-    the variant's own doc and what it changes instead."""
-    changes = [d["text"] for d in variant.get("definition", [])]
-    changes += [f"--set {x}" for x in variant.get("cli_set", [])] + [f"--use {u}" for u in variant.get("cli_use", [])]
-    if not changes:
+    the variant's own doc, its parent and the lines it changes itself (the whole chain is in the
+    table below it)."""
+    name = variant["name"]
+    own = [d["text"] for d in variant.get("definition", []) if d.get("variant", name) == name]
+    own += [f"--set {x}" for x in variant.get("cli_set", [])] + [f"--use {u}" for u in variant.get("cli_use", [])]
+    extends = variant.get("extends") or []
+    if not own and not extends:
         return [f"> {_md(model['doc'])}", ""] if model.get("doc") else []
-    head = f"variant `{variant['name']}`" + (f": {_md(variant['doc'])}" if variant.get("doc") else "")
-    return [f"> **{head}** — changes to the model `{model['name']}` as written: "
-            + "; ".join(f"`{c.replace(chr(96), chr(39))}`" for c in changes), ""]
+    head = f"variant `{name}`" + (f": {_md(variant['doc'])}" if variant.get("doc") else "")
+    parts = [f"extends `{extends[0]}`"] if extends else []
+    if own:
+        parts.append("changes " + "; ".join(f"`{c.replace(chr(96), chr(39))}`" for c in own))
+    return [f"> **{head}** — " + ", ".join(parts), ""]
 
 
 def _solver_line(s: dict, cosim: dict | None = None) -> str:
