@@ -123,3 +123,19 @@ def test_plot_unknown_signal_has_did_you_mean(chain_run, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == EXIT_USAGE and "EX090" in err and "`M.f`" in err
     assert not (tmp_path / "p.png").exists()
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    import struct
+
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC
+    return struct.unpack(">II", data[16:24])
+
+
+def test_power_figure_gives_storage_its_own_panel(chain_run, tmp_path):
+    from bgdsl.report.figures import DPI
+
+    # the oscillator exchanges energy with its storage: the figure grows a panel for it (7.2 in
+    # tall instead of the 5 in of one panel, at DPI pixels per inch)
+    assert _png_size(chain_run / "stiff" / "power.png")[1] == round(7.2 * DPI)

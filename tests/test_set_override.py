@@ -77,3 +77,9 @@ def test_plain_run_logs_one_result_per_variant(tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.err == ""
     assert [line.split(":")[0] for line in captured.out.splitlines() if not line.startswith(" ")] == ["msd/default"]
+
+
+def test_set_unknown_instance_parameter(tmp_path, capsys):
+    code = main(["run", str(BEARING), "--set", "B.serie=6206", "-o", str(tmp_path), "--messages", "concise"])
+    err = capsys.readouterr().err
+    assert code == EXIT_MODEL and "ER096" in err and "did you mean `series`?" in err

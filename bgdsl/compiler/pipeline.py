@@ -120,8 +120,23 @@ def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[t
         problems += check_sets(program, None, items)  # model parameters: known before elaboration
         if problems:
             raise CompileError([*warns, *problems])
-        program = with_sets(program, items)
+        plain, program = program, with_sets(program, items)
     try:
         return compile_program(program, variant, uses, sets, warns, ledger)
     except CompileError as exc:  # keep the front end's warnings with the later stage's errors
+        if set_texts:  # an `inst.param` that does not exist fails inside elaboration: name it as --set
+            problems = _set_problems(plain, variant, uses, items)
+            if problems:
+                raise CompileError([*warns, *problems]) from None
         raise CompileError([*warns, *exc.diagnostics]) from None
+
+
+def _set_problems(program: Program, variant: str | None, uses: Sequence[tuple[str, str]], items) -> list[Diagnostic]:
+    """ER096/ER097 for `--set` items that name no instance parameter of the model without them."""
+    from bgdsl.compiler.overrides import check_sets
+
+    try:
+        graph = elaborate(program, variant, uses)
+    except CompileError:
+        return []
+    return check_sets(program, graph, items)
