@@ -8,6 +8,7 @@ failure, 70 internal error (a bgdsl bug: the traceback is shown, with a request 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -137,13 +138,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the model as written (`default`) and every variant it declares")
     p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
                    help="choose a fidelity for instances or a component type (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a model parameter or inst.param for every variant run (repeatable; "
+                        "units as in the language: --set n_op=650 rpm, --set motor.ie_class=IE4)")
     p.add_argument("-o", "--output", default="out", metavar="DIR", help="output directory (default: out)")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="time-series file format: timeseries.csv (default) or timeseries.parquet")
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")
     p.add_argument("--sweep", action="append", default=[], metavar="NAME=START..STOP:N|NAME=a,b,c",
-                   help="sweep a model parameter (values with units; repeatable: full factorial); runs as a batch")
+                   help="sweep a model parameter or inst.param (values with units, or text: "
+                        "B1.series=6206,6206-2RS1; repeatable: full factorial); runs as a batch")
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="run as a batch on N local processes (0: one per core), each job isolated")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="run as a batch on a dask scheduler")
@@ -219,6 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full, concise (one line each), json (JSON lines)")
     p.set_defaults(func=cmd_energy)
+
+    p = sub.add_parser("plot", help="plot chosen signals of a stored run to a PNG (units on the axes)",
+                       description="Read a run directory written by `bgdsl run` (OUT/<model>/<variant>) and draw "
+                       "the named columns of its time series against time, one panel per unit. "
+                       "Exit 0 ok, 2 for an unknown signal or a directory that holds no run.")
+    p.add_argument("run", metavar="RUN_DIR")
+    p.add_argument("signals", nargs="+", metavar="SIGNAL", help="time-series columns, e.g. motor.shaft.f")
+    p.add_argument("-o", "--output", default=None, metavar="FILE.png",
+                   help="the PNG to write (default: RUN_DIR/plot.png)")
+    p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
+                   help="diagnostics: full, concise (one line each), json (JSON lines)")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("components", help="browse the component library: types, fidelities, parameters, built-ins",
                        description="List the component types of the standard library (or of the libraries "
@@ -418,13 +435,15 @@ def _compile(args: argparse.Namespace, seen: set[str] | None = None):
 
     uses = _parse_uses(args.use)
     try:
-        cm = compile_model(args.model, args.variant, uses)
+        cm = compile_model(args.model, args.variant, uses, set_texts=getattr(args, "set", None) or ())
     except CompileError as exc:
         emit(exc.diagnostics, args.format)
         return None, EXIT_MODEL
+    from bgdsl.compiler.overrides import check_sets
     from bgdsl.compiler.variants import check_cli_uses
 
     problems = check_cli_uses(cm.program, cm.graph.instances, uses)
+    problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
     if problems:
         emit(problems, args.format)
         return None, EXIT_MODEL
@@ -593,7 +612,7 @@ def _run_as_batch(args: argparse.Namespace) -> int:
     try:
         sweeps = [parse_sweep(text) for text in args.sweep]
         jobs = plan(args.model, args.variant, sweeps, _parse_uses(args.use), args.output, args.format,
-                    all_variants=args.all_variants)
+                    all_variants=args.all_variants, sets=args.set)
     except BatchError as exc:
         print(_batch_error(exc), file=sys.stderr)
         return EXIT_USAGE if exc.code == "EX031" else EXIT_MODEL
@@ -635,7 +654,7 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
     run_id, started = new_run_id(), time.time()
     code, summaries, seen = EXIT_OK, [], set()
     model_dir = None
-    for variant in variants:
+    for i, variant in enumerate(variants, 1):
         cm, _ = _compile(argparse.Namespace(**{**vars(args), "variant": variant, "format": args.messages}), seen)
         if cm is None:
             code = EXIT_MODEL
@@ -645,7 +664,8 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
             emit(problems, args.messages)
             code = EXIT_MODEL
             continue
-        outcome, doc = _run_one(args, cm, run_id, timeout)
+        with _variant_progress(f"[{i}/{len(variants)}] {cm.graph.model}/{cm.graph.variant}", cm):
+            outcome, doc = _run_one(args, cm, run_id, timeout)
         if doc is not None:
             summaries.append(doc)
         if outcome >= 128:  # a signal: the whole run ends here
@@ -664,6 +684,33 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
         _csv, md = write_comparison(model_dir, summaries)
         print(f"comparison of {len(summaries)} variants → {md}")
     return code
+
+
+def _cost_text(stats, cosim: dict | None) -> str:
+    """Steps and rhs calls, or a co-simulation's macro steps (its master counts no rhs calls)."""
+    if cosim:
+        return f"co-simulated: {cosim.get('macro_steps')} macro steps"
+    return f"{stats.n_steps} steps, {stats.nfev} rhs calls"
+
+
+@contextlib.contextmanager
+def _variant_progress(label: str, cm):
+    """On a terminal, a live line while a variant runs: which one of how many, the simulated span
+    and the wall time so far (the solver runs in C or in the co-simulation master, which report no
+    intermediate time). Not on a pipe or in CI: there the result line per variant is the log."""
+    if not sys.stderr.isatty() or os.environ.get("TERM") == "dumb":
+        yield
+        return
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    t0, t_end = cm.graph.settings.get("t_start", 0.0), cm.graph.settings.get("t_end")
+    span = f"{t0:g} … {t_end:g} s" if isinstance(t_end, int | float) else "its time span"
+    how = "co-simulating" if cm.graph.cosim else "simulating"
+    with Progress(SpinnerColumn(), TextColumn(f"{label}: {how} {span}"), TimeElapsedColumn(),
+                  console=Console(file=sys.stderr), transient=True) as progress:
+        progress.add_task("run", total=None)
+        yield
 
 
 def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -> tuple[int, dict | None]:
@@ -703,7 +750,7 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     stats, bal = run.ode.stats, ledger.balance
     balance = doc["balance"]["global"]
     print(f"{cm.graph.model}/{cm.graph.variant}: t = {run.settings.t_start:g} … {run.settings.t_end:g} s, "
-          f"{cm.system.n_states} states, {stats.n_steps} steps, {stats.nfev} rhs calls, "
+          f"{cm.system.n_states} states, {_cost_text(stats, doc.get('cosim'))}, "
           f"{stats.wall_time_s:.3f} s → {run.timeseries}")
     print(f"  energy ({ledger.method} ledger): {bal.supplied_J:.4g} J supplied, {bal.dissipated_J:.4g} J "
           f"dissipated, {bal.stored_J:.4g} J stored; balance {balance['judged_relative']:.2g} "
@@ -739,6 +786,40 @@ def cmd_export(args: argparse.Namespace) -> int:
         return EXIT_MODEL
     print(f"wrote {path} (FMI 2.0 co-simulation and model exchange, model {cm.graph.model}, "
           f"variant {cm.graph.variant})")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """`bgdsl plot RUN_DIR SIGNAL… [-o FILE]` (bgdsl.report.plot)."""
+    from bgdsl.diagnostics import error
+    from bgdsl.energy.window import WindowError, load_run
+    from bgdsl.report.plot import plot_signals, unknown_signals
+
+    try:
+        stored = load_run(args.run)
+    except WindowError as exc:
+        emit([error(exc.code, str(exc), help=exc.help)], args.messages)
+        return EXIT_USAGE
+    missing = unknown_signals(list(stored.table.columns), args.signals)
+    if missing:
+        emit([error("EX090", f"`{name}` is not a signal of the stored run `{args.run}`",
+                    help=hint or "columns.csv of the run lists every column") for name, hint in missing],
+             args.messages)
+        return EXIT_USAGE
+    out = Path(args.output) if args.output else Path(args.run) / "plot.png"
+    if (refused := _output_refused(str(out), file=True)) is not None:
+        return refused
+    columns = Path(args.run) / "columns.csv"
+    import pandas as pd
+
+    units = {}
+    if columns.is_file():
+        cols = pd.read_csv(columns, keep_default_na=False)
+        units = dict(zip(cols["column"], cols["unit"]))
+    s = stored.summary
+    plot_signals(stored.table, units, args.signals, out,
+                 f"{s.get('model', {}).get('name', '')} / {s.get('variant', {}).get('name', '')}")
+    print(f"{len(args.signals)} signal{'s' if len(args.signals) != 1 else ''} → {out}")
     return EXIT_OK
 
 

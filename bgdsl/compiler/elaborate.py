@@ -63,7 +63,8 @@ class Elaborator:
                  sets: Mapping[str, float | Quantity] | None = None):
         self.program = program
         self.variant = variant if variant not in (None, "default") else None
-        self.chain = program.variant_chain(self.variant) if self.variant else ()
+        # `run --set` lines (bgdsl.compiler.overrides) apply last, over any variant's own `set`
+        self.chain = (program.variant_chain(self.variant) if self.variant else ()) + program.cli_variants
         self.variant_uses = [i for v in self.chain for i in v.items if isinstance(i, ast.Use)]
         self.cli_uses = list(uses)
         self.sets = dict(sets or {})
@@ -653,7 +654,9 @@ def _same_dim(name: str, before: Value, value: Value, span: Span | None) -> None
                     f"{value.dim.in_words()}",
                     span, help="a variant keeps the dimension of the value it changes")
     if isinstance(before, str) != isinstance(value, str):
-        raise _fail("EU005", f"`{name}` changes between string and number", span)
+        raise _fail("EU005", f"`{name}` changes between string and number", span,
+                    help="text is written in quotes: `set series = \"6206\"` "
+                         "(on the command line: --set 'B1.series=\"6206\"')")
 
 
 def merge_settings(base: dict[str, object], override: dict[str, object]) -> dict[str, object]:

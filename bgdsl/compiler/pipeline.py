@@ -107,9 +107,36 @@ def compile_program(program: Program, variant: str | None = None, uses: Sequence
 
 
 def compile_model(path: str | Path, variant: str | None = None, uses: Sequence[tuple[str, str]] = (),
-                  sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None) -> CompiledModel:
+                  sets: Mapping[str, float | Quantity] | None = None, ledger: bool | None = None,
+                  set_texts: Sequence[str] = ()) -> CompiledModel:
+    """`set_texts`: `--set NAME=VALUE` overrides (bgdsl.compiler.overrides), applied after the
+    variant's own lines; a malformed one raises CompileError (ER095). Names that match nothing are
+    the caller's to check (`overrides.check_sets`), as for `--use`."""
     program, warns = front_end(path, variant)
+    if set_texts:
+        from bgdsl.compiler.overrides import check_sets, parse_sets, with_sets
+
+        items, problems = parse_sets(set_texts, list(program.params))
+        problems += check_sets(program, None, items)  # model parameters: known before elaboration
+        if problems:
+            raise CompileError([*warns, *problems])
+        plain, program = program, with_sets(program, items)
     try:
         return compile_program(program, variant, uses, sets, warns, ledger)
     except CompileError as exc:  # keep the front end's warnings with the later stage's errors
+        if set_texts:  # an `inst.param` that does not exist fails inside elaboration: name it as --set
+            problems = _set_problems(plain, variant, uses, items)
+            if problems:
+                raise CompileError([*warns, *problems]) from None
         raise CompileError([*warns, *exc.diagnostics]) from None
+
+
+def _set_problems(program: Program, variant: str | None, uses: Sequence[tuple[str, str]], items) -> list[Diagnostic]:
+    """ER096/ER097 for `--set` items that name no instance parameter of the model without them."""
+    from bgdsl.compiler.overrides import check_sets
+
+    try:
+        graph = elaborate(program, variant, uses)
+    except CompileError:
+        return []
+    return check_sets(program, graph, items)

@@ -53,6 +53,8 @@ class Program:
     module_params: Mapping[str, Mapping[str, ast.Param]] = field(default_factory=dict)
     #: the functions and tables of the model and every file it imports
     callables: Callables = field(default_factory=Callables)
+    #: `run --set` overrides: variants applied after the chosen variant's own chain, as its last word
+    cli_variants: tuple[ast.Variant, ...] = ()
 
     @property
     def name(self) -> str:
