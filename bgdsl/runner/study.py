@@ -152,35 +152,12 @@ def load_study(path: str | Path) -> Study:
         variants = tuple(v)
     elif v is not None:
         raise fail(nodes.get("variants"), "variants", "a list of variant names, or `all`")
-    sweeps = []
     raw = data.get("sweeps") or []
     if not isinstance(raw, list):
         raise fail(nodes.get("sweeps"), "sweeps", "a list of {param, start, stop, n} or {param, values}")
     sweep_nodes = nodes["sweeps"].value if "sweeps" in nodes and isinstance(nodes["sweeps"], yaml.SequenceNode) else []
-    for i, s in enumerate(raw):
-        node = sweep_nodes[i] if i < len(sweep_nodes) else None
-        key = f"sweeps[{i}]"
-        if not isinstance(s, dict) or not isinstance(s.get("param"), str):
-            raise fail(node, key, "needs `param: NAME` and either start/stop/n or values")
-        for k in s:
-            if k not in SWEEP_KEYS:
-                from bgdsl.names import did_you_mean
-
-                hint = did_you_mean(str(k), SWEEP_KEYS) or f"a sweep has {', '.join(sorted(SWEEP_KEYS))}"
-                raise fail(_mapping(node).get(k, node), f"{key}.{k}", f"unknown key ({hint})")
-        try:
-            if "values" in s:
-                if not isinstance(s["values"], list) or not s["values"]:
-                    raise fail(node, key + ".values", "a non-empty list of values with units")
-                sweeps.append(parse_sweep(f"{s['param']}={','.join(str(x) for x in s['values'])}"))
-            elif {"start", "stop", "n"} <= set(s):
-                if not isinstance(s["n"], int) or isinstance(s["n"], bool) or s["n"] < 2:
-                    raise fail(node, key + ".n", "an integer ≥ 2")
-                sweeps.append(parse_sweep(f"{s['param']}={s['start']}..{s['stop']}:{s['n']}"))
-            else:
-                raise fail(node, key, "give either `values: [...]` or `start`, `stop` and `n`")
-        except BatchError as exc:
-            raise fail(node, key, str(exc)) from None
+    sweeps = [_sweep(s, sweep_nodes[i] if i < len(sweep_nodes) else None, f"sweeps[{i}]", fail)
+              for i, s in enumerate(raw)]
     uses = []
     u = data.get("use") or {}
     if not isinstance(u, dict) or not all(isinstance(k, str) and isinstance(x, str) for k, x in u.items()):
@@ -206,6 +183,30 @@ def load_study(path: str | Path) -> Study:
              "sweeps": _line(nodes.get("sweeps")), **{f"sweeps[{i}]": _line(n) for i, n in enumerate(sweep_nodes)}}
     return Study(path, model, variants, all_variants, tuple(sweeps), uses, output, fmt, jobs, dask,
                  {"lines": lines}, job_timeout, confine, sets)
+
+
+def _sweep(s, node, key: str, fail) -> Sweep:
+    """One entry of `sweeps:` — {param, values} or {param, start, stop, n} — as a Sweep."""
+    if not isinstance(s, dict) or not isinstance(s.get("param"), str):
+        raise fail(node, key, "needs `param: NAME` and either start/stop/n or values")
+    for k in s:
+        if k not in SWEEP_KEYS:
+            from bgdsl.names import did_you_mean
+
+            hint = did_you_mean(str(k), SWEEP_KEYS) or f"a sweep has {', '.join(sorted(SWEEP_KEYS))}"
+            raise fail(_mapping(node).get(k, node), f"{key}.{k}", f"unknown key ({hint})")
+    try:
+        if "values" in s:
+            if not isinstance(s["values"], list) or not s["values"]:
+                raise fail(node, key + ".values", "a non-empty list of values with units")
+            return parse_sweep(f"{s['param']}={','.join(str(x) for x in s['values'])}")
+        if {"start", "stop", "n"} <= set(s):
+            if not isinstance(s["n"], int) or isinstance(s["n"], bool) or s["n"] < 2:
+                raise fail(node, key + ".n", "an integer ≥ 2")
+            return parse_sweep(f"{s['param']}={s['start']}..{s['stop']}:{s['n']}")
+        raise fail(node, key, "give either `values: [...]` or `start`, `stop` and `n`")
+    except BatchError as exc:
+        raise fail(node, key, str(exc)) from None
 
 
 def _sets(value, node, fail) -> tuple[str, ...]:
