@@ -23,10 +23,10 @@ from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir.program import ComponentType, Program
 from bgdsl.names import did_you_mean
 from bgdsl.syntax import ast
-from bgdsl.units import DIMENSIONLESS, TIME, Quantity
+from bgdsl.units import DIMENSIONLESS, TIME, Dim, Quantity
 
 #: Loop-breakers for signal connections (issue: implicit loops), with their arguments and dims.
-VIA_KINDS: dict[str, dict[str, object]] = {
+VIA_KINDS: dict[str, dict[str, Dim]] = {
     "previous": {}, "extrapolate": {"order": DIMENSIONLESS}, "lowpass": {"fc": TIME ** -1},
     "postprocess": {}, "solve": {},
 }
@@ -120,7 +120,8 @@ def nested_instances(program: Program, instances: Mapping[str, ComponentType]) -
     inline fidelity of theirs, at any depth and in any of the fidelities (which one exists in a
     run depends on the fidelity chosen for its parent)."""
     out: dict[str, ComponentType] = {}
-    todo = [(name, ctype, (ctype.name,)) for name, ctype in instances.items()]
+    todo: list[tuple[str, ComponentType, tuple[str, ...]]] = [(name, ctype, (ctype.name,))
+                                                             for name, ctype in instances.items()]
     while todo:
         name, ctype, path = todo.pop()
         out[name] = ctype
@@ -129,7 +130,9 @@ def nested_instances(program: Program, instances: Mapping[str, ComponentType]) -
             if not isinstance(fid.impl, ast.Fragment):
                 continue
             for stmt in fid.impl.body:
-                child = visible.get(stmt.kind) if isinstance(stmt, ast.Element) else None
+                if not isinstance(stmt, ast.Element):
+                    continue
+                child = visible.get(stmt.kind)
                 if child is not None and child.name not in path:  # a recursive type is the resolver's error
                     todo.append((f"{name}.{stmt.name}", child, (*path, child.name)))
     return dict(sorted(out.items()))
@@ -323,6 +326,17 @@ def check_simulate(settings: Iterable[ast.Setting], keys: Mapping[str, str] = SI
     return out
 
 
+def _expr(s: ast.Setting) -> ast.Expr:
+    """The value of a setting that check_simulate has seen is not a block."""
+    assert not isinstance(s.value, tuple), s.key
+    return s.value
+
+
+def _block(s: ast.Setting) -> tuple[ast.Setting, ...]:
+    assert isinstance(s.value, tuple), s.key
+    return s.value
+
+
 _CYCLE_HELP = ("write a period, `cycle = 0.1 s`, or an angle per cycle of a flow, "
                "`cycle { angle = 360 deg, of = w_main }`")
 
@@ -332,51 +346,55 @@ def _check_cycle(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:
     angle positive). Whether NAME exists is decided per variant, at elaboration (ER091)."""
     if not isinstance(s.value, tuple):
         try:
-            q = scope.evaluate(s.value)
+            q = scope.evaluate(_expr(s))
         except ExprError as exc:
             return [error(exc.code, exc.message, exc.span, help=exc.help)]
         if not isinstance(q, Quantity) or q.dim != TIME or not q.value > 0:
             what = f", this is {q.dim.in_words()}" if isinstance(q, Quantity) and q.dim != TIME else ""
-            return [error("ER090", f"`cycle` should be a positive time (the period){what}", s.value.span,
+            return [error("ER090", f"`cycle` should be a positive time (the period){what}", _expr(s).span,
                           help=_CYCLE_HELP)]
         return []
-    out = check_simulate(s.value, CYCLE_KEYS, where="cycle", scope=scope)
+    out = check_simulate(_block(s), CYCLE_KEYS, where="cycle", scope=scope)
     if out:
         return out
-    given = {x.key: x for x in s.value}
+    given = {x.key: x for x in _block(s)}
     missing = [k for k in CYCLE_KEYS if k not in given]
     if missing:
         return [error("ER090", f"`cycle {{ … }}` needs {' and '.join(f'`{k}`' for k in missing)}", s.span,
                       help=_CYCLE_HELP)]
-    angle = scope.evaluate(given["angle"].value)
+    angle = scope.evaluate(_expr(given["angle"]))
     if not (isinstance(angle, Quantity) and angle.value > 0):
-        return [error("ER090", "the `angle` of a cycle must be positive", given["angle"].value.span,
+        return [error("ER090", "the `angle` of a cycle must be positive", _expr(given["angle"]).span,
                       help=_CYCLE_HELP)]
     return []
+
+
+def _number(q: Quantity | str) -> float:
+    return q.value if isinstance(q, Quantity) else float("nan")  # text: refused by the checks below
 
 
 def _check_steady(s: ast.Setting, scope: ParamScope) -> list[Diagnostic]:
     """`steady { tol, max_cycles, last }`: 0 < tol < 1, max_cycles a whole number ≥ 2,
     1 ≤ last < max_cycles (a whole number)."""
-    values = {x.key: (x, scope.evaluate(x.value).value) for x in s.value}
+    values = {x.key: (x, _number(scope.evaluate(_expr(x)))) for x in _block(s)}
     out: list[Diagnostic] = []
     if "tol" in values and not 0 < values["tol"][1] < 1:
         out.append(error("ER092", "`tol` of `steady` must lie between 0 and 1 (a relative change per cycle)",
-                         values["tol"][0].value.span, help="e.g. `steady { tol = 1e-4 }`"))
+                         _expr(values["tol"][0]).span, help="e.g. `steady { tol = 1e-4 }`"))
     for key, low in (("max_cycles", 2), ("last", 1)):
         if key in values:
             v = values[key][1]
             if v != int(v) or v < low:
                 out.append(error("ER092", f"`{key}` of `steady` must be a whole number ≥ {low}",
-                                 values[key][0].value.span))
+                                 _expr(values[key][0]).span))
     if not out and "last" in values and "max_cycles" in values and values["last"][1] >= values["max_cycles"][1]:
-        out.append(error("ER092", "`last` must be smaller than `max_cycles`", values["last"][0].value.span,
+        out.append(error("ER092", "`last` must be smaller than `max_cycles`", _expr(values["last"][0]).span,
                          help="steady state needs `last` cycles after the first one that each change less than `tol`"))
     return out
 
 
 def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[Diagnostic]:
-    value = s.value
+    value = _expr(s)
     if kind.startswith("name") or kind == "method":
         if kind == "method":
             text = value.value if isinstance(value, ast.String) else (
@@ -399,7 +417,7 @@ def _check_setting_value(s: ast.Setting, kind: str, scope: ParamScope) -> list[D
                 return [error("ER016", "`adaptive` takes tol, min, max and initial", bad[0].span)]
             out = []
             for a in value.args:
-                out.extend(_check_setting_value(ast.Setting(a.name, a.value, a.span, a.span),
+                out.extend(_check_setting_value(ast.Setting(a.name or "", a.value, a.span, a.span),
                                                 "number" if a.name == "tol" else "time", scope))
             return out
         kind = "time"
@@ -428,18 +446,18 @@ def check_interval(settings: Iterable[ast.Setting], scope: ParamScope) -> list[D
     for key in ("t_start", "t_end", "output_step", "first_step"):
         if key in found:
             try:
-                q = scope.evaluate(found[key].value)
+                q = scope.evaluate(_expr(found[key]))
             except ExprError:
                 return []
             if isinstance(q, Quantity):
                 values[key] = q.value
     t0, t1 = values.get("t_start", 0.0), values.get("t_end", 1.0)
     if "t_end" in found and t1 <= t0:
-        return [error("ER016", f"`t_end` ({t1:g} s) must be after `t_start` ({t0:g} s)", found["t_end"].value.span)]
+        return [error("ER016", f"`t_end` ({t1:g} s) must be after `t_start` ({t0:g} s)", _expr(found["t_end"]).span)]
     for key in ("output_step", "first_step"):
         if key in values and values[key] > t1 - t0:
             return [error("ER016", f"`{key}` ({values[key]:g} s) is longer than the run ({t1 - t0:g} s)",
-                          found[key].value.span)]
+                          _expr(found[key]).span)]
     return []
 
 
