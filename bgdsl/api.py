@@ -18,6 +18,7 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -41,7 +42,7 @@ class Result:
     """One stored variant run (see the module contract)."""
 
     directory: Path
-    _stored: object = field(repr=False, default=None)
+    _stored: Any = field(repr=False, default=None)  # bgdsl.energy.window.StoredRun
 
     def __post_init__(self) -> None:
         from bgdsl.energy.window import load_run
@@ -89,7 +90,7 @@ class Model:
     name: str
     variants: tuple[str, ...]
 
-    def run(self, variant: str | None = None, set: Mapping[str, object] | None = None,  # `set` as in `run --set`
+    def run(self, variant: str | None = None, set: Mapping[str, float | str] | None = None,  # `set` as in `run --set`
             use: Mapping[str, str] | None = None, out: str | Path | None = None,
             timeout: float | None = None) -> Result:
         from bgdsl.compiler.overrides import check_sets
@@ -108,7 +109,10 @@ class Model:
         except CompileError as exc:
             raise ModelError(exc.diagnostics) from None
         problems = check_cli_uses(cm.program, cm.graph.instances, uses)
-        problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
+        from bgdsl.syntax import ast
+
+        problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants
+                                                 for i in v.items if isinstance(i, ast.Set)])
         if problems:
             raise ModelError(problems)
         root = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="bgdsl-"))

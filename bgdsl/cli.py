@@ -443,7 +443,10 @@ def _compile(args: argparse.Namespace, seen: set[str] | None = None):
     from bgdsl.compiler.variants import check_cli_uses
 
     problems = check_cli_uses(cm.program, cm.graph.instances, uses)
-    problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
+    from bgdsl.syntax import ast
+
+    problems += check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants
+                                                 for i in v.items if isinstance(i, ast.Set)])
     if problems:
         emit(problems, args.format)
         return None, EXIT_MODEL
@@ -652,7 +655,7 @@ def _run_all(args: argparse.Namespace, variants: list[str | None], timeout: floa
     from bgdsl.runner.simulate import variant_directory
 
     run_id, started = new_run_id(), time.time()
-    code, summaries, seen = EXIT_OK, [], set()
+    code, summaries, seen = EXIT_OK, [], set[str]()
     model_dir = None
     for i, variant in enumerate(variants, 1):
         cm, _ = _compile(argparse.Namespace(**{**vars(args), "variant": variant, "format": args.messages}), seen)
@@ -727,7 +730,8 @@ def _run_one(args: argparse.Namespace, cm, run_id: str, timeout: float | None) -
     try:
         run, ledger, doc = run_and_report(
             cm, directory, run_id, fmt=args.format, uses=_parse_uses(args.use), timeout=timeout,
-            on_previous=lambda owned: emit([diagnose.replaced_warning(directory, owned.previous)], args.messages))
+            on_previous=lambda owned: emit([diagnose.replaced_warning(directory, owned.previous or "incomplete")],
+                                           args.messages))
     except OutputLocked as exc:
         emit([diagnose.locked_diagnostic(directory, str(exc))], args.messages)
         return EXIT_USAGE, None

@@ -142,10 +142,10 @@ def dynamic_load(data: BearingData, Fr: np.ndarray, Fa: np.ndarray) -> np.ndarra
         y = _interp(rel, DGBB_FA_C0, DGBB_Y)
         return np.where(ratio <= e, Fr, 0.56 * Fr + y * Fa)
     if data.kind == CRB:
-        e, x, y = CRB_FACTORS
-        return np.where(ratio <= e, Fr, x * Fr + y * Fa)
-    e, x, y, _x0, _y0 = ACBB_FACTORS["AC" if data.series.endswith("AC") else "B"]
-    return np.where(ratio <= e, Fr, x * Fr + y * Fa)
+        e_r, x_r, y_r = CRB_FACTORS
+        return np.where(ratio <= e_r, Fr, x_r * Fr + y_r * Fa)
+    e_a, x_a, y_a, _x0, _y0 = ACBB_FACTORS["AC" if data.series.endswith("AC") else "B"]
+    return np.where(ratio <= e_a, Fr, x_a * Fr + y_a * Fa)
 
 
 def static_load(data: BearingData, Fr: np.ndarray, Fa: np.ndarray) -> np.ndarray:

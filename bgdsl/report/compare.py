@@ -65,13 +65,18 @@ def comparison_frame(summaries: list[dict]) -> pd.DataFrame:
 def _deltas(row: dict, ref: dict | None, cats: list[str], prefix: str) -> None:
     """`prefix.*` columns of `row`: its totals and categories minus those of `ref` (None when
     either run failed or there is no reference)."""
-    ok = ref is not None and row["status"] == "ok" and ref["status"] == "ok"
+    if ref is None or row["status"] != "ok" or ref["status"] != "ok":
+        for k in TOTALS:
+            row[f"{prefix}.{k}"] = None
+        for c in cats:
+            row[f"{prefix}.{c}.dissipated_J"] = row[f"{prefix}.{c}.share"] = None
+        return
     for k in TOTALS:
-        row[f"{prefix}.{k}"] = row[k] - ref[k] if ok else None
+        row[f"{prefix}.{k}"] = row[k] - ref[k]
     for c in cats:
-        row[f"{prefix}.{c}.dissipated_J"] = row[f"{c}.dissipated_J"] - ref[f"{c}.dissipated_J"] if ok else None
-        a, b = row[f"{c}.share"], ref[f"{c}.share"] if ok else None
-        row[f"{prefix}.{c}.share"] = a - b if ok and a is not None and b is not None else None
+        row[f"{prefix}.{c}.dissipated_J"] = row[f"{c}.dissipated_J"] - ref[f"{c}.dissipated_J"]
+        a, b = row[f"{c}.share"], ref[f"{c}.share"]
+        row[f"{prefix}.{c}.share"] = a - b if a is not None and b is not None else None
 
 
 def _value(x) -> float | None:

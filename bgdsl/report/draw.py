@@ -89,12 +89,12 @@ def dot_source(graph: BondGraph, recv: tuple[str | None, ...] | None, title: str
     emit(None, "  ")
     for b in graph.bonds:
         r = recv[b.index] if recv is not None and b.index < len(recv) else None
-        attrs = [f"label={_q(str(b.index))}"]
+        bond_attrs = [f"label={_q(str(b.index))}"]
         if r == b.dst:
-            attrs.append("arrowhead=teelvee")
+            bond_attrs.append("arrowhead=teelvee")
         elif r == b.src:
-            attrs.append("arrowtail=tee")
-        lines.append(f"  {_q(b.src)} -> {_q(b.dst)} [{', '.join(attrs)}];")
+            bond_attrs.append("arrowtail=tee")
+        lines.append(f"  {_q(b.src)} -> {_q(b.dst)} [{', '.join(bond_attrs)}];")
     lines += _legend()
     lines.append("}")
     return "\n".join(lines) + "\n"

@@ -149,7 +149,7 @@ def energy_share_png(path: Path, cats: dict[str, dict], totals: dict, label: str
     ax.set_xlim(0, 118)
     ax.set_xlabel("share of the dissipated energy [%]")
     for yi, (_c, e, s) in zip(y, items):
-        ax.text(100 * s + 1.2, yi, f"{fmt_pct(s)}  ({fmt_J(e)})", va="center", fontsize=9.5)
+        ax.text(100 * s + 1.2, float(yi), f"{fmt_pct(s)}  ({fmt_J(e)})", va="center", fontsize=9.5)
     ax.spines[["top", "right"]].set_visible(False)
     ax.grid(axis="x", color="#dddddd", linewidth=0.6)
     ax.set_axisbelow(True)
@@ -433,7 +433,7 @@ def comparison_png(path: Path, summaries: list[dict], cats: list[str]) -> None:
     names = [s["variant"]["name"] for s in summaries]
     colors = category_colors(cats)
     left_out: list[str] = []
-    values = {c: [] for c in cats}
+    values: dict[str, list[float]] = {c: [] for c in cats}
     for s in summaries:
         for c in cats:
             e = (s.get("by_category") or {}).get(c, {}).get("dissipated_J", 0.0) or 0.0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -40,7 +41,8 @@ def plot_signals(table, units: Mapping[str, str], signals: Sequence[str], path: 
     _title(fig, title, ", ".join(signals))
     t = finite_or_nan(table["time"].to_numpy())
     step = max(1, len(t) // MAX_POINTS)
-    left_out, axes, k = 0, [], 0
+    left_out, k = 0, 0
+    axes: list[Any] = []
     for i, (unit, names) in enumerate(by_unit.items()):
         y0 = bottom + (n - 1 - i) * (PANEL_IN + 0.35)
         ax = fig.add_axes((0.1, y0 / h, 0.64, PANEL_IN / h), sharex=axes[0] if axes else None)

@@ -71,6 +71,7 @@ def parse_value(text: str) -> Quantity:
     from bgdsl.compiler.expr import ExprError
     from bgdsl.compiler.scope import ParamScope
     from bgdsl.source import SourceFile
+    from bgdsl.syntax import ast
     from bgdsl.syntax.parser import parse_source
 
     if "\n" in text:
@@ -79,6 +80,7 @@ def parse_value(text: str) -> Quantity:
     if module is None or any(d.is_error for d in diags):
         raise BatchError(f"cannot read sweep value {text!r}: write a number with an optional unit, e.g. `600 rpm`")
     param = module.body[0]
+    assert isinstance(param, ast.Param)  # the text parsed is one `param v = …`
     try:
         value = ParamScope({"v": param}).value("v")
     except ExprError as exc:
@@ -107,7 +109,8 @@ def parse_sweep(text: str) -> Sweep:
             raise BatchError(f"sweep {text!r}: start and stop have different units ({start.dim}, {stop.dim})")
         if n < 2:
             raise BatchError(f"sweep {text!r}: a range needs N ≥ 2 points")
-        values = tuple(Quantity(float(v), start.dim) for v in np.linspace(start.value, stop.value, n))
+        values: tuple[Quantity | str, ...] = tuple(Quantity(float(v), start.dim)
+                                                  for v in np.linspace(start.value, stop.value, n))
         units = {_typed_unit(a), _typed_unit(b)}
     else:
         items = [v.strip() for v in rhs.split(",") if v.strip()]
@@ -251,7 +254,7 @@ def _sweep_kinds(program, names: Sequence[str], sweeps: Sequence[Sweep]) -> dict
                 except BatchError as exc:
                     raise BatchError(str(exc), key) from None
                 raise BatchError(f"sweep {s.text!r}: `{s.name}` is a number, not the text {v!r}", key)
-        if any(dim is not None and v.dim != dim for v in s.values):
+        if any(dim is not None and isinstance(v, Quantity) and v.dim != dim for v in s.values):
             raise BatchError(f"sweep {s.text!r}: `{s.name}` is in {dim if dim is not None else 'SI units'}; "
                              "give the values in a unit of that dimension", key)
         kinds[s.name] = "param" if "." not in s.name else "instance"
@@ -271,11 +274,12 @@ def _graph(program, names: Sequence[str]):
 
 def _job_value(sweep: Sweep, value: Quantity | str, kind: str) -> float | str:
     """A sweep point's value as a job carries it: SI for a model parameter, else the `--set` text."""
-    if kind == "param":
-        return value.value
     if kind == "text":
         text = value if isinstance(value, str) else sweep_item_text(sweep, value)
         return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    assert isinstance(value, Quantity)  # _sweep_kinds refused text values of a number
+    if kind == "param":
+        return value.value
     from bgdsl.units import format_si
 
     return format_si(value.value, value.dim)

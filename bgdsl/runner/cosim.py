@@ -41,6 +41,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -51,6 +52,9 @@ from solvers.cosim.iteration import CouplingConvergenceError, Initialization, It
 from solvers.cosim.unit import InputPoly, OdeUnit, UnitStepError
 from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats
 
+if TYPE_CHECKING:
+    from solvers.cosim.master import CosimResult
+
 MODEL_UNIT = "model"
 EXTRAPOLATION = {"constant": 0, "linear": 1, "quadratic": 2, "0": 0, "1": 1, "2": 2}
 
@@ -58,7 +62,7 @@ EXTRAPOLATION = {"constant": 0, "linear": 1, "quadratic": 2, "0": 0, "1": 1, "2"
 @dataclass(frozen=True)
 class CosimRun:
     ode: OdeResult
-    master: object  # solvers.cosim.master.CosimResult
+    master: CosimResult
     units: dict  # unit name → unit (for their energies and settings)
     settings: dict
     diagnostic: Diagnostic | None = None  # EX061 / EX063 when the coupling did not converge
@@ -81,18 +85,18 @@ def unit_name(instance: str) -> str:
     return instance.replace(".", "_")
 
 
-def coupling_settings(cfg: Mapping[str, object]) -> tuple[Iteration, Initialization]:
+def coupling_settings(cfg: Mapping[str, Any]) -> tuple[Iteration, Initialization]:
     """The master's iteration and initialisation settings from an evaluated `cosim { … }` block
     (keys not given keep the solvers' defaults)."""
-    it: dict[str, object] = {"method": str(cfg.get("iterate", "none"))}
+    it: dict[str, Any] = {"method": str(cfg.get("iterate", "none"))}
     for key, conv in (("tol", float), ("max_iter", int), ("relaxation", float)):
         if key in cfg:
-            it[key] = conv(cfg[key])  # type: ignore[operator]
-    init: dict[str, object] = {}
+            it[key] = conv(cfg[key])
+    init: dict[str, Any] = {}
     for key, name, conv in (("init_max_iter", "max_iter", int), ("init_tol", "tol", float)):
         if key in cfg:
-            init[name] = conv(cfg[key])  # type: ignore[operator]
-    return Iteration(**it), Initialization(**init)  # type: ignore[arg-type]
+            init[name] = conv(cfg[key])
+    return Iteration(**it), Initialization(**init)
 
 
 def _instance_of(graph, unit: str | None) -> str:
@@ -142,8 +146,9 @@ def _mechanism_unit(spec: bg.CosimSpec, rollback: bool = False):
     from bgdsl.library.mechanism import GEOMETRY_PARAMS
     from solvers.exudyn.geometry import MechanismGeometry
 
-    geometry = MechanismGeometry(**{k: v for k, v in spec.params.items() if k in GEOMETRY_PARAMS})
-    common = {"theta0": spec.params.get("theta0", 0.0), "omega0": spec.params.get("omega0", 0.0),
+    params: Mapping[str, Any] = spec.params
+    geometry = MechanismGeometry(**{k: v for k, v in params.items() if k in GEOMETRY_PARAMS})
+    common: dict[str, Any] = {"theta0": spec.params.get("theta0", 0.0), "omega0": spec.params.get("omega0", 0.0),
               "substeps": int(spec.params.get("substeps", 1)),
               "shaft_stiffness": spec.params.get("shaft_stiffness", 0.0),
               "shaft_damping": spec.params.get("shaft_damping", 0.0)}
@@ -155,7 +160,7 @@ def _mechanism_unit(spec: bg.CosimSpec, rollback: bool = False):
         return RigidMechanismUnit(unit_name(spec.name), geometry, **common)
     from solvers.exudyn.flexible import FlexibleMechanismUnit
 
-    extra = {k: spec.params[k] for k in ("youngs_modulus",) if k in spec.params}
+    extra: dict[str, Any] = {k: spec.params[k] for k in ("youngs_modulus",) if k in spec.params}
     if "n_modes" in spec.params:
         extra["n_modes"] = int(spec.params["n_modes"])
     return FlexibleMechanismUnit(unit_name(spec.name), geometry, **common, **extra)
@@ -167,7 +172,7 @@ def _unit(spec: bg.CosimSpec, rollback: bool = False):
     if spec.kind in ("fmu.cs", "fmu.me"):
         from solvers.fmu.unit import fmu_unit
 
-        p = spec.params
+        p: Mapping[str, Any] = spec.params
         return fmu_unit(unit_name(spec.name), str(p["file"]), dict(p["inputs"]), dict(p["outputs"]),
                         kind=spec.kind.split(".")[1])
     if spec.kind == "fmu.interface":
@@ -308,7 +313,7 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
                 bonds.append(PowerBond((MODEL_UNIT, f"{name}.{effort}"), (unit.name, flow), f"{name}.{label}"))
             else:
                 bonds.append(PowerBond((unit.name, effort), (MODEL_UNIT, f"{name}.{flow}"), f"{name}.{label}"))
-    scheme = str(cfg.get("scheme", "gauss_seidel"))
+    scheme: Literal["gauss_seidel", "jacobi"] = "jacobi" if str(cfg.get("scheme")) == "jacobi" else "gauss_seidel"
     order = EXTRAPOLATION.get(str(cfg.get("extrapolation", "linear")), 1)
     others = [name for name in units if name != MODEL_UNIT]
     sequence = [MODEL_UNIT, *others] if str(cfg.get("master", "units")) == "model" else [*others, MODEL_UNIT]
@@ -318,6 +323,7 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     except RollbackUnsupported as exc:
         raise CosimRefused(_refusal(compiled, exc, iteration.method)) from None
     macro = cfg.get("macro_step", 1e-3)
+    step: VariableStep | FixedStep
     if isinstance(macro, dict):  # adaptive(tol, min, max, initial)
         step = VariableStep(rtol=float(macro.get("tol", 1e-4)), h_min=macro.get("min"),
                             h_max=float(macro.get("max", np.inf)), h_initial=macro.get("initial"))

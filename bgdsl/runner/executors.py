@@ -205,9 +205,9 @@ class DaskExecutor:
             for fut, res in dask_completed(futures, with_results=True, raise_errors=False):
                 i = futures[fut]
                 if not isinstance(res, dict):  # infrastructure failure: the worker died (KilledWorker), …
-                    exc = res[1] if isinstance(res, tuple) and len(res) > 1 else res
+                    cause = res[1] if isinstance(res, tuple) and len(res) > 1 else res
                     res = {"key": jobs[i].key(), "job": json.loads(jobs[i].to_json()), "status": "failed",
-                           "error": f"worker failure: {type(exc).__name__}: {exc}"}
+                           "error": f"worker failure: {type(cause).__name__}: {cause}"}
                 results[i] = res
                 fut.release()
                 on_event("done", jobs[i], res)

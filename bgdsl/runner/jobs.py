@@ -133,4 +133,4 @@ def read_status(job: Job) -> dict | None:
 
 def is_done(job: Job) -> bool:
     status = read_status(job)
-    return bool(status) and status.get("key") == job.key() and status.get("status") == "ok"
+    return status is not None and status.get("key") == job.key() and status.get("status") == "ok"

@@ -232,9 +232,9 @@ def state_space_text(ss: StateSpace, model: str, variant: str) -> str:
                                          for name, v in zip(ss.inputs, ss.u0)))
     out.append("outputs y: " + ", ".join(ss.outputs) + "   (co-energies: the flow of each I, the effort of each C)")
     out.append("")
-    for title, m, rows, cols in (("A", ss.a, ss.states, ss.states), ("B", ss.b, ss.states, ss.inputs),
-                                 ("C", ss.c, ss.outputs, ss.states), ("D", ss.d, ss.outputs, ss.inputs)):
-        out += [*matrix_text(title, m, rows, cols), ""]
+    for title, mat, rows, cols in (("A", ss.a, ss.states, ss.states), ("B", ss.b, ss.states, ss.inputs),
+                                   ("C", ss.c, ss.outputs, ss.states), ("D", ss.d, ss.outputs, ss.inputs)):
+        out += [*matrix_text(title, mat, rows, cols), ""]
     if np.any(ss.const):
         out += matrix_text("c", ss.const.reshape(-1, 1), ss.states, ["c"])
     return "\n".join(out)

@@ -39,6 +39,7 @@ def cycles_of(run: VariantRun, ledger: Ledger) -> Cycles | None:
 
 def _next_end(spec: CycleSpec, cycles: Cycles, t0: float, t_end: float) -> float:
     count = cycles.count
+    assert spec.steady is not None  # only a run to steady state is extended
     target = min(spec.steady.max_cycles, max(count + spec.last, math.ceil(1.5 * count)))
     if spec.period is not None:
         return t0 + target * spec.period

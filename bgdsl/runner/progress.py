@@ -10,6 +10,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Any
 
 from bgdsl.runner.jobs import Job
 
@@ -23,7 +24,8 @@ class BatchProgress:
         self.durations: list[float] = []
         self._lock = threading.Lock()
         self._t0 = time.time()
-        self._progress = self._task = None
+        self._progress: Any = None  # rich.progress.Progress on a terminal
+        self._task: Any = None
 
     def __enter__(self) -> BatchProgress:
         if self.live:
@@ -68,7 +70,7 @@ class BatchProgress:
                 self._line(f"skip   {job.label} (unchanged, done before)")
             elif kind == "done":
                 self.running = max(0, self.running - 1)
-                ok = bool(record) and record.get("status") == "ok"
+                ok = record is not None and record.get("status") == "ok"
                 self.done += ok
                 self.failed += not ok
                 wall = float(record.get("wall_s", 0.0)) if record else 0.0

@@ -18,6 +18,7 @@ import json
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -26,6 +27,10 @@ from bgdsl.atomic import write_csv, write_parquet
 from bgdsl.compiler.budget import DEFAULT_MAX_STEPS, DEFAULT_OUTPUT_INTERVALS
 from bgdsl.compiler.columns import Column, columns, energy_columns
 from solvers.ode import OdeResult, SolverFailure, SolverSettings, SolverStats, integrate, state_report
+
+if TYPE_CHECKING:
+    from bgdsl.compiler.pipeline import CompiledModel
+    from bgdsl.runner.cosim import CosimRun
 
 DEFAULTS = {"t_start": 0.0, "t_end": 1.0, "method": "LSODA", "rtol": 1e-6, "atol": 1e-9,
             "max_steps": DEFAULT_MAX_STEPS}
@@ -52,19 +57,19 @@ def solver_settings(settings: dict, overrides: dict | None = None) -> SolverSett
                           max_step=float(s.get("max_step", np.inf)), first_step=s.get("first_step"),
                           t_start=float(s["t_start"]), t_end=float(s["t_end"]),
                           output_step=float(s["output_step"]),
-                          max_steps=None if s.get("max_steps") is None else float(s["max_steps"]))
+                          max_steps=None if s.get("max_steps") is None else int(s["max_steps"]))
 
 
 @dataclass(frozen=True)
 class VariantRun:
-    compiled: object
+    compiled: CompiledModel
     settings: SolverSettings
     ode: OdeResult
     table: pd.DataFrame
     columns: tuple[Column, ...]
     directory: Path | None
     timeseries: Path | None = None  # the written time-series file
-    cosim: object = None  # bgdsl.runner.cosim.CosimRun when components ran in their own solvers
+    cosim: CosimRun | None = None  # when components ran in their own solvers
     backend: str = ""  # which back end integrated it, for the reports: "C (RK45)" or "Python: <why>"
 
     @property

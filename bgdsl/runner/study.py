@@ -158,7 +158,6 @@ def load_study(path: str | Path) -> Study:
     sweep_nodes = nodes["sweeps"].value if "sweeps" in nodes and isinstance(nodes["sweeps"], yaml.SequenceNode) else []
     sweeps = [_sweep(s, sweep_nodes[i] if i < len(sweep_nodes) else None, f"sweeps[{i}]", fail)
               for i, s in enumerate(raw)]
-    uses = []
     u = data.get("use") or {}
     if not isinstance(u, dict) or not all(isinstance(k, str) and isinstance(x, str) for k, x in u.items()):
         raise fail(nodes.get("use"), "use", "a mapping PATTERN: FIDELITY")

@@ -69,8 +69,10 @@ def execute_job(job: Job) -> dict:
                 raise CompileError(problems)
         if job.set_texts():  # an instance that is not there would be ignored silently, as a `--use`
             from bgdsl.compiler.overrides import check_sets
+            from bgdsl.syntax import ast
 
-            problems = check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants for i in v.items])
+            problems = check_sets(cm.program, cm.graph, [i for v in cm.program.cli_variants
+                                                 for i in v.items if isinstance(i, ast.Set)])
             if problems:
                 raise CompileError(problems)
         problems = budget_diagnostics(cm.program, None if job.variant == "default" else job.variant, cm.system)
