@@ -16,7 +16,7 @@ Without iteration this loop needs more than 100 fixed-point passes to initialise
 has an eigenvalue of modulus ≈ 2 per step). Iterated (IQN-ILS here) it converges at every k, with
 order k + 1.
 
-    python benchmarks/cosim_loop.py [--method iqn_ils|aitken|fixed_point] [--steps 0.04 0.02 ...]
+    python benchmarks/cosim_loop.py [--method iqn_ils|aitken|fixed_point] [--steps 0.04 0.02 ...] [--smoke]
 """
 
 from __future__ import annotations
@@ -97,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="iqn_ils", choices=("iqn_ils", "aitken", "fixed_point"))
     ap.add_argument("--scheme", default="gauss_seidel", choices=("gauss_seidel", "jacobi"))
     ap.add_argument("--steps", type=float, nargs="+", default=list(STEPS))
+    ap.add_argument("--smoke", action="store_true", help="CI: two coarse steps only (it must run, it measures little)")
     args = ap.parse_args(argv)
-    steps = sorted(args.steps, reverse=True)
+    steps = sorted([0.04, 0.02] if args.smoke else args.steps, reverse=True)
     print(f"two linear units, loop gain {GAIN:g}, t_end = {T_END:g} s, {args.scheme}, iterate = {args.method} "
           f"(tol {TOL:g}, relaxation 0.5)")
     head = f"{'k':>2} {'H [s]':>8} {'max |y - y_exact|':>18} {'local order':>11} {'sweeps/step':>11}"
