@@ -33,11 +33,11 @@ DIR = Path(__file__).resolve().parent / "loom_bearings"
 DESIGNS = (
     ("6306", "2RSH", "grease"),    # motor
     ("6207", "none", "oil-bath"),  # gearbox input
-    ("6212", "none", "oil-bath"),  # gearbox output, cam shaft, rocking shaft
-    ("6210", "2RSH", "grease"),    # main shaft middle, crank shaft outer (joint 2)
+    ("6212", "none", "oil-bath"),  # gearbox output, rocking shaft
+    ("6312", "none", "oil-bath"),  # cam shaft
+    ("6210", "2RSH", "grease"),    # main shaft middle
     ("6312", "2RSH", "grease"),    # crank shaft, locating (joint 1)
-    ("6310", "2RSH", "grease"),    # ball joints 3, 4 (stand-in)
-    ("6308", "2RSH", "grease"),    # rocker shaft (joints 5, 6), rapier-wheel shaft
+    ("6310", "2RSH", "grease"),    # crank shaft floating (joint 2), ball joints 3, 4 (stand-in), rocker shaft (5, 6), rapier-wheel shaft
 )
 
 
