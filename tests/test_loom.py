@@ -56,9 +56,9 @@ def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
     assert "bearings" in ranking[:2], ranking
     for source in PAPER_SOURCES:
         assert losses.get(source, 0.0) > 0.0, source
-    # 1.50 kW achieved over this cycle (1.51 kW over the committed 0.6 s run, docs/loom.md §5.2);
+    # 2.02 kW achieved over this cycle (with the segment-pinion mesh losses, docs/loom.md §5.2);
     # ±20 % leaves room for loss-model and data revisions, not for a wrong order of magnitude
-    assert 1.2e3 < ledger.mean_input_power_W < 1.8e3
+    assert 1.6e3 < ledger.mean_input_power_W < 2.4e3
     assert (tmp_path / "loom" / "quick" / "timeseries.csv").exists()
 
 

@@ -39,6 +39,7 @@ import math
 
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import choice, number
+from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 from bgdsl.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
 
 ROT = PortSpec("rotational")
@@ -168,7 +169,9 @@ def mesh_mu(geom: dict[str, float], b: float, eta_oil: float, ra: float, x_l: fl
     return c_mu, k_f, k_v
 
 
-def _mesh(ctx) -> None:
+def _mesh_params(ctx, reads_input: bool) -> tuple[dict[str, float], float, float]:
+    """The `mesh_loss` constants of a gear pair from its arguments, and (z1, z2); fails (at the
+    user's line) when the geometry gives no working mesh."""
     z1 = number(ctx, "z1", 20.0, DIMENSIONLESS, lo=5.0)
     z2 = number(ctx, "z2", 40.0, DIMENSIONLESS, lo=5.0)
     m_n = number(ctx, "m_n", 3e-3, LENGTH, lo=0.0, lo_open=True)
@@ -190,12 +193,27 @@ def _mesh(ctx) -> None:
         raise ctx.fail(f"the gear pair has a transverse contact ratio ε_α = {geom['eps_alpha']:.3f}; "
                        "a working spur/helical mesh needs 1 ≤ ε_α < 3", help="check z1, z2, m_n, x1, x2")
     c_mu, k_f, k_v = mesh_mu(geom, b, eta_oil, ra, x_l)
-    side, t_read = _read_torque(ctx)
-    _lossy_structure(ctx, z2 / z1)
     params = {"H_V": geom["H_V"], "c_mu": c_mu, "k_f": k_f, "k_v": k_v, "v_eps": v_eps, "p_eps": p_eps,
-              "T0": t0, "c0": c0, "w_eps": w_eps, "reads_input": 1.0 if side == "torque" else 0.0}
+              "T0": t0, "c0": c0, "w_eps": w_eps, "reads_input": 1.0 if reads_input else 0.0}
+    return params, z1, z2
+
+
+def _mesh(ctx) -> None:
+    side, t_read = _read_torque(ctx)
+    params, z1, z2 = _mesh_params(ctx, side == "torque")
+    _lossy_structure(ctx, z2 / z1)
     law = ctx.ext("bgdsl.library.gear:mesh_loss", params, ctx.law_var("f"), t_read)
     ctx.element("loss", "R", law=("e", "f", law))
+
+
+def _mesh_loaded(ctx) -> None:
+    # The same law as `gear.mesh`, on shaft a alone: the mesh torque comes from the input signal T
+    # (an estimate of the tooth load), for a mesh whose transmitted torque does not pass through
+    # the bond graph (an inertia lumped elsewhere, e.g. into a mechanism model). The ratio is
+    # carried by a separate TF of the model; this element only dissipates.
+    params, _, _ = _mesh_params(ctx, True)
+    torque = ctx.input("T") if "T" in ctx.inputs else ctx.const(0.0)
+    loss_resistor(ctx, ctx.ext("bgdsl.library.gear:mesh_loss", params, ctx.law_var("f"), torque))
 
 
 def mesh_loss(H_V: float, c_mu: float, k_f: float, k_v: float, v_eps: float, p_eps: float, T0: float,
@@ -271,4 +289,13 @@ IMPLEMENTATIONS = (
                        "Schlenk mu_mZ) plus a no-load drag T0, c0; ratio = z2/z1 (z1 on shaft a); "
                        "defaults: a 20/40-tooth, module 3 mm pair in ISO VG 68 at 70 °C",
                    expand=_mesh, power_terms=("lossless", "dissipate")),
+    Implementation("gear.ideal_loaded", {"shaft": ROT}, inputs=("T",), outputs=("T_loss",), params=(),
+                   doc="lossless counterpart of `gear.mesh_loaded`: a resistor with T = 0",
+                   expand=ideal_loss, power_terms=("dissipate",)),
+    Implementation("gear.mesh_loaded", {"shaft": ROT}, inputs=("T",), outputs=("T_loss",),
+                   params=tuple(p for p in _MESH_PARAMS if p.name != "a_side"),
+                   doc="the mesh loss of `gear.mesh` as a loss torque on the shaft of gear z1 alone, "
+                       "the mesh torque on that shaft read from the input T (a tooth-load estimate): "
+                       "for a mesh whose torque bypasses the bond graph; the ratio is a separate TF",
+                   expand=_mesh_loaded, power_terms=("dissipate",)),
 )
