@@ -37,7 +37,7 @@ DESIGNS = (
     ("6312", "none", "oil-bath"),  # cam shaft
     ("6210", "2RSH", "grease"),    # main shaft middle
     ("6312", "2RSH", "grease"),    # crank shaft, locating (joint 1)
-    ("6310", "2RSH", "grease"),    # crank shaft floating (joint 2), ball joints 3, 4 (stand-in), rocker shaft (5, 6), rapier-wheel shaft
+    ("6310", "2RSH", "grease"),    # joints 2 to 6 (3, 4: stand-ins for the ball joints), rapier-wheel shaft
 )
 
 
