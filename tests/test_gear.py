@@ -187,3 +187,23 @@ end
     assert [d.code for d in problems] == ["EU003", "EU003"]
     assert "eta" in problems[0].message and "m_n" in problems[1].message
     assert problems[0].span.line == 5
+
+
+def test_loaded_mesh_matches_the_reference_example_from_a_torque_signal():
+    """gear.mesh_loaded is the mesh law of gear.mesh on a torque read from a signal: at the ISO/TR
+    14179-2 example point (50 N·m on the pinion at 1450 rpm, the geometry of gear_iso.bg) it
+    dissipates the example's 54.1 W (its rounding: ±0.05 W) when T·ω > 0 (the pinion drives, T is
+    the input torque); with T·ω < 0 (the pinion is driven, T is the mesh's output torque) the loss
+    is k/(1 − k) of the transmitted power with the same k = loss / input power (exact algebra: 1e-9);
+    its `ideal` fidelity dissipates nothing."""
+    _cm, r, ledger = run("gear_loaded.bg")
+    last = r.table.iloc[-1]
+    p_in = 50.0 * 1450.0 * 2.0 * math.pi / 60.0
+    p_pos, p_neg = last["lm_p.r.P"], last["lm_n.r.P"]
+    assert p_pos == pytest.approx(54.1, abs=0.05)
+    k = p_pos / p_in
+    assert p_neg == pytest.approx(k / (1.0 - k) * p_in, rel=1e-9)
+    # the ledger's dissipation over the 10 ms run is that constant power (the output grid's quadrature)
+    assert energy(ledger, "lm_p.r", "dissipated") == pytest.approx(p_pos * 0.01, rel=1e-3)
+    _cm, r, ledger = run("gear_loaded.bg", ("lm_*", "ideal"))
+    assert all(abs(r.table[f"{g}.r.P"]).max() == 0.0 for g in ("lm_p", "lm_n"))
