@@ -138,9 +138,11 @@ def draw(nominal: tuple[float, float], records: list[dict], results: Path) -> No
     panels = (("d_loss_pct", f"total dissipation, % of nominal ({nominal[0]:.0f} J)"),
               ("d_bearing_share_pp", f"bearings' share, pp (nominal {100 * nominal[1]:.1f} %)"))
     for ax, (key, title) in zip(axes, panels):
-        y = range(len(ok))
-        ax.barh(y, [r[f"{key}_low"] for r in ok], color="#4c72b0", label="low end of range")
-        ax.barh(y, [r[f"{key}_high"] for r in ok], color="#dd8452", alpha=0.85, label="high end of range")
+        # the two ends side by side: they may move the result the same way
+        ax.barh([i + 0.2 for i in range(len(ok))], [r[f"{key}_low"] for r in ok], height=0.4,
+                color="#4c72b0", label="low end of range")
+        ax.barh([i - 0.2 for i in range(len(ok))], [r[f"{key}_high"] for r in ok], height=0.4,
+                color="#dd8452", label="high end of range")
         ax.axvline(0.0, color="black", linewidth=0.8)
         ax.set_title(title, fontsize=10)
         ax.grid(axis="x", alpha=0.3)

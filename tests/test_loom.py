@@ -60,6 +60,25 @@ def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
     # ±20 % leaves room for loss-model and data revisions, not for a wrong order of magnitude
     assert 1.6e3 < ledger.mean_input_power_W < 2.4e3
     assert (tmp_path / "loom" / "quick" / "timeseries.csv").exists()
+    _check_bearing_sizing(tmp_path / "loom" / "quick" / "bearings.csv")
+
+
+#: Bearings that no deep groove ball bearing of the catalogue can size for the loom's criteria
+#: (docs/loom.md §2.1: the crank's locating bearings and the ball joints' stand-ins).
+UNDERSIZED = {"BJ_L1", "BJ_R1", "BJ_L3", "BJ_R3", "BJ_L4", "BJ_R4"}
+
+
+def _check_bearing_sizing(path: Path) -> None:
+    """The criteria of docs/loom.md §2.1 (L10h ≥ 30,000 h, s0 ≥ 2, stated in the model's simulate
+    block) hold for every bearing but the six documented ones, and those six are flagged. The
+    thresholds are the criteria themselves; the smallest margin in a run is s0 = 2.2 (joints 5, 6)."""
+    import pandas as pd
+
+    rows = pd.read_csv(path).set_index("instance")
+    assert len(rows) == 32
+    ok = (rows["L10h_h"] >= 30_000.0) & (rows["s0"] >= 2.0)
+    assert set(rows.index[~ok]) == UNDERSIZED, rows.loc[~ok, ["designation", "L10h_h", "s0"]]
+    assert rows.loc[sorted(UNDERSIZED), "warnings"].str.contains("WX052").all()
 
 
 def test_ideal_dissipates_nothing(tmp_path: Path, compiled) -> None:
