@@ -30,14 +30,18 @@ T_SHORT = 0.1  # s: one weaving cycle at 600 rpm (the model starts on its period
 PAPER_SOURCES = ("bearings", "motor", "cam_follower", "seals", "gears")
 
 
-def _run(variant: str, tmp_path: Path, compiled):
+def _run_full(variant: str, tmp_path: Path, compiled):
     from bgdsl.energy.ledger import build_ledger
     from bgdsl.runner.simulate import run_variant
 
     cm = compiled(MODEL, variant)
     run = run_variant(cm, tmp_path, {"t_end": T_SHORT})
     assert run.ok, run.failure_text()
-    return build_ledger(cm, run.ode, run.table, run.cosim_energy)
+    return build_ledger(cm, run.ode, run.table, run.cosim_energy), cm, run
+
+
+def _run(variant: str, tmp_path: Path, compiled):
+    return _run_full(variant, tmp_path, compiled)[0]
 
 
 def test_loom_checks_clean() -> None:
@@ -47,7 +51,7 @@ def test_loom_checks_clean() -> None:
 
 
 def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
-    ledger = _run("quick", tmp_path, compiled)
+    ledger, cm, run = _run_full("quick", tmp_path, compiled)
     # the exact ledger integrates every power with the states, so the residual is the integration
     # error of the energy states at the model's rtol: 1.9e-6 achieved; 1e-5 is five times that
     assert ledger.balance.relative <= 1e-5
@@ -60,7 +64,7 @@ def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
     # ±20 % leaves room for loss-model and data revisions, not for a wrong order of magnitude
     assert 1.6e3 < ledger.mean_input_power_W < 2.4e3
     assert (tmp_path / "loom" / "quick" / "timeseries.csv").exists()
-    _check_bearing_sizing(tmp_path / "loom" / "quick" / "bearings.csv")
+    _check_bearing_sizing(cm, run, ledger)
 
 
 #: Bearings that no deep groove ball bearing of the catalogue can size for the loom's criteria
@@ -68,17 +72,21 @@ def test_quick_balance_and_loss_ranking(tmp_path: Path, compiled) -> None:
 UNDERSIZED = {"BJ_L1", "BJ_R1", "BJ_L3", "BJ_R3", "BJ_L4", "BJ_R4"}
 
 
-def _check_bearing_sizing(path: Path) -> None:
+def _check_bearing_sizing(cm, run, ledger) -> None:
     """The criteria of docs/loom.md §2.1 (L10h ≥ 30,000 h, s0 ≥ 2, stated in the model's simulate
-    block) hold for every bearing but the six documented ones, and those six are flagged. The
-    thresholds are the criteria themselves; the smallest margin in a run is s0 = 2.2 (joints 5, 6)."""
-    import pandas as pd
+    block) hold for every bearing but the six documented ones, and those six are flagged WX052.
+    The thresholds are the criteria themselves; the smallest margin is s0 = 2.2 (joints 5, 6)."""
+    from bgdsl.report.bearings import bearing_rows, limits_of
+    from bgdsl.report.data import instance_dict
 
-    rows = pd.read_csv(path).set_index("instance")
+    limits = limits_of(cm.graph.settings)
+    assert (limits.min_life_h, limits.min_s0) == (30_000.0, 2.0)
+    instances = {name: instance_dict(inst) for name, inst in cm.graph.instances.items()}
+    rows = bearing_rows(run.table, instances, ledger, limits)
     assert len(rows) == 32
-    ok = (rows["L10h_h"] >= 30_000.0) & (rows["s0"] >= 2.0)
-    assert set(rows.index[~ok]) == UNDERSIZED, rows.loc[~ok, ["designation", "L10h_h", "s0"]]
-    assert rows.loc[sorted(UNDERSIZED), "warnings"].str.contains("WX052").all()
+    failing = {r.name for r in rows if not (r.L10h >= limits.min_life_h and r.s0 >= limits.min_s0)}
+    assert failing == UNDERSIZED, sorted((r.name, r.L10h, r.s0) for r in rows if r.name in failing)
+    assert all("WX052" in {code for code, _ in r.warnings} for r in rows if r.name in UNDERSIZED)
 
 
 def test_ideal_dissipates_nothing(tmp_path: Path, compiled) -> None:
