@@ -42,13 +42,22 @@ SANKEY_LABEL_SHARE = 0.01
 FIXED_COLORS = {"sources": SOURCE_COLOR, "losses": LOSS_COLOR, "storage": STORE_COLOR, "transmission": "#79706e"}
 
 
+#: The standard library's categories get a colour of their own, the same in every figure and run;
+#: other categories take the palette in the order they come.
+LIBRARY_COLORS = dict(zip(("bearings", "gears", "motor", "cam_follower", "seals", "structure", "mechanisms",
+                           "control", "shafts", "sensors"), PALETTE))
+
+
 def category_colors(categories) -> dict[str, str]:
     out, i = {}, 0
+    spare = [c for c in PALETTE if c not in LIBRARY_COLORS.values()] or list(PALETTE)
     for c in categories:
         if c in FIXED_COLORS:
             out[c] = FIXED_COLORS[c]
+        elif c in LIBRARY_COLORS:
+            out[c] = LIBRARY_COLORS[c]
         else:
-            out[c] = PALETTE[i % len(PALETTE)]
+            out[c] = spare[i % len(spare)]
             i += 1
     return out
 
