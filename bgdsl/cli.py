@@ -698,19 +698,30 @@ def _cost_text(stats, cosim: dict | None) -> str:
 
 @contextlib.contextmanager
 def _variant_progress(label: str, cm):
-    """On a terminal, a live line while a variant runs: which one of how many, the simulated span
-    and the wall time so far (the solver runs in C or in the co-simulation master, which report no
-    intermediate time). Not on a pipe or in CI: there the result line per variant is the log."""
+    """On a terminal, a live line while a variant runs: which one of how many, the simulated span,
+    the simulated time reached (told by the Python integrator and the co-simulation master; the C
+    integrator, which runs whole, tells none) and the wall time so far. Not on a pipe or in CI:
+    there the result line per variant is the log."""
     if not sys.stderr.isatty() or os.environ.get("TERM") == "dumb":
         yield
         return
     from rich.console import Console
-    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+    from rich.progress import Progress, ProgressColumn, SpinnerColumn, TextColumn, TimeElapsedColumn
+    from rich.text import Text
+
+    from bgdsl.runner.progress import SIMULATED
 
     t0, t_end = cm.graph.settings.get("t_start", 0.0), cm.graph.settings.get("t_end")
     span = f"{t0:g} … {t_end:g} s" if isinstance(t_end, int | float) else "its time span"
     how = "co-simulating" if cm.graph.cosim else "simulating"
-    with Progress(SpinnerColumn(), TextColumn(f"{label}: {how} {span}"), TimeElapsedColumn(),
+
+    class _Simulated(ProgressColumn):  # the time the Python integrator or the master has reached
+        def render(self, task) -> Text:
+            t = SIMULATED["t"]
+            return Text("" if t is None else f"t = {t:.4g} s")
+
+    SIMULATED["t"] = None
+    with Progress(SpinnerColumn(), TextColumn(f"{label}: {how} {span}"), _Simulated(), TimeElapsedColumn(),
                   console=Console(file=sys.stderr), transient=True) as progress:
         progress.add_task("run", total=None)
         yield

@@ -314,13 +314,16 @@ def integrate(
     settings: SolverSettings,
     state_names: Sequence[str] | None = None,
     jac: Callable[[float, np.ndarray], Any] | None = None,
+    on_step: Callable[[float], None] | None = None,
 ) -> OdeResult:
-    """Integrate ``dy/dt = rhs(t, y)`` as described in the module docstring (the contract)."""
+    """Integrate ``dy/dt = rhs(t, y)`` as described in the module docstring (the contract);
+    ``on_step(t)`` is told the time of every accepted step (a progress display)."""
     wall_start = time.perf_counter()
     run = _Run(rhs, _checked_initial_state(y0, settings, state_names), settings, state_names, jac)
     try:
         while run.failure is None and run.advance():
-            pass
+            if on_step is not None:
+                on_step(run.t_good)
     except KeyboardInterrupt:
         # The caller decides whether an interrupt ends the run; it gets everything computed so far.
         run.failure = SolverFailure(run.t_good, "integration interrupted (KeyboardInterrupt)", (), "interrupted")

@@ -141,7 +141,7 @@ def test_loom_sweep_point_per_cycle_energy_equals_plain_run(tmp_path: Path) -> N
     import pandas as pd
 
     study = pd.read_csv(tmp_path / "sweep" / "loom" / "study.csv").sort_values("param:n_op")
-    assert list(study["basis"])[0] == f"per cycle (last 3 of {ref['count']})"
+    assert study["basis"].iloc[0] == f"per cycle (last 3 of {ref['count']})"
     # the study's figures are the points' per-cycle ones, and its loss power is over their own turns
     # (study.csv keeps the energies to the µJ: the comparison allows half of that)
     assert study["dissipated_J"].iloc[0] == pytest.approx(ref["per_cycle"]["dissipated_J"], abs=5e-7)

@@ -330,7 +330,9 @@ def run_cosim(compiled, settings: SolverSettings) -> CosimRun:
     else:
         step = FixedStep(float(macro))
     t0 = time.perf_counter()
-    result = master.run(settings.t_start, settings.t_end, step)
+    from bgdsl.runner.progress import set_simulated_time
+
+    result = master.run(settings.t_start, settings.t_end, step, on_step=set_simulated_time)
     wall = time.perf_counter() - t0
     n_x = len(compiled.x0)
     t = np.asarray(result.t)

@@ -14,6 +14,14 @@ from typing import Any
 
 from bgdsl.runner.jobs import Job
 
+#: The simulated time reached by the run in progress in this process (None: no run, or one in C,
+#: which reports no intermediate time); the Python integrator and the co-simulation master set it.
+SIMULATED: dict[str, float | None] = {"t": None}
+
+
+def set_simulated_time(t: float) -> None:
+    SIMULATED["t"] = t
+
 
 class BatchProgress:
     def __init__(self, total: int, workers: int, stream=None, live: bool | None = None):

@@ -135,7 +135,10 @@ def simulate(compiled, overrides: dict | None = None) -> tuple[SolverSettings, O
         native = native_model(compiled)
         if native is not None:
             return settings, native.integrate(settings, compiled.x0)
-    return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names)
+    from bgdsl.runner.progress import set_simulated_time
+
+    return settings, integrate(compiled.rhs, compiled.x0, settings, state_names=compiled.state_names,
+                               on_step=set_simulated_time)
 
 
 def _native_method(settings: SolverSettings) -> bool:

@@ -799,8 +799,10 @@ class Master:
 
     # -- the run ---------------------------------------------------------------------------------
 
-    def run(self, t0: float, t_end: float, step: FixedStep | VariableStep | float) -> CosimResult:
-        """Co-simulate from t0 to t_end; see the module docstring. Always returns a result."""
+    def run(self, t0: float, t_end: float, step: FixedStep | VariableStep | float,
+            on_step: Callable[[float], None] | None = None) -> CosimResult:
+        """Co-simulate from t0 to t_end; see the module docstring. Always returns a result.
+        `on_step(t)` is told every accepted communication point (a progress display)."""
         if isinstance(step, (int, float)):
             step = FixedStep(float(step))
         if not (math.isfinite(t0) and math.isfinite(t_end) and t_end > t0):
@@ -811,6 +813,8 @@ class Master:
             self._start(st)
             while st.tn < st.t_end:
                 self._macro_step(st)
+                if on_step is not None:
+                    on_step(st.tn)
         except _UnitFailure as exc:
             failure = exc.failure
             st.failure = failure if failure.phase == "initialize" else replace(failure, t_reached=st.tn)
