@@ -81,9 +81,9 @@ from __future__ import annotations
 import inspect
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import sparse
@@ -174,7 +174,7 @@ class SolverSettings:
             raise ValueError(f"atol must be a number or a sequence of numbers, got {self.atol!r}")
         if not _is_real(self.atol):
             # A tuple keeps the frozen settings hashable; a list or an array would not be.
-            atol = tuple(float(a) for a in self.atol)
+            atol = tuple(float(a) for a in cast("Sequence[float]", self.atol))
             object.__setattr__(self, "atol", atol)
         atol_arr = np.asarray(self.atol, dtype=float)
         if atol_arr.ndim == 1 and atol_arr.size == 0:
@@ -262,7 +262,7 @@ class _CallbackFailure(Exception):
         self.bad_states = bad_states
 
 
-def _names(indices: Sequence[int], state_names: Sequence[str] | None) -> str:
+def _names(indices: Iterable[int], state_names: Sequence[str] | None) -> str:
     return ", ".join(
         state_names[i] if state_names is not None and 0 <= i < len(state_names) else f"y[{i}]"
         for i in indices

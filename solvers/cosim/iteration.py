@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -194,11 +194,11 @@ class Accelerator:
             assert self._f_prev is not None
             self._df.append(fx - self._f_prev)
         if not self._dr:
-            return fx - r + self.relaxation * r
+            return cast(np.ndarray, fx - r + self.relaxation * r)
         v = np.column_stack(self._dr)
         w = np.column_stack(self._df)
         c, *_ = np.linalg.lstsq(v, -r, rcond=IQN_RCOND)
-        return fx + w @ c
+        return cast(np.ndarray, fx + w @ c)
 
 
 def accelerator(settings: Iteration) -> Accelerator | None:

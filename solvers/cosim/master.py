@@ -112,7 +112,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -304,7 +304,7 @@ class BondEnergy:
     @property
     def residual(self) -> np.ndarray:
         """δE = E_A − E_B, the energy created (> 0: A sent more than B got) by the coupling."""
-        return self.e_a - self.e_b
+        return cast(np.ndarray, self.e_a - self.e_b)
 
 
 @dataclass(frozen=True)

@@ -75,12 +75,15 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from solvers.cosim.constants import TIME_RTOL
 from solvers.ode import SolverSettings, integrate, state_report
+
+if TYPE_CHECKING:
+    from scipy.integrate import OdeSolver
 
 __all__ = ["CosimUnit", "InputPoly", "OdeUnit", "UnitStepError"]
 
@@ -173,7 +176,7 @@ def _names(values: Iterable[str], what: str, unit: str) -> tuple[str, ...]:
     return out
 
 
-def _direct_methods() -> dict:
+def _direct_methods() -> dict[str, type[OdeSolver]]:
     from scipy.integrate import DOP853, RK23, RK45
 
     return {"RK45": RK45, "RK23": RK23, "DOP853": DOP853}

@@ -38,7 +38,7 @@ exchange rate, so one macro step costs a few times the rigid one (benchmarks/mec
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -82,7 +82,7 @@ class FlexibleMechanismUnit(MechanismUnitBase):
         if int(n_modes) != n_modes or n_modes < 0:
             raise ValueError(f"n_modes must be a non-negative integer, got {n_modes!r}")
         self.youngs_modulus, self.poissons_ratio = float(youngs_modulus), float(poissons_ratio)
-        self.n_modes, self.mesh = int(n_modes), tuple(int(m) for m in mesh)
+        self.n_modes, self.mesh = int(n_modes), cast("tuple[int, int, int]", tuple(int(m) for m in mesh))
         self.stiffness_damping = float(stiffness_damping)
         g = self.geometry
         b, s = g.coupler_length, g.coupler_section
@@ -142,7 +142,7 @@ class FlexibleMechanismUnit(MechanismUnitBase):
             return 0.0
         q, qd = self._modal()
         work = self.stiffness_damping * float((self._k_red @ qd) @ (q - self._q_last))
-        self._q_last = q
+        self._q_last: np.ndarray = q
         return work
 
     def _reset_step_bookkeeping(self) -> None:

@@ -98,7 +98,7 @@ def orthonormal_frame(axis: Vec3 | np.ndarray, zero: Vec3 | np.ndarray) -> np.nd
     z = np.asarray(zero, dtype=float)
     e1 = z - (z @ u) * u
     n = np.linalg.norm(e1)
-    if n < 1e-9 * max(1.0, np.linalg.norm(z)):
+    if n < 1e-9 * max(1.0, float(np.linalg.norm(z))):
         raise LinkageError(f"zero direction {tuple(z)} is parallel to the axis {tuple(u)}")
     e1 = e1 / n
     return np.column_stack([e1, np.cross(u, e1), u])
@@ -163,7 +163,7 @@ class MechanismGeometry:
     wheel_radius: float = 0.17  #: r_w, pitch radius of the band on the wheel [m]
     band_mass: float = 0.23  #: band (0.15) + gripper head (0.08) [kg]
 
-    _frames: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
+    _frames: dict[str, np.ndarray] = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     # ------------------------------------------------------------------ derived data
     @property

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -83,7 +84,7 @@ _BODIES = ("crank", "coupler", "rocker")
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
-    return np.pi - np.mod(np.pi - x, 2 * np.pi)  # (−π, π]
+    return cast(np.ndarray, np.pi - np.mod(np.pi - x, 2 * np.pi))  # (−π, π]
 
 
 def closure_coefficients(g: MechanismGeometry, theta: float | np.ndarray) -> tuple[np.ndarray, ...]:
@@ -174,7 +175,7 @@ def transmission_angle(g: MechanismGeometry, theta: float | np.ndarray) -> np.nd
     """μ = asin(|e·y_B|) ∈ [0, π/2]: angle between the coupler and the rocker arm, projected (π/2 is
     ideal force transmission, 0 a dead point)."""
     k = linkage_state(g, theta)
-    return np.arcsin(np.clip(np.abs(k.g_psi) / g.coupler_length, 0.0, 1.0))
+    return cast(np.ndarray, np.arcsin(np.clip(np.abs(k.g_psi) / g.coupler_length, 0.0, 1.0)))
 
 
 def coupler_frame(g: MechanismGeometry, theta: float | np.ndarray) -> np.ndarray:
@@ -259,7 +260,7 @@ def potential_energy(g: MechanismGeometry, theta: float | np.ndarray,
     """V(θ) = −Σ m g·r_G [J] (zero at the frame origin)."""
     bd = _bodies(g, linkage_state(g, theta))
     gv = np.asarray(gravity, float)
-    return -sum(m * (r @ gv) for m, r in zip(bd.m, bd.r))
+    return cast(np.ndarray, -sum(m * (r @ gv) for m, r in zip(bd.m, bd.r)))
 
 
 def gravity_torque(g: MechanismGeometry, theta: float | np.ndarray,
@@ -267,7 +268,7 @@ def gravity_torque(g: MechanismGeometry, theta: float | np.ndarray,
     """Q_g(θ) = Σ m g·r_G′ = −dV/dθ [N·m]: gravity as a torque on the crank (holding torque = −Q_g)."""
     bd = _bodies(g, linkage_state(g, theta))
     gv = np.asarray(gravity, float)
-    return sum(m * (dr @ gv) for m, dr in zip(bd.m, bd.dr))
+    return cast(np.ndarray, sum(m * (dr @ gv) for m, dr in zip(bd.m, bd.dr)))
 
 
 def crank_acceleration(g: MechanismGeometry, theta: float | np.ndarray, omega: float | np.ndarray,
@@ -277,8 +278,8 @@ def crank_acceleration(g: MechanismGeometry, theta: float | np.ndarray, omega: f
     j, dj = reduced_inertia(g, theta)
     _, dpsi, _ = transmission(g, theta)
     om = np.asarray(omega, float)
-    return (np.asarray(torque, float) + dpsi * np.asarray(rocker_torque, float)
-            + gravity_torque(g, theta, gravity) - 0.5 * dj * om * om) / j
+    return cast(np.ndarray, (np.asarray(torque, float) + dpsi * np.asarray(rocker_torque, float)
+            + gravity_torque(g, theta, gravity) - 0.5 * dj * om * om) / j)
 
 
 @dataclass(frozen=True)

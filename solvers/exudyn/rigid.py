@@ -128,7 +128,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import exudyn as exu
 import numpy as np
@@ -220,7 +220,7 @@ class _LoadLag:
         ft_new = ((1 - self.af) * f_new + self.af * self.f - self.am * self.ft) / (1 - self.am)
         eff = (1 - self.gamma) * self.ft + self.gamma * ft_new
         self.f, self.ft = np.array(f_new, dtype=float), ft_new
-        return eff
+        return cast(np.ndarray, eff)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.f.copy(), self.ft.copy()
@@ -243,11 +243,11 @@ class _Items:
     ground: Any = None
     crank: Any = None
     rocker: Any = None
-    coupler_bodies: tuple = ()  # rigid coupler body, or the FFRF object
-    joints: dict | None = None  # j -> ObjectIndex
-    markers: dict | None = None  # 'crank', 'A', 'B', 'rocker' -> MarkerIndex (coupler side at A, B)
-    loads: dict | None = None  # 'crank', 'rocker' -> LoadIndex (drive and bearing friction torques)
-    dampers: dict | None = None  # 3, 4 -> ObjectIndex (ball-joint friction)
+    coupler_bodies: tuple[Any, ...] = ()  # rigid coupler body, or the FFRF object
+    joints: dict[str | int, Any] | None = None  # j -> ObjectIndex
+    markers: dict[str, Any] | None = None  # 'crank', 'A', 'B', 'rocker' -> MarkerIndex (coupler side at A, B)
+    loads: dict[str, Any] | None = None  # 'crank', 'rocker' -> LoadIndex (drive and bearing friction torques)
+    dampers: dict[int, Any] | None = None  # 3, 4 -> ObjectIndex (ball-joint friction)
     shaft: Any = None  # ObjectIndex of the crank's shaft end (TorsionalSpringDamper), shaft drive only
 
 
@@ -411,14 +411,14 @@ class MechanismUnitBase(CosimUnit):
              "hold_defect": self._work["hold_defect"]}
         return {k: float(e[k]) for k in ENERGY_KEYS}
 
-    def get_state(self) -> tuple:
+    def get_state(self) -> tuple[Any, ...]:
         if not self.can_rollback:
-            return super().get_state()
+            return cast("tuple[Any, ...]", super().get_state())
         sd = self.mbs.systemData
         return (self._t, self._t_exu, self._theta, self._psi, self._phi, self._omega_d, dict(self._work),
                 dict(self._out), sd.GetSystemState(), np.array(sd.GetODE2Coordinates_tt()), self._lag.state())
 
-    def set_state(self, state: tuple) -> None:
+    def set_state(self, state: tuple[Any, ...]) -> None:
         if not self.can_rollback:
             super().set_state(state)
             return
@@ -497,7 +497,8 @@ class MechanismUnitBase(CosimUnit):
         # one revolute joint per shaft, at the locating bearing; joint frame J0 = (e1, e2, u) fixed in
         # ground, given to both markers as their localHT (the frame seen from the shaft at the start)
         def frame_marker(body: Any, origin: np.ndarray, rot: np.ndarray, point: np.ndarray, axes: np.ndarray) -> Any:
-            ht = exu.HT(rotation=rot.T @ axes, translation=list(rot.T @ (point - origin)))
+            # Exudyn's stub declares no HT constructor; the binding's accepts rotation= and translation=
+            ht = exu.HT(rotation=rot.T @ axes, translation=list(rot.T @ (point - origin)))  # type: ignore[call-arg]
             return mbs.AddMarker(MarkerBodyRigid(bodyNumber=body, localHT=ht))
 
         ef, ff, eye, zero = g.crank_frame, g.rocker_frame, np.eye(3), np.zeros(3)
@@ -526,16 +527,16 @@ class MechanismUnitBase(CosimUnit):
         if self.shaft:
             # the shaft end about the crank axis; the data node continues the measured relative
             # rotation beyond ±π, so θ − θ₀ stays continuous over any number of revolutions
-            k, d = self.shaft
+            k_shaft, d_shaft = self.shaft
             node = mbs.AddNode(NodeGenericData(initialCoordinates=[0.0], numberOfDataCoordinates=1))
             it.shaft = mbs.AddObject(ObjectConnectorTorsionalSpringDamper(
-                markerNumbers=crank_frames, nodeNumber=node, stiffness=k, damping=d,
+                markerNumbers=crank_frames, nodeNumber=node, stiffness=k_shaft, damping=d_shaft,
                 visualization=VObjectConnectorTorsionalSpringDamper(show=False)))
         self.items = it
         mbs.Assemble()
         self.settings = self._make_settings()
 
-    def degrees_of_freedom(self) -> dict:
+    def degrees_of_freedom(self) -> dict[str, Any]:
         """Exudyn's ``ComputeSystemDegreeOfFreedom`` of a freshly built model (expected: 2 DOF — the
         crank angle and the idle spin of the coupler — plus the modal coordinates of a flexible
         coupler, and 0 redundant constraints). It runs on a separate build, because calling it after
@@ -588,6 +589,7 @@ class MechanismUnitBase(CosimUnit):
 
     def _shaft_torques(self) -> tuple[float, float]:
         """(k·x, d·ẋ) of the shaft end at the current state, x = φ_d − θ, ẋ = ω_d − θ̇."""
+        assert self.shaft is not None  # called only with a shaft end
         k, d = self.shaft
         return k * (self._phi - self._theta), d * (self._omega_d - self._wc)
 
@@ -606,6 +608,7 @@ class MechanismUnitBase(CosimUnit):
         if self.shaft:
             self._omega_d = u["omega_shaft"]
             self._set_shaft_offsets(phi, self._omega_d)
+        assert it.loads is not None and it.dampers is not None  # filled by _build
         t_crank = (u.get("T_crank", 0.0) - u["Tf_1"] - u["Tf_2"]) * ua
         t_rocker = (u["T_rocker"] - u["Tf_5"] - u["Tf_6"]) * ub
         mbs.SetLoadParameter(it.loads["crank"], "loadVector", t_crank.tolist())
@@ -638,6 +641,7 @@ class MechanismUnitBase(CosimUnit):
         self._psi = ps if not unwrap else self._psi + math.remainder(ps - self._psi, 2 * math.pi)
         self._w_crank = np.asarray(mbs.GetObjectOutputBody(it.crank, OVT.AngularVelocity))
         self._w_rocker = np.asarray(mbs.GetObjectOutputBody(it.rocker, OVT.AngularVelocity))
+        assert it.markers is not None  # filled by _build
         wa = np.asarray(mbs.GetMarkerOutput(it.markers["A"], OVT.AngularVelocity))
         wb = wa if self._coupler_rigid else np.asarray(mbs.GetMarkerOutput(it.markers["B"], OVT.AngularVelocity))
         w_rel = self._w_rel = np.array([self._w_crank - wa, self._w_rocker - wb])
@@ -678,6 +682,7 @@ class MechanismUnitBase(CosimUnit):
             F_N = (M × u)/s = (M_y, −M_x, 0)/s = R_z(φ)·(−T_x, −T_y, 0)/s,     F_L = F − F_N.
         """
         g, mbs, jt = self.geometry, self.mbs, self.items.joints
+        assert jt is not None  # filled by _build
         s1, s2 = g.crank_bearing_offsets
         s5, s6 = g.rocker_bearing_offsets
         out = {}
@@ -695,6 +700,7 @@ class MechanismUnitBase(CosimUnit):
         frames (z = shaft axis, x = e1 resp. f1); ball joints 3, 4 in global axes (force on the
         coupler)."""
         f = self._bearing_loads()
+        assert self.items.joints is not None  # filled by _build
         for j in _BALL:
             f[j] = np.asarray(self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force))
         return dict(sorted(f.items()))
@@ -709,6 +715,7 @@ class MechanismUnitBase(CosimUnit):
         # ball joints: axial = along the chord e = (B − A)/|B − A| between the two ball centres
         e = self._pin_b - self._pin_a
         e = (e / math.sqrt(e @ e)).tolist()
+        assert self.items.joints is not None  # filled by _build
         for j in _BALL:
             v = self.mbs.GetObjectOutput(self.items.joints[j], OVT.Force).tolist()
             a = v[0] * e[0] + v[1] * e[1] + v[2] * e[2]

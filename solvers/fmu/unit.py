@@ -33,7 +33,7 @@ import tempfile
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -139,7 +139,7 @@ def _fmi_version(path: str) -> str | None:
     try:
         with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
             for _event, element in ET.iterparse(f, events=("start",)):
-                return element.get("fmiVersion")
+                return cast("str | None", element.get("fmiVersion"))
     except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
         return None
     return None
@@ -152,7 +152,8 @@ def _float(value: Any) -> float | None:
         return None
 
 
-def _feedthrough(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str]) -> frozenset:
+def _feedthrough(info: FmuInterface, inputs: Mapping[str, str],
+                 outputs: Mapping[str, str]) -> frozenset[tuple[str, str]]:
     pairs = set()
     for port_out, var_out in outputs.items():
         deps = info.depends.get(var_out, ())
