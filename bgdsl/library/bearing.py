@@ -89,6 +89,7 @@ from bisect import bisect_right
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
@@ -838,7 +839,16 @@ def _map(ctx) -> None:
 
 
 _PORTS = {"shaft": ROT}
-_SIGNALS = {"inputs": ("Fr", "Fa"), "outputs": ("T_loss",)}
+
+
+class _Signals(TypedDict):
+    """The signals every bearing implementation has, given to `Implementation` as keywords."""
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+
+_SIGNALS: _Signals = {"inputs": ("Fr", "Fa"), "outputs": ("T_loss",)}
 _EPS = ParamSpec("eps", "rad/s", "0.1 rad/s", "speed scale of the smooth sign, T = M·tanh(ω/eps); > 0")
 _SKF_PARAMS = (
     ParamSpec("series", "", "", "SKF designation with its seal suffix (6205, 6206-2RS1, 7306 AC, NU 206 …)"),

@@ -321,6 +321,7 @@ def lookup(designation: str, cat: Catalogue | None = None) -> Entry:
     """The catalogue entry of a deep groove ball bearing designation (see the module contract)."""
     cat = cat or catalogue()
     key = normalise(designation)
+    row: Entry | None  # a listed row, then the open bearing's row or None
     if key in cat.entries:
         return cat.entries[key]
     if key in cat.one_side:
@@ -346,6 +347,7 @@ def counterface(entry: Entry, seal_kind: str, columns: tuple[str, ...], cat: Cat
             if getattr(entry, column, None) is not None:
                 return getattr(entry, column)
     cat = cat or catalogue()
+    row: Entry | None  # a listed variant, then the open bearing's row or None
     for column in columns:
         for key in cat.bases.get(entry.base, []):
             row = cat.entries[key]

@@ -67,7 +67,7 @@ def _pi(ctx) -> None:
     u = bg.FSig(raw)
     if t_max > 0:
         sat = ctx.signal("sat", bg.FCall("max", (bg.FConst(-t_max), bg.FCall("min", (u, bg.FConst(t_max))))))
-        rate = bg.FBin("+", e, bg.FBin("/", bg.FBin("-", bg.FSig(sat), u), bg.FConst(kp)))
+        rate: bg.FExpr = bg.FBin("+", e, bg.FBin("/", bg.FBin("-", bg.FSig(sat), u), bg.FConst(kp)))
         torque: bg.FExpr = bg.FSig(sat)
     else:
         rate, torque = e, u

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
+from typing import cast
 
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir.registry import Implementation, ParamSpec
@@ -104,6 +105,7 @@ class FmuImplementation(Implementation):
                                  fid.impl.span if a is None else a.value.span,
                                  help=f'add `{name} = "in: <FMU input>, out: <FMU output>"`'))
                 continue
+            assert a is not None  # a mapping was parsed from it
             effort, flow = DOMAINS.get(port.domain, (None, None))
             sent, back = (effort, flow) if port.causality == "effort_in" else (flow, effort)
             if info is not None:
@@ -120,6 +122,7 @@ class FmuImplementation(Implementation):
                                      notes=[Note("declared here", decl.span)],
                                      help=f'add `{name} = "<FMU {what}>"`'))
                     continue
+                assert a is not None  # the variable was read from it
                 if info is not None:
                     self._variable(info, var, causality, _signal_dim(decl), f"signal {what} `{name}`", a, out)
         if self.name == "fmu.interface":
@@ -138,7 +141,7 @@ class FmuImplementation(Implementation):
                              f"`{self.name}` needs `file = \"NAME.fmu\"` (a string)",
                              fid.impl.span if arg is None else arg.value.span))
             return None
-        path = source_dir(fid.impl.span) / _string_arg(arg)
+        path = source_dir(fid.impl.span) / cast(str, _string_arg(arg))  # a string: checked above
         if not path.is_file():
             out.append(error("ER070", f"FMU `{_string_arg(arg)}` not found (looked for {path})", arg.value.span,
                              help="the path is relative to the file of this fidelity line"))

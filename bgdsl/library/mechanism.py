@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any, cast
 
 import numpy as np
 
@@ -59,7 +60,8 @@ TWO_PI = 2.0 * math.pi
 def _geometry(params: dict):
     from solvers.exudyn.geometry import MechanismGeometry
 
-    return MechanismGeometry(**{k: float(v) for k, v in params.items() if k in GEOMETRY_PARAMS})
+    # only scalar fields are given (GEOMETRY_PARAMS); mypy cannot tell them from the vector ones
+    return MechanismGeometry(**cast("dict[str, Any]", {k: float(v) for k, v in params.items() if k in GEOMETRY_PARAMS}))
 
 
 @functools.lru_cache(maxsize=32)
@@ -78,7 +80,7 @@ def _tables(key: tuple) -> dict[str, np.ndarray]:
             return {name: stored[name] for name in stored.files}
     out = _compute_tables(key)
     buffer = io.BytesIO()
-    np.savez(buffer, **out)
+    np.savez(buffer, **cast("dict[str, Any]", out))  # mypy would let **out fill savez's allow_pickle: bool
     try:
         cache.publish(path, buffer.getvalue())
         cache.prune(path.parent, "tables_*.npz")

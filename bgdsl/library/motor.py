@@ -125,6 +125,7 @@ def solve_shaft_torque(t1: float, w: float, loss) -> tuple[float, bool]:
         return _least_residual(steps, t1, s, h), False
     if f_lo == 0.0:
         return lo, True
+    assert f_lo is not None  # set together with lo
     a, fa, b, fb = lo, f_lo, hi, f_hi  # h(a) < 0 < h(b)
     x = a - fa * (b - a) / (fb - fa)
     for _ in range(LOCAL_MAX_ITER):

@@ -18,6 +18,8 @@ module makes, float literals and a fixed set of C functions — never from model
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from bgdsl.compiler.equations import Assignment, EquationSystem, Loop
 from bgdsl.compiler.expr import FUNCTIONS, OPERATORS
 from bgdsl.compiler.linear import extract_lti
@@ -26,6 +28,9 @@ from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.tables import OUTSIDE_POLICIES, TableData
 from bgdsl.native.registry import kernels, packed
+
+if TYPE_CHECKING:
+    import numpy as np
 
 _PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2}
 
@@ -45,7 +50,7 @@ class _Names:
         self.ids: dict[str, str] = {}
         self.externs: dict[tuple, int] = {}
         self.inputs = {name: i for i, name in enumerate(inputs)}
-        self.constant: dict[int, object] = {}  # extern index → its packed block, emitted as a C constant
+        self.constant: dict[int, np.ndarray] = {}  # extern index → its packed block, emitted as a C constant
         self.tables: dict[TableData, int] = {}  # table → the index of its constant arrays BGT<i>_…
 
     def table(self, data: TableData) -> int:
@@ -107,15 +112,15 @@ def emit(expr: bg.FExpr, names: _Names, parent: int = 0) -> str:
         if kernel is None:
             raise NativeUnsupported(f"`{expr.ref}` has no C twin")
         i = names.extern(expr.ref, expr.params)
-        args = ", ".join(emit(a, names) for a in expr.args) or "0.0"
+        arg_text = ", ".join(emit(a, names) for a in expr.args) or "0.0"
         block = f"BGP{i}" if i in names.constant else f"P[{i}]"
-        return f"{kernel.c_name}({block}, (const double[]){{{args}}})"
+        return f"{kernel.c_name}({block}, (const double[]){{{arg_text}}})"
     if isinstance(expr, bg.FTable):
         i = names.table(expr.table)
-        args = ", ".join(emit(a, names) for a in expr.args)
+        arg_text = ", ".join(emit(a, names) for a in expr.args)
         policy = OUTSIDE_POLICIES.index(expr.table.outside)
         return (f"bg_table({len(expr.args)}, BGT{i}_N, BGT{i}_AX, BGT{i}_V, {policy}, "
-                f"(const double[]){{{args}}})")
+                f"(const double[]){{{arg_text}}})")
     if isinstance(expr, bg.FCall):
         args = [emit(a, names) for a in expr.args]
         spec = FUNCTIONS.get(expr.func) or OPERATORS.get(expr.func)
@@ -178,7 +183,7 @@ def generate_c(system: EquationSystem, ledger: bool, inputs: tuple[str, ...],
               "int bg_model_vars(const bg_ctx *ctx, double t, const double *x, double *out) {", *body]
     lines += [f"    out[{i}] = {names(v)};" for i, v in enumerate(selected)]
     lines += ["    return 0;", "}"]
-    externs = sorted(names.externs, key=names.externs.get)
+    externs = sorted(names.externs, key=names.externs.__getitem__)
     consts = [f"static const double BGP{i}[] = {{{', '.join(_const(v) for v in block) or '0.0'}}};"
               for i, block in sorted(names.constant.items())]
     consts += [line for data, i in names.tables.items() for line in _table_arrays(data, i)]

@@ -40,6 +40,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -51,6 +52,9 @@ from bgdsl.native.build import SOLVER_DIR, SOLVER_SOURCE, compiler
 from bgdsl.native.cgen import NativeUnsupported, _const
 from bgdsl.native.model import selected_variables, source_of
 from bgdsl.native.registry import packed
+
+if TYPE_CHECKING:
+    from bgdsl.units import Dim
 
 FMI_DIR = Path(__file__).resolve().parent / "fmi"
 WRAPPER = FMI_DIR / "fmi2_wrapper.c"
@@ -122,7 +126,7 @@ def _interface_unit(graph, instance: str, unit_port: str) -> tuple[str, tuple[in
     return _unit_of(DOMAINS[spec[0]][0 if which == "e" else 1])
 
 
-def model_parameters(compiled) -> list[tuple[str, float, object, str]]:
+def model_parameters(compiled) -> list[tuple[str, float, Dim | None, str]]:
     """(name, SI value, dimension, doc) of each top-level parameter of the compiled variant."""
     from bgdsl.compiler.elaborate import Elaborator
     from bgdsl.units import Quantity
@@ -130,7 +134,7 @@ def model_parameters(compiled) -> list[tuple[str, float, object, str]]:
     program = compiled.program
     variant = None if compiled.graph.variant == "default" else compiled.graph.variant
     scope = Elaborator(program, variant)._root_scope()
-    out = []
+    out: list[tuple[str, float, Dim | None, str]] = []
     for name, decl in program.params.items():
         value = scope.value(name)
         if isinstance(value, Quantity):

@@ -11,12 +11,13 @@ whose closure loses one of these names makes the packer raise KeyError (the nati
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from bgdsl.library.bearing import ACBB, CRB, DGBB, map_torque, skf_torque
 from bgdsl.native.kernel import NativeKernel
 
 
-def closure_constants(fn: Callable) -> dict[str, object]:
+def closure_constants(fn: Callable) -> dict[str, Any]:
     """The free variables of the closure `fn` by name: what its factory computed once."""
     cells = fn.__closure__ or ()
     return {name: cell.cell_contents for name, cell in zip(fn.__code__.co_freevars, cells)}

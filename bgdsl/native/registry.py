@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Callable
 from functools import cache
+from typing import Protocol, cast
 
 import numpy as np
 
@@ -31,6 +32,14 @@ def kernels() -> dict[str, NativeKernel]:
     for module in (pack_bearing, pack_cam, pack_gear, pack_mechanism, pack_motor):
         out.update(module.KERNELS)
     return out
+
+
+class _HoldsBlock(Protocol):
+    """A kernel's test callable that carries its parameter block as the attribute `block`."""
+
+    block: np.ndarray
+
+    def __call__(self, *args: float) -> float: ...
 
 
 def packed(ref: str, params: dict[str, float]) -> np.ndarray:
@@ -56,8 +65,9 @@ def kernel_callable(ref: str, params: dict[str, float]) -> Callable[..., float]:
         a = np.array(args if args else (0.0,), dtype=float)
         return float(fn(block.ctypes.data, a.ctypes.data))
 
-    call.block = block  # keep the parameter block alive with the callable
-    return call
+    held = cast(_HoldsBlock, call)
+    held.block = block  # keep the parameter block alive with the callable
+    return held
 
 
 def disagreements(native: Callable[..., float], python: Callable[..., float], args, rtol: float = 1e-12,
