@@ -40,7 +40,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -54,7 +54,10 @@ from bgdsl.native.model import selected_variables, source_of
 from bgdsl.native.registry import packed
 
 if TYPE_CHECKING:
+    from bgdsl.compiler.pipeline import CompiledModel
     from bgdsl.units import Dim
+
+    _Pairs = tuple[tuple[str, str], ...]  # (unit port, FMU variable)
 
 FMI_DIR = Path(__file__).resolve().parent / "fmi"
 WRAPPER = FMI_DIR / "fmi2_wrapper.c"
@@ -85,7 +88,7 @@ class FmuVariable:
     derivative_of: int | None = None  # value reference of the state this is the derivative of
 
 
-def export_problems(compiled) -> list[Diagnostic]:
+def export_problems(compiled: CompiledModel) -> list[Diagnostic]:
     """Why `compiled` cannot become an FMU (empty: it can)."""
     graph = compiled.graph
     units = {name: spec for name, spec in graph.cosim.items() if spec.kind != "fmu.interface"}
@@ -126,7 +129,7 @@ def _interface_unit(graph, instance: str, unit_port: str) -> tuple[str, tuple[in
     return _unit_of(DOMAINS[spec[0]][0 if which == "e" else 1])
 
 
-def model_parameters(compiled) -> list[tuple[str, float, Dim | None, str]]:
+def model_parameters(compiled: CompiledModel) -> list[tuple[str, float, Dim | None, str]]:
     """(name, SI value, dimension, doc) of each top-level parameter of the compiled variant."""
     from bgdsl.compiler.elaborate import Elaborator
     from bgdsl.units import Quantity
@@ -144,19 +147,20 @@ def model_parameters(compiled) -> list[tuple[str, float, Dim | None, str]]:
     return out
 
 
-def fmu_variables(compiled) -> list[FmuVariable]:
+def fmu_variables(compiled: CompiledModel) -> list[FmuVariable]:
     """The FMU's variables in value-reference order (see the module docstring)."""
     module = compiled.code.module
     n_phys = compiled.n_physical
     names = compiled.state_names
     out = [FmuVariable(names[i], "output", "continuous", f"x[{i}]", "state") for i in range(n_phys)]
     graph = compiled.graph
-    sends = [(name, port, dict(spec.params["inputs"])[port]) for name, spec in graph.cosim.items()
+    # an FMU unit's params hold its (port, variable) pairs (bgdsl.library.fmu), not SI floats
+    sends = [(name, port, dict(cast("_Pairs", spec.params["inputs"]))[port]) for name, spec in graph.cosim.items()
              for port in spec.sends]
     out += [FmuVariable(var, "output", "continuous", f"y[{k}]", "imposed on an interface port or signal",
                         unit=_interface_unit(graph, name, port)) for k, (name, port, var) in enumerate(sends)]
     received = {f"{name}.{unit_out}": (name, unit_out, var) for name, spec in graph.cosim.items()
-                for unit_out, var in spec.params["outputs"]}
+                for unit_out, var in cast("_Pairs", spec.params["outputs"])}
     for j, full in enumerate(module.EXT_INPUTS):
         name, unit_out, var = received[full]
         out.append(FmuVariable(var, "input", "continuous", f"u[{j}]", "received by an interface port or signal",
@@ -217,7 +221,8 @@ def _integrator_has_step_budget(rk45: str) -> bool:
     return bool(m and "max_steps" in m.group(1))
 
 
-def model_header(compiled, settings, variables: list[FmuVariable], externs: list[tuple], guid: str) -> str:
+def model_header(compiled: CompiledModel, settings, variables: list[FmuVariable], externs: list[tuple],
+                 guid: str) -> str:
     """The C header bg_fmu_model.h of one model: sizes, X0, parameter blocks, tolerances, getter."""
     n = len(compiled.x0)
     n_u = len(compiled.code.module.EXT_INPUTS)
@@ -257,7 +262,8 @@ def model_header(compiled, settings, variables: list[FmuVariable], externs: list
     return "\n".join(lines)
 
 
-def model_description(compiled, settings, variables: list[FmuVariable], identifier: str, guid: str) -> bytes:
+def model_description(compiled: CompiledModel, settings, variables: list[FmuVariable], identifier: str,
+                      guid: str) -> bytes:
     """modelDescription.xml (FMI 2.0, co-simulation and model exchange)."""
     from bgdsl import __version__
 
@@ -331,7 +337,7 @@ def _export_error(code: str, message: str, help: str | None = None) -> CompileEr
     return CompileError([error(code, message, help=help)])
 
 
-def export_fmu(compiled, settings, path: str | Path) -> Path:
+def export_fmu(compiled: CompiledModel, settings, path: str | Path) -> Path:
     """Write the FMU of `compiled` to `path` (see the module docstring); returns the path."""
     problems = export_problems(compiled)
     if problems:

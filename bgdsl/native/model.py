@@ -18,12 +18,17 @@ import ctypes
 import os
 import signal
 import time
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from bgdsl.native.build import NativeUnavailable, kernel_source, load_library
 from bgdsl.native.cgen import NativeUnsupported, generate_c
 from bgdsl.native.registry import packed
+
+if TYPE_CHECKING:
+    from bgdsl.compiler.pipeline import CompiledModel
 
 _STATUS = {1: "step size too small", 2: "non-finite rhs", 3: "non-finite state", 4: "interrupted",
            5: "step budget exhausted"}
@@ -56,7 +61,7 @@ _D = ctypes.c_double
 _L = ctypes.c_long
 
 
-def model_c(compiled) -> tuple[str, list[tuple]]:
+def model_c(compiled: CompiledModel) -> tuple[str, list[tuple]]:
     """The generated C of a compiled model (its RHS and variables, without the kernel library) and
     its external functions; raises NativeUnsupported for a model the C generator does not take."""
     module = compiled.code.module
@@ -64,13 +69,13 @@ def model_c(compiled) -> tuple[str, list[tuple]]:
     return generate_c(compiled.system, ledger, tuple(module.EXT_INPUTS), selected_variables(compiled))
 
 
-def source_of(compiled) -> tuple[str, list[tuple]]:
+def source_of(compiled: CompiledModel) -> tuple[str, list[tuple]]:
     """The full C translation unit of a compiled model and its external functions."""
     body, externs = model_c(compiled)
     return "\n".join([kernel_source(), '#include "bgdsl_native.h"', body]), externs
 
 
-def selected_variables(compiled) -> tuple[str, ...]:
+def selected_variables(compiled: CompiledModel) -> tuple[str, ...]:
     """The variables `NativeModel.values` returns: what a co-simulated model sends to its units
     (in `compiled.graph.cosim` order, as bgdsl.runner.cosim reads them)."""
     from bgdsl.ir.bondgraph import send_signal
@@ -83,7 +88,7 @@ class NativeModel:
     """The C right-hand side and integrator of one compiled model. One integration at a time per
     instance (it owns its work and input buffers): batches run models in separate processes."""
 
-    def __init__(self, compiled) -> None:
+    def __init__(self, compiled: CompiledModel) -> None:
         source, externs = source_of(compiled)
         lib = load_library(source, with_solver=True)
         self.n = len(compiled.x0)
@@ -195,7 +200,7 @@ def enabled() -> bool:
     return os.environ.get("BGDSL_NATIVE", "1").strip().lower() not in ("0", "no", "off", "false")
 
 
-def native_model(compiled) -> NativeModel | None:
+def native_model(compiled: CompiledModel) -> NativeModel | None:
     """The native twin of `compiled` (built once and kept on it), or None."""
     if not enabled():
         return None
@@ -212,7 +217,7 @@ def native_model(compiled) -> NativeModel | None:
     return model
 
 
-def native_reason(compiled) -> str:
+def native_reason(compiled: CompiledModel) -> str:
     """Why the model runs natively or not ("native (C)", or the reason it runs in Python)."""
     if not enabled():
         return "BGDSL_NATIVE=0: running in Python"
@@ -220,11 +225,11 @@ def native_reason(compiled) -> str:
     return cached[1] if cached is not None else "not tried"
 
 
-def backend(compiled, method) -> str:
+def backend(compiled: CompiledModel, method) -> str:
     """Which back end integrated the model, for the reports: "C (RK45)" or "Python: <why>"."""
     name = method if isinstance(method, str) else getattr(method, "__name__", str(method))
     if compiled.graph.cosim:
-        name = str((compiled.graph.settings.get("cosim") or {}).get("method", "RK45"))
+        name = str(cast("Mapping[str, object]", compiled.graph.settings.get("cosim") or {}).get("method", "RK45"))
     if name.upper() != "RK45":
         return f"Python: method {name} (the native back end integrates RK45)"
     cached = compiled.__dict__.get("_native")
