@@ -16,17 +16,21 @@ that interval, without simulating again.
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bgdsl.energy.terms import PowerTerm, power_terms
 from bgdsl.ir import bondgraph as bg
 
+if TYPE_CHECKING:
+    from bgdsl.energy.views import CompiledView
+
 #: suffixes of the stored cumulative columns (docs/outputs.md)
 ENERGY_SUFFIX, ACTIVITY_SUFFIX = ".energy", ".activity"
 
 
-def is_exact(compiled) -> bool:
+def is_exact(compiled: CompiledView) -> bool:
     """True when the model carries the ledger's energy states (`ledger = exact`)."""
     return any(True for _ in compiled.code.module.LEDGER)
 
@@ -45,7 +49,7 @@ def _stored_energy(el: bg.FlatElement, x: np.ndarray) -> np.ndarray:
     return 0.5 * x * x / param
 
 
-def cumulative_terms(compiled, ode, table) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def cumulative_terms(compiled: CompiledView, ode, table) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """term key → (E(t), A(t)) on the output grid, both starting at 0 (see the module contract)."""
     system = compiled.system
     graph = compiled.graph
@@ -80,7 +84,7 @@ def cumulative_terms(compiled, ode, table) -> dict[str, tuple[np.ndarray, np.nda
     return out
 
 
-def element_columns(compiled, terms: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
+def element_columns(compiled: CompiledView, terms: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, np.ndarray]:
     """`X.energy` (∫P dt into X, summed over its terms) and `X.activity` (∫|P| dt) per element."""
     energy: dict[str, np.ndarray] = {}
     activity: dict[str, np.ndarray] = {}

@@ -21,12 +21,16 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bgdsl.energy.cumulative import cumulative_terms, is_exact
 from bgdsl.energy.terms import power_terms
 from bgdsl.ir import bondgraph as bg
+
+if TYPE_CHECKING:
+    from bgdsl.energy.views import CompiledView
 
 TINY = 1e-300
 #: Terms whose ∫|P| dt make up the throughput that normalises the balance (not the lossless two-ports,
@@ -110,7 +114,7 @@ def _category(graph: bg.BondGraph, owner: str | None, role: str) -> str:
     return MODEL_CATEGORIES.get(role, "other")
 
 
-def build_ledger(compiled, ode, table, cosim: dict | None = None) -> Ledger:
+def build_ledger(compiled: CompiledView, ode, table, cosim: dict | None = None) -> Ledger:
     """`cosim`: `bgdsl.runner.cosim.cosim_energy` of a co-simulated run — each unit's stored energy
     joins the ledger as a row, and its bonds' coupling residuals are kept in `Ledger.cosim` (they
     are part of the balance residual: energy the coupling itself created or lost)."""

@@ -16,6 +16,11 @@ two-ports need none); every term gets an activity state ∫|P| dt.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from bgdsl.energy.views import SystemView
+    from bgdsl.ir.bondgraph import FlatBond
 
 ROLE_OF_KIND = {"Se": "supply", "Sf": "supply", "MSe": "supply", "MSf": "supply", "R": "dissipate",
                 "MR": "dissipate", "C": "store", "I": "store", "TF": "lossless", "GY": "lossless",
@@ -34,10 +39,11 @@ class PowerTerm:
     integrate: bool
 
 
-def power_terms(system) -> list[PowerTerm]:
+def power_terms(system: SystemView) -> list[PowerTerm]:
     g = system.graph
     ends = g.bonds_of()
     out: list[PowerTerm] = []
+    b: FlatBond | None  # the bond of the term (None: a two-port side without one)
     for name, el in g.elements.items():
         role = el.role or ROLE_OF_KIND.get(el.kind)
         if role is None:
