@@ -47,11 +47,15 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import TYPE_CHECKING
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import choice, number
 from bgdsl.units import DIMENSIONLESS, FORCE, LENGTH, PRESSURE, TORQUE, Dim
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 TRANS = PortSpec("translational")
@@ -174,7 +178,7 @@ def cam_loss(law: float, stroke: float, rise: float, dwell: float, ret: float, p
     return loss
 
 
-def _law_params(ctx) -> dict[str, float]:
+def _law_params(ctx: ExpandContext) -> dict[str, float]:
     law = choice(ctx, "law", "poly345", tuple(LAWS))
     stroke = number(ctx, "stroke", None, LENGTH, lo=0.0, lo_open=True)
     rise = number(ctx, "rise", math.radians(120.0), DIMENSIONLESS, lo=0.0, lo_open=True)
@@ -186,17 +190,17 @@ def _law_params(ctx) -> dict[str, float]:
     return {"law": LAWS[law], "stroke": stroke, "rise": rise, "dwell": dwell, "ret": ret, "phase": phase}
 
 
-def _angle(ctx) -> bg.FExpr:
+def _angle(ctx: ExpandContext) -> bg.FExpr:
     theta0 = number(ctx, "theta0", 0.0, DIMENSIONLESS)
     return ctx.integrator("angle", ctx.port_var("shaft", "f"), theta0)  # not "theta": that is an output
 
 
-def _ratio(ctx, law, theta) -> bg.FExpr:
+def _ratio(ctx: ExpandContext, law, theta) -> bg.FExpr:
     """ds/dθ as one signal of the instance (the MTF's two equations and the output share it)."""
     return bg.FSig(ctx.signal("n", ctx.ext("bgdsl.library.cam:cam_ratio", law, theta)))
 
 
-def _outputs(ctx, theta, law, ratio, t_loss) -> None:
+def _outputs(ctx: ExpandContext, theta, law, ratio, t_loss) -> None:
     values = {"theta": theta, "s": ctx.ext("bgdsl.library.cam:cam_lift", law, theta), "ratio": ratio,
               "T_loss": t_loss}
     for name in OUTPUTS:
@@ -204,7 +208,7 @@ def _outputs(ctx, theta, law, ratio, t_loss) -> None:
             ctx.output(name, values[name] if values[name] is not None else bg.FConst(0.0))
 
 
-def _ideal(ctx) -> None:
+def _ideal(ctx: ExpandContext) -> None:
     law = _law_params(ctx)
     theta = _angle(ctx)
     ratio = _ratio(ctx, law, theta)
@@ -214,7 +218,7 @@ def _ideal(ctx) -> None:
     _outputs(ctx, theta, law, ratio, None)
 
 
-def _loss(ctx) -> None:
+def _loss(ctx: ExpandContext) -> None:
     law = _law_params(ctx)
     r_base = number(ctx, "R_base", 0.06, LENGTH, lo=0.0, lo_open=True)
     r_r = number(ctx, "R_roller", 0.02, LENGTH, lo=0.0, lo_open=True)
@@ -250,7 +254,7 @@ def _loss(ctx) -> None:
     _outputs(ctx, theta, law, ratio, ctx.var("loss", "e"))
 
 
-def _check_profile(ctx, cam: CamLaw, r_p: float, r_r: float) -> None:
+def _check_profile(ctx: ExpandContext, cam: CamLaw, r_p: float, r_r: float) -> None:
     """Reject an undercut cam (pitch-curve radius of curvature between 0 and R_roller: the cam
     surface would have a cusp) — checked at 3600 angles over one revolution."""
     for k in range(3600):

@@ -29,11 +29,15 @@ the parameter `w_ref`.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import number
 from bgdsl.units import DIMENSIONLESS, TORQUE, Dim
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -41,12 +45,12 @@ FREQUENCY = Dim(time=-1)
 INERTIA = Dim(mass=1, length=2)
 
 
-def _out(ctx, name: str, expr: bg.FExpr) -> None:
+def _out(ctx: ExpandContext, name: str, expr: bg.FExpr) -> None:
     if name in ctx.outputs:
         ctx.output(name, expr)
 
 
-def _pi(ctx) -> None:
+def _pi(ctx: ExpandContext) -> None:
     if "kp" in ctx.params or "ki" in ctx.params:
         kp = number(ctx, "kp", None, TORQUE * Dim(time=1), lo=0.0, lo_open=True)
         ki = number(ctx, "ki", 0.0, TORQUE, lo=0.0)
@@ -76,17 +80,17 @@ def _pi(ctx) -> None:
     _out(ctx, "error", e)
 
 
-def _lowpass(ctx) -> None:
+def _lowpass(ctx: ExpandContext) -> None:
     fc = number(ctx, "fc", None, FREQUENCY, lo=0.0, lo_open=True)
     y = ctx.lowpass("state", ctx.input("u"), fc, number(ctx, "y0", 0.0))  # not "y": that is the output
     _out(ctx, "y", y)
 
 
-def _gain(ctx) -> None:
+def _gain(ctx: ExpandContext) -> None:
     _out(ctx, "y", bg.FBin("*", bg.FConst(number(ctx, "k", 1.0)), ctx.input("u")))
 
 
-def _sum(ctx) -> None:
+def _sum(ctx: ExpandContext) -> None:
     expr: bg.FExpr | None = None
     for n in ("a", "b", "c"):
         if n in ctx.inputs:
@@ -95,7 +99,7 @@ def _sum(ctx) -> None:
     _out(ctx, "y", expr if expr is not None else bg.FConst(0.0))
 
 
-def _power(ctx) -> None:
+def _power(ctx: ExpandContext) -> None:
     # a → m(1) → b: a 1-junction with two bonds passes e and f through unchanged (no element, no
     # power taken); `m.e`, `m.f` are those of its first bond a→m, so P > 0 means power from a to b
     ctx.element("m", "1")
@@ -107,7 +111,7 @@ def _power(ctx) -> None:
     _out(ctx, "P", bg.FBin("*", e, f))
 
 
-def _angle(ctx) -> None:
+def _angle(ctx: ExpandContext) -> None:
     ctx.element("c", "C", law=("e", "q", bg.FConst(0.0)), initial=number(ctx, "theta0", 0.0, DIMENSIONLESS))
     ctx.bond("shaft", "c")
     _out(ctx, "angle", ctx.var("c", "q"))

@@ -36,10 +36,15 @@ side is −k·(tanh x + x·sech²x) − … with k ≤ (1−η)/η, so the map i
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import choice, number
 from bgdsl.units import DIMENSIONLESS, LENGTH, POWER, TORQUE, Dim
+
+if TYPE_CHECKING:
+    from bgdsl.ir import bondgraph as bg
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -47,14 +52,14 @@ VISCOUS = TORQUE * Dim(time=1)
 VISCOSITY = Dim(mass=1, length=-1, time=-1)
 
 
-def _ratio(ctx) -> float:
+def _ratio(ctx: ExpandContext) -> float:
     ratio = number(ctx, "ratio", dim=DIMENSIONLESS)
     if ratio <= 0:
         raise ctx.fail(f"gear ratio must be positive, got {ratio:g}")
     return ratio
 
 
-def _ideal(ctx) -> None:
+def _ideal(ctx: ExpandContext) -> None:
     ratio = _ratio(ctx)
     # TF(n): e1 = n·e2, f2 = n·f1 with port 1 = shaft a (input), port 2 = shaft b.
     # With n = 1/ratio: T_a = T_b/ratio and ω_b = ω_a/ratio, i.e. ω_a/ω_b = ratio.
@@ -63,7 +68,7 @@ def _ideal(ctx) -> None:
     ctx.bond("g", "b")
 
 
-def _lossy_structure(ctx, ratio: float) -> None:
+def _lossy_structure(ctx: ExpandContext, ratio: float) -> None:
     """a → s → g(TF) → b with the resistor `loss` on s. Bond order matters: the first bond made at
     an element names its `e`/`f` (ctx.var), so `s.e` is T_a (bond a→s) and `g.e` is T_g (s→g)."""
     ctx.element("s", "1")
@@ -74,12 +79,12 @@ def _lossy_structure(ctx, ratio: float) -> None:
     ctx.bond("g", "b")
 
 
-def _read_torque(ctx) -> tuple[str, object]:
+def _read_torque(ctx: ExpandContext) -> tuple[str, bg.FExpr]:
     side = choice(ctx, "a_side", "torque", ("torque", "speed"))
     return side, (ctx.var("s", "e") if side == "torque" else ctx.var("g", "e"))
 
 
-def _efficiency(ctx) -> None:
+def _efficiency(ctx: ExpandContext) -> None:
     ratio = _ratio(ctx)
     eta = number(ctx, "eta", 0.99, DIMENSIONLESS, lo=0.55, hi=1.0, lo_open=True)
     p_eps = number(ctx, "p_eps", 1.0, POWER, lo=0.0, lo_open=True)
@@ -168,7 +173,7 @@ def mesh_mu(geom: dict[str, float], b: float, eta_oil: float, ra: float, x_l: fl
     return c_mu, k_f, k_v
 
 
-def _mesh(ctx) -> None:
+def _mesh(ctx: ExpandContext) -> None:
     z1 = number(ctx, "z1", 20.0, DIMENSIONLESS, lo=5.0)
     z2 = number(ctx, "z2", 40.0, DIMENSIONLESS, lo=5.0)
     m_n = number(ctx, "m_n", 3e-3, LENGTH, lo=0.0, lo_open=True)

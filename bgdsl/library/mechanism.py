@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -48,6 +48,9 @@ from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import number
 from bgdsl.library.shaft import DAMPING, STIFFNESS
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 N_TABLE = 720  # interpolation points per revolution: J error ~(2π/N)^4·J'''' ≪ 1e-6 J
 GEOMETRY_PARAMS = ("crank_radius", "coupler_length", "rocker_length", "axial_split_crank", "axial_split_rocker",
@@ -263,7 +266,7 @@ def make_load(joint: float, component: float, **geometry: float):
 # ---------------------------------------------------------------- expansion
 
 
-def _shaft_params(ctx) -> tuple[float, float]:
+def _shaft_params(ctx: ExpandContext) -> tuple[float, float]:
     """(k, d) of the crank's shaft end, k > 0 (a rigid end would put the mechanism's inertia behind
     an imposed speed: derivative causality) and d ≥ 0 (0: a lossless shaft end)."""
     k = number(ctx, "shaft_stiffness", None, STIFFNESS, lo=0.0, lo_open=True)

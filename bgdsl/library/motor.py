@@ -52,12 +52,16 @@ import bisect
 import csv
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from bgdsl.constants import LOCAL_MAX_EXPAND, LOCAL_MAX_ITER, LOCAL_RTOL
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import choice, number, text
 from bgdsl.units import DIMENSIONLESS, POWER, TORQUE, VOLTAGE, Dim
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 ANGULAR_VELOCITY = Dim(time=-1)
@@ -422,7 +426,7 @@ def map_residual(w_eps: float, u_dc: float, P0: float, k1: float, k2: float, i0:
 # ---------------------------------------------------------------- expansion
 
 
-def _command(ctx) -> bg.FExpr:
+def _command(ctx: ExpandContext) -> bg.FExpr:
     t_max = number(ctx, "T_max", 0.0, TORQUE, lo=0.0)
     cmd = ctx.input("command")
     if t_max > 0:
@@ -430,14 +434,14 @@ def _command(ctx) -> bg.FExpr:
     return cmd
 
 
-def _ideal(ctx) -> None:
+def _ideal(ctx: ExpandContext) -> None:
     t1 = _command(ctx)
     ctx.element("src", "MSe", t1)
     ctx.bond("src", "shaft")
     _outputs(ctx, t1, bg.FConst(0.0), bg.FConst(0.0), ctx.port_var("shaft", "f"), None)
 
 
-def _outputs(ctx, t1, mech_loss, p_loss, w, p_el) -> None:
+def _outputs(ctx: ExpandContext, t1, mech_loss, p_loss, w, p_el) -> None:
     values = {"T_shaft": bg.FBin("-", t1, mech_loss), "T_loss": mech_loss, "P_loss": p_loss,
               "P_el": p_el if p_el is not None else bg.FBin("*", t1, w)}
     for name in OUTPUTS:
@@ -445,7 +449,7 @@ def _outputs(ctx, t1, mech_loss, p_loss, w, p_el) -> None:
             ctx.output(name, values[name])
 
 
-def _map(ctx) -> None:
+def _map(ctx: ExpandContext) -> None:
     t1 = _command(ctx)
     w_eps = number(ctx, "w_eps", 0.5, ANGULAR_VELOCITY, lo=0.0, lo_open=True)
     u_dc = number(ctx, "U_dc", 560.0, VOLTAGE, lo=0.0, lo_open=True)

@@ -22,12 +22,17 @@ dependence (the ISO/TR method has none); for a seal whose loss dominates, use a 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import number
 from bgdsl.library.bearing import EPS_SPEED, RPM_PER_RAD_S
 from bgdsl.library.shaftloss import ideal_loss, loss_resistor
 from bgdsl.units import parse_unit
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 #: ISO/TR 14179-2 seal loss coefficient: P [W] = ISO_LIP_COEFF · d² [mm²] · n [r/min]
@@ -45,12 +50,12 @@ def lip_seal_power(d: float, omega: float) -> float:
     return ISO_LIP_COEFF * (d * 1e3) ** 2 * abs(omega) * RPM_PER_RAD_S
 
 
-def _viscous(ctx) -> None:
+def _viscous(ctx: ExpandContext) -> None:
     c = number(ctx, "c", None, parse_unit("N*m*s")[1], lo=0.0)
     loss_resistor(ctx, bg.FBin("*", bg.FConst(c), ctx.law_var("f")))
 
 
-def _lip(ctx) -> None:
+def _lip(ctx: ExpandContext) -> None:
     d = number(ctx, "d", None, parse_unit("m")[1], lo=0.0, lo_open=True)
     if d > 2.0:
         raise ctx.fail(f"shaft diameter d = {d:g} m is not plausible for a lip seal",

@@ -14,17 +14,22 @@ both in integral causality (docs/language.md §13).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from bgdsl.ir import bondgraph as bg
 from bgdsl.ir.registry import Implementation, ParamSpec, PortSpec
 from bgdsl.library.args import number
 from bgdsl.units import DIMENSIONLESS, TORQUE, Dim
+
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
 ROT = PortSpec("rotational")
 STIFFNESS = TORQUE  # N·m/rad: the radian is dimensionless
 DAMPING = TORQUE * Dim(time=1)
 
 
-def _frame(ctx, spring: bool, damper: bool) -> None:
+def _frame(ctx: ExpandContext, spring: bool, damper: bool) -> None:
     ctx.element("tq", "0")
     ctx.element("dw", "1")
     ctx.bond("a", "tq")  # first bond at tq: `tq.e` is the shaft torque

@@ -8,15 +8,20 @@ the optional output `T_loss`; `ideal_loss(ctx)` is the lossless fidelity with th
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from bgdsl.ir import bondgraph as bg
 
+if TYPE_CHECKING:
+    from bgdsl.ir.expand import ExpandContext
 
-def loss_resistor(ctx, law: bg.FExpr) -> None:
+
+def loss_resistor(ctx: ExpandContext, law: bg.FExpr) -> None:
     ctx.element("r", "R", law=("e", "f", law))
     ctx.bond("shaft", "r")
     if "T_loss" in ctx.outputs:
         ctx.output("T_loss", ctx.var("r", "e"))
 
 
-def ideal_loss(ctx) -> None:
+def ideal_loss(ctx: ExpandContext) -> None:
     loss_resistor(ctx, bg.FBin("*", bg.FConst(0.0), ctx.law_var("f")))
