@@ -33,7 +33,7 @@ import tempfile
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -139,7 +139,8 @@ def _fmi_version(path: str) -> str | None:
     try:
         with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
             for _event, element in ET.iterparse(f, events=("start",)):
-                return cast("str | None", element.get("fmiVersion"))
+                version: str | None = element.get("fmiVersion")
+                return version
     except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
         return None
     return None
