@@ -139,7 +139,8 @@ def _fmi_version(path: str) -> str | None:
     try:
         with zipfile.ZipFile(path) as z, z.open("modelDescription.xml") as f:
             for _event, element in ET.iterparse(f, events=("start",)):
-                return element.get("fmiVersion")
+                version: str | None = element.get("fmiVersion")
+                return version
     except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
         return None
     return None
@@ -152,7 +153,8 @@ def _float(value: Any) -> float | None:
         return None
 
 
-def _feedthrough(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str]) -> frozenset:
+def _feedthrough(info: FmuInterface, inputs: Mapping[str, str],
+                 outputs: Mapping[str, str]) -> frozenset[tuple[str, str]]:
     pairs = set()
     for port_out, var_out in outputs.items():
         deps = info.depends.get(var_out, ())
