@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class CycleSpec:
         return "period" if self.period is not None else "angle"
 
 
-def cycle_spec(settings: Mapping[str, object]) -> CycleSpec | None:
+def cycle_spec(settings: Mapping[str, Any]) -> CycleSpec | None:
     """The declared cycle of evaluated simulate settings (SI), or None."""
     cycle = settings.get("cycle")
     if cycle is None:
