@@ -1,0 +1,219 @@
+"""Loss maps: the CSV table format of `bearing.map`, its reader (validated at file:row), its
+writer and the run-time law `map_torque`."""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from bgdsl.library.bearing.data import EPS_SPEED
+
+MAP_MAX_POINTS = 20000
+_TABLE_COLUMNS = {"omega": "1/s", "Fr": "N", "Fa": "N", "T": "N*m"}
+
+
+class TableError(ValueError):
+    """A loss table that cannot be used; `row` is the data row (1-based), `line` the file line."""
+
+    def __init__(self, message: str, row: int | None = None, line: int | None = None):
+        super().__init__(message)
+        self.message, self.row, self.line = message, row, line
+
+    def where(self) -> str:
+        if self.row is not None:
+            return f"row {self.row} (line {self.line})"
+        return f"line {self.line}" if self.line is not None else ""
+
+
+@dataclass(frozen=True)
+class LossTable:
+    """A full grid of loss-torque magnitudes T[i][j][k] at (omega[i], Fr[j], Fa[k]), SI."""
+
+    omega: tuple[float, ...]
+    Fr: tuple[float, ...]
+    Fa: tuple[float, ...]
+    T: tuple[float, ...]  # flattened, Fa fastest
+
+    def factory_params(self, eps: float = EPS_SPEED) -> dict[str, float]:
+        """The keyword floats of `map_torque` (axes and values, in order by zero-padded keys)."""
+        out = {"eps": float(eps), "nw": float(len(self.omega)), "nr": float(len(self.Fr)),
+               "na": float(len(self.Fa))}
+        for prefix, seq in (("w", self.omega), ("r", self.Fr), ("a", self.Fa), ("t", self.T)):
+            out.update({f"{prefix}{i:06d}": float(v) for i, v in enumerate(seq)})
+        return out
+
+
+def load_loss_table(path: str | Path) -> LossTable:
+    """Read and validate a loss table. Raises TableError naming the row.
+
+    Format (CSV, `#` comment lines and blank lines allowed anywhere):
+      header row     `omega,Fr,Fa,T` (any order; `Fr` and/or `Fa` may be left out: the loss then
+                     does not depend on that load)
+      unit row       one unit per column, any unit of bgdsl's unit syntax with the right
+                     dimension: omega `rad/s` or `rpm`; Fr, Fa `N` or `kN`; T `N*m` or `N*mm`
+      data rows      the full grid, Fa varying fastest, then Fr, then omega, every axis strictly
+                     increasing and ≥ 0; T is the magnitude of the loss torque at speed |omega|
+                     under loads |Fr|, |Fa| (≥ 0); no NaN or infinite value.
+    """
+    from bgdsl.paths import MAX_TABLE_BYTES, InputRefused, read_text
+    from bgdsl.units import UnitError, parse_unit
+
+    try:
+        content = read_text(path, MAX_TABLE_BYTES)  # a regular file, bounded, UTF-8
+    except OSError as exc:
+        raise TableError(f"cannot read the file ({exc.strerror or exc})") from None
+    except InputRefused as exc:
+        raise TableError(exc.message if exc.line else f"the file is not read: {exc.message}",
+                         line=exc.line) from None
+    lines = [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+    if len(lines) < 3:
+        raise TableError("a loss table needs a header row, a unit row and at least one data row")
+    (hl, header), (ul, units) = lines[0], lines[1]
+    names = [c.strip() for c in header.split(",")]
+    unknown = [c for c in names if c not in _TABLE_COLUMNS]
+    if unknown or len(set(names)) != len(names) or "omega" not in names or "T" not in names:
+        raise TableError(f"the header must name the columns omega, Fr, Fa, T (omega and T required, "
+                         f"each once); it is `{header.strip()[:80]}`", line=hl)
+    unit_cells = [c.strip() for c in units.split(",")]
+    if len(unit_cells) != len(names):
+        raise TableError(f"the unit row has {len(unit_cells)} cells for {len(names)} columns", line=ul)
+    factors = []
+    for name, unit in zip(names, unit_cells):
+        try:
+            factor, dim, offset = parse_unit(unit)
+        except UnitError as exc:
+            raise TableError(f"column {name}: {exc.message}", line=ul) from None
+        want = parse_unit(_TABLE_COLUMNS[name])[1]
+        if dim != want or offset:
+            raise TableError(f"column {name} is in `{unit}` ({dim}); it needs a unit of {want} "
+                             f"(e.g. {_TABLE_COLUMNS[name]})", line=ul)
+        factors.append(factor)
+    col = {n: i for i, n in enumerate(names)}
+    rows: list[tuple[float, float, float, float, int, int]] = []
+    for r, (ln, raw) in enumerate(lines[2:], start=1):
+        cells = [c.strip() for c in raw.split(",")]
+        if len(cells) != len(names):
+            raise TableError(f"{len(cells)} cells for {len(names)} columns", r, ln)
+        vals = []
+        for name, cell, factor in zip(names, cells, factors):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise TableError(f"column {name}: `{cell}` is not a number", r, ln) from None
+            if not math.isfinite(v):
+                raise TableError(f"column {name}: {cell} (NaN or infinite values are not allowed)", r, ln)
+            if v < 0:
+                raise TableError(f"column {name}: {cell} is negative (the table holds |omega|, |Fr|, "
+                                 "|Fa| and the loss magnitude)", r, ln)
+            vals.append(v * factor)
+        w, fr, fa = (vals[col[n]] if n in col else 0.0 for n in ("omega", "Fr", "Fa"))
+        rows.append((w, fr, fa, vals[col["T"]], r, ln))
+    if len(rows) > MAP_MAX_POINTS:
+        raise TableError(f"{len(rows)} grid points; at most {MAP_MAX_POINTS} (coarsen the table)")
+    # axis sizes from the leading runs: Fa fastest, then Fr, then omega
+    na = next((i for i, row in enumerate(rows) if row[:2] != rows[0][:2]), len(rows))
+    nra = next((i for i, row in enumerate(rows) if row[0] != rows[0][0]), len(rows))
+    axes = {"Fa": [row[2] for row in rows[:na]], "Fr": [rows[i][1] for i in range(0, nra, na)],
+            "omega": [rows[i][0] for i in range(0, len(rows), nra)]}
+    for name, pos, step in (("Fa", 2, 1), ("Fr", 1, na), ("omega", 0, nra)):
+        axis = axes[name]
+        for i in range(1, len(axis)):
+            if not axis[i] > axis[i - 1]:
+                row = rows[i * step]
+                raise TableError(f"the {name} axis is not strictly increasing: {name} = {row[pos]:g} "
+                                 f"after {axis[i - 1]:g} (SI); the rows must run through the full grid "
+                                 "with Fa varying fastest, then Fr, then omega", row[4], row[5])
+    nw, nr = len(axes["omega"]), len(axes["Fr"])
+    for idx, row in enumerate(rows):
+        iw, rest = divmod(idx, nr * na)
+        ir, ia = divmod(rest, na)
+        if iw >= nw or row[:3] != (axes["omega"][iw], axes["Fr"][ir], axes["Fa"][ia]):
+            exp_ = (f"omega = {axes['omega'][iw]:g}, Fr = {axes['Fr'][ir]:g}, Fa = {axes['Fa'][ia]:g}"
+                    if iw < nw else "no further row")
+            raise TableError(f"not a full grid: expected {exp_} (SI) here, found omega = {row[0]:g}, "
+                             f"Fr = {row[1]:g}, Fa = {row[2]:g} (Fa varies fastest, then Fr, then omega)",
+                             row[4], row[5])
+    if len(rows) != nw * nr * na:
+        last = rows[-1]
+        raise TableError(f"not a full grid: {len(rows)} rows for {nw} × {nr} × {na} grid points",
+                         last[4], last[5])
+    if nw < 2:
+        raise TableError("the omega axis needs at least two speeds")
+    return LossTable(tuple(axes["omega"]), tuple(axes["Fr"]), tuple(axes["Fa"]), tuple(r[3] for r in rows))
+
+
+def write_loss_table(path: str | Path, omega: Sequence[float], Fr: Sequence[float], Fa: Sequence[float],
+                     moment: Callable[[float, float, float], float], comment: str = "") -> None:
+    """Write a loss table in SI (rad/s, N, N·m) on the grid omega × Fr × Fa from `moment(ω, Fr, Fa)`."""
+    lines = [f"# {ln}" for ln in comment.splitlines()]
+    lines += ["omega,Fr,Fa,T", "rad/s,N,N,N*m"]
+    lines += [f"{w!r},{r!r},{a!r},{moment(w, r, a)!r}" for w in omega for r in Fr for a in Fa]
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def map_torque(**kw: float) -> Callable[[float, float, float], float]:
+    """Factory of the run-time law of `bearing.map`: trilinear in (|ω|, |Fr|, |Fa|), clamped at the
+    grid's edges, times tanh(ω/ε). Parameters as `LossTable.factory_params`."""
+    eps = kw["eps"]
+    sizes = [int(kw["nw"]), int(kw["nr"]), int(kw["na"])]
+    axes = [[kw[f"{p}{i:06d}"] for i in range(n)] for p, n in zip("wra", sizes)]
+    vals = [kw[f"t{i:06d}"] for i in range(sizes[0] * sizes[1] * sizes[2])]
+    # an axis with one value becomes two equal layers, so that the code below has no special case
+    for ax in (2, 1):
+        if sizes[ax] == 1:
+            axes[ax] = [axes[ax][0], axes[ax][0] + 1.0]
+            outer, inner = (sizes[0] * sizes[1], 1) if ax == 2 else (sizes[0], sizes[2])
+            vals = [v for o in range(outer) for v in (vals[o * inner:(o + 1) * inner] * 2)]
+            sizes[ax] = 2
+    nr, na = sizes[1], sizes[2]
+    inv = [[1.0 / (a[i + 1] - a[i]) for i in range(len(a) - 1)] for a in axes]
+    (ws, rs, as_), (iws, irs, ias) = axes, inv
+    w0, wn, r0, rn, a0, an = ws[0], ws[-1], rs[0], rs[-1], as_[0], as_[-1]
+    lw, lr, la = len(ws) - 2, len(rs) - 2, len(as_) - 2
+    tanh = math.tanh
+    inv_eps = 1.0 / eps
+    s_r, s_w = na, nr * na
+
+    def torque(w: float, Fr: float, Fa: float) -> float:
+        # the three axis lookups are written out, not a helper: this runs for every bearing at
+        # every RHS evaluation, and a call per axis costs more than the interpolation itself
+        x = w if w >= 0.0 else -w
+        if x <= w0:
+            i, u = 0, 0.0
+        elif x >= wn:
+            i, u = lw, 1.0
+        else:
+            i = bisect_right(ws, x) - 1
+            u = (x - ws[i]) * iws[i]
+        x = Fr if Fr >= 0.0 else -Fr
+        if x <= r0:
+            j, v = 0, 0.0
+        elif x >= rn:
+            j, v = lr, 1.0
+        else:
+            j = bisect_right(rs, x) - 1
+            v = (x - rs[j]) * irs[j]
+        x = Fa if Fa >= 0.0 else -Fa
+        if x <= a0:
+            k, s = 0, 0.0
+        elif x >= an:
+            k, s = la, 1.0
+        else:
+            k = bisect_right(as_, x) - 1
+            s = (x - as_[k]) * ias[k]
+        b = i * s_w + j * s_r + k
+        c00 = vals[b] + s * (vals[b + 1] - vals[b])
+        c01 = vals[b + s_r] + s * (vals[b + s_r + 1] - vals[b + s_r])
+        b += s_w
+        c10 = vals[b] + s * (vals[b + 1] - vals[b])
+        c11 = vals[b + s_r] + s * (vals[b + s_r + 1] - vals[b + s_r])
+        c0 = c00 + v * (c01 - c00)
+        return (c0 + u * (c10 + v * (c11 - c10) - c0)) * tanh(w * inv_eps)
+
+    return torque
+
+
+# ---------------------------------------------------------------------------------- expansion
