@@ -240,7 +240,7 @@ class CosimSpec:
     # (label, effort port, flow port of the unit — one its input, one its output —, the 1D element
     # on the bond, sign: +1 if the bond's power e·f goes into the unit, −1 if out of it; the 1D
     # element's ledger energy is energy into the unit, so sign × it is the bond's energy)
-    bonds: tuple[tuple, ...] = ()
+    bonds: tuple[tuple[str, str, str, str, float], ...] = ()
     span: Span | None = None
 
 
@@ -257,7 +257,7 @@ class BondGraph:
     cosim: Mapping[str, CosimSpec] = field(default_factory=dict)  # co-simulated instances
     holds: Mapping[str, str] = field(default_factory=dict)  # FInput name → loop-breaker ("previous", …)
     postprocessed: Mapping[str, str] = field(default_factory=dict)  # R run lossless → its shadow loss signal
-    loop_breakers: tuple[dict, ...] = ()  # every `via` with how it was applied (run summary)
+    loop_breakers: tuple[dict[str, object], ...] = ()  # every `via` with how it was applied (run summary)
 
     def bonds_of(self) -> dict[str, list[FlatBond]]:
         out: dict[str, list[FlatBond]] = {name: [] for name in self.elements}

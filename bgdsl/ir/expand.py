@@ -15,8 +15,9 @@ states a built-in may add outside the bond graph: they carry no power, so the le
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from pathlib import Path
+from typing import Protocol
 
 from bgdsl.diagnostics import CompileError, Diagnostic, error
 from bgdsl.ir import bondgraph as bg
@@ -29,8 +30,20 @@ class ExpandError(Exception):
     """Raised by an implementation for a bad parameter value (becomes an EU003 diagnostic)."""
 
 
+class FlatTables(Protocol):
+    """What an `ExpandContext` writes into: the flat tables of the elaboration under way (the
+    compiler's elaborator, which this layer may not import)."""
+
+    elements: dict[str, bg.FlatElement]
+    bonds: list[bg.FlatBond]
+    signals: dict[str, bg.FlatSignal]
+    filters: dict[str, bg.FlatFilter]
+    instances: dict[str, bg.Instance]
+    cosim: dict[str, bg.CosimSpec]
+
+
 class ExpandContext:
-    def __init__(self, elaborator, name: str, span: Span, params: Mapping[str, object],
+    def __init__(self, elaborator: FlatTables, name: str, span: Span, params: Mapping[str, object],
                  ports: Mapping[str, str], inputs: Mapping[str, str], outputs: Mapping[str, str],
                  owner: str, base_dir: Path | None = None, component_dir: Path | None = None):
         self._el = elaborator
@@ -146,7 +159,7 @@ class ExpandContext:
         return bg.FInput(f"{self.name}.{output}")
 
     def cosim_unit(self, kind: str, params: Mapping[str, float], sends: Mapping[str, bg.FExpr],
-                   receives: tuple[str, ...], bonds: tuple[tuple, ...] = ()) -> None:
+                   receives: tuple[str, ...], bonds: tuple[tuple[str, str, str, str, float], ...] = ()) -> None:
         """Declare that this instance runs in its own solver (see bgdsl.ir.bondgraph.CosimSpec).
         What it sends becomes a named 1D signal each (`<instance>~send.<input>`), so the generated
         code computes it with everything else."""
@@ -180,7 +193,7 @@ def source_dir(span: Span | None) -> Path:
     return Path(span.path).resolve().parent
 
 
-def fail_unknown(ctx: ExpandContext, what: str, value: object, choices) -> CompileError:
+def fail_unknown(ctx: ExpandContext, what: str, value: object, choices: Collection[str]) -> CompileError:
     from bgdsl.names import did_you_mean
 
     return ctx.fail(f"unknown {what} `{value}`", did_you_mean(str(value), choices)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import TypeVar
 
 from bgdsl.ir.callables import Callables
 from bgdsl.syntax import ast
@@ -69,5 +70,9 @@ class Program:
         return tuple(reversed(chain))
 
 
-def frozen(d: dict) -> Mapping:
+_K = TypeVar("_K")
+_V = TypeVar("_V")
+
+
+def frozen(d: Mapping[_K, _V]) -> Mapping[_K, _V]:
     return MappingProxyType(dict(d))

@@ -20,9 +20,14 @@ import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
+from typing import TYPE_CHECKING, cast
 
 from bgdsl.cache import warn
 from bgdsl.diagnostics import Diagnostic, Note, error
+from bgdsl.syntax import ast
+
+if TYPE_CHECKING:
+    from bgdsl.ir.program import ComponentType
 
 ENTRY_POINT_GROUP = "bgdsl.implementations"
 #: Names (comma-separated, or `*`) that plug-ins may take over from a built-in or another plug-in.
@@ -81,7 +86,7 @@ class Implementation:
         object.__setattr__(self, "params", tuple(specs))
         object.__setattr__(self, "specs", {**specs, **self.specs})
 
-    def check_interface(self, ctype, fid) -> list[Diagnostic]:
+    def check_interface(self, ctype: ComponentType, fid: ast.Fidelity) -> list[Diagnostic]:
         """Compare with the component's declared interface: same ports, domains, causality, signals."""
         out: list[Diagnostic] = []
         decl = ctype.decl
@@ -116,7 +121,9 @@ class Implementation:
         for name in ctype.outputs:
             if name not in self.outputs:
                 out.append(error("ER017", f"{where} does not provide output `{name}`", fid.span))
+        assert isinstance(fid.impl, ast.BuiltinRef)  # only a built-in fidelity names an implementation
         given = {a.name for a in fid.impl.args if a.name is not None}
+        names = cast("tuple[str, ...]", self.params)  # __post_init__ has normalised them to names
         for a in fid.impl.args:
             if a.name is None:
                 out.append(error("ER007", f"arguments of `{self.name}` must be named", a.span))
@@ -124,8 +131,8 @@ class Implementation:
                 from bgdsl.names import did_you_mean
 
                 out.append(error("ER007", f"`{self.name}` has no parameter `{a.name}`", a.name_span,
-                                 help=did_you_mean(a.name, self.params)
-                                 or f"its parameters are {', '.join(self.params) or 'none'}"))
+                                 help=did_you_mean(a.name, names)
+                                 or f"its parameters are {', '.join(names) or 'none'}"))
         for name in self.required:
             if name not in given:
                 out.append(error("ER011", f"`{self.name}` needs parameter `{name}`", fid.impl.span))
@@ -189,7 +196,7 @@ def registry() -> Mapping[str, Implementation]:
         _ORIGINS.update({impl.name: BUILTIN for impl in impls})
         _EXTERN_MODULES.add(mod_name)
     try:
-        eps = metadata.entry_points(group=ENTRY_POINT_GROUP)
+        eps: Iterable[metadata.EntryPoint] = metadata.entry_points(group=ENTRY_POINT_GROUP)
     except Exception:  # a broken plug-in environment must not stop the compiler
         eps = ()
     for ep in eps:
