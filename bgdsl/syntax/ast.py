@@ -43,9 +43,12 @@ class Ref:
         return ".".join(self.parts)
 
 
+ArithOp = Literal["+", "-", "*", "/", "^"]
+
+
 @dataclass(frozen=True, slots=True)
 class BinOp:
-    op: Literal["+", "-", "*", "/", "^"]
+    op: ArithOp
     left: Expr
     right: Expr
     span: Span

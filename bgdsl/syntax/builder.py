@@ -19,10 +19,11 @@ import contextvars
 import re
 import sys
 from collections.abc import Callable
+from typing import cast
 
 import lark
 from lark import Lark, Token
-from lark.grammar import Rule
+from lark.grammar import Rule, Terminal
 
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import SourceFile, Span
@@ -82,6 +83,7 @@ class AstBuilder:
         return Span(self.source, meta.start_pos, meta.end_pos)
 
     def _tok(self, tok: Token) -> Span:
+        assert tok.start_pos is not None and tok.end_pos is not None  # the lexer's tokens carry both
         return Span(self.source, tok.start_pos, tok.end_pos)
 
     def _name(self, tok: Token) -> str:
@@ -104,6 +106,7 @@ class AstBuilder:
                 if nxt in _ESCAPES:
                     out.append(_ESCAPES[nxt])
                 else:
+                    assert tok.start_pos is not None  # the lexer's tokens carry it
                     start = tok.start_pos + 1 + i
                     self.diagnostics.append(error(
                         "ES012", f"unknown escape `\\{nxt}` in a string", Span(self.source, start, start + 2),
@@ -122,6 +125,7 @@ class AstBuilder:
         unit = text[len(num_text):].strip() or None
         span = self._tok(tok)
         if not _NUMBER.fullmatch(num_text):
+            assert tok.start_pos is not None  # the lexer's tokens carry it
             self.diagnostics.append(error(
                 "ES004", f"malformed number `{num_text}`",
                 Span(self.source, tok.start_pos, tok.start_pos + len(num_text)),
@@ -444,7 +448,7 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
     nones = 0
     for i, sym in enumerate(expansion):
         nones += counts[i]
-        if not (sym.is_term and sym.filter_out):  # anonymous tokens ("param", "(") are dropped
+        if not (isinstance(sym, Terminal) and sym.filter_out):  # anonymous tokens ("param", "(") are dropped
             include.append((i, not sym.is_term and sym.name.startswith("_"), nones))
             nones = 0
     trailing = nones + counts[len(expansion)]
@@ -479,12 +483,12 @@ def _rule_callback(rule: Rule) -> Callable[[list], object]:
                 if not splice:
                     kids.append(c.value)
                 elif kids:
-                    kids += c.value
+                    kids += cast("list[object]", c.value)  # a `_rule`'s value is its list
                 else:
                     # Take over a leading `_rule`'s list instead of copying it, as lark does: the
                     # body of a file is such a left-recursive list, and copying it would make
                     # parsing quadratic. The list belongs to no one else.
-                    kids = c.value
+                    kids = cast("list[object]", c.value)
             else:
                 kids.append(c)
         if trailing:

@@ -30,14 +30,14 @@ from bgdsl.syntax import ast
 BALANCE_FROM = 16
 
 _FAMILY = {"+": "add", "-": "add", "*": "mul", "/": "mul"}
-_FLIP = {"+": "-", "-": "+", "*": "/", "/": "*"}
+_FLIP: dict[str, ast.ArithOp] = {"+": "-", "-": "+", "*": "/", "/": "*"}
 
 
 @dataclass
 class _Part:
     """A group of consecutive operands, joined to what precedes it by `join` (None: the first)."""
 
-    join: str | None
+    join: ast.ArithOp | None
     node: ast.Expr
     count: int
     depth: int
@@ -52,7 +52,7 @@ class _Chain:
     depth: int = 0
 
 
-def _merged_join(first: str | None, second: str, family: str) -> str | None:
+def _merged_join(first: ast.ArithOp | None, second: ast.ArithOp, family: str) -> ast.ArithOp | None:
     """The operator inside the group `(A second B)` joined by `first`; None if no group is exact."""
     if first in (None, "+", "*"):
         return second
@@ -86,7 +86,7 @@ class Chains:
                 stack += [(a.value, level + 1) for a in node.args]
         return best
 
-    def binop(self, left: ast.Expr, op: str, right: ast.Expr, span: Span) -> tuple[ast.Expr, int]:
+    def binop(self, left: ast.Expr, op: ast.ArithOp, right: ast.Expr, span: Span) -> tuple[ast.Expr, int]:
         family = _FAMILY.get(op)
         plain = ast.BinOp(op, left, right, span)
         if family is None:
@@ -101,6 +101,7 @@ class Chains:
         chain.parts.append(_Part(op, right, 1, right_depth))
         chain.length += 1
         self._merge(chain.parts, family)
+        node: ast.Expr
         if chain.length < BALANCE_FROM:
             node, chain.depth = plain, 1 + max(chain.depth, right_depth)
         else:
@@ -114,6 +115,7 @@ class Chains:
         """Join the last two groups while they are equally large (a binary counter)."""
         while len(parts) >= 2 and parts[-1].count == parts[-2].count:
             a, b = parts[-2], parts[-1]
+            assert b.join is not None  # only the first part has no join
             join = _merged_join(a.join, b.join, family)
             if join is None:
                 return
@@ -128,6 +130,7 @@ class Chains:
         for k, part in enumerate(parts[1:], start=2):
             where = span if k == len(parts) else Span(span.source, parts[0].node.span.start,
                                                        part.node.span.end)
+            assert part.join is not None  # only the first part has no join
             node = ast.BinOp(part.join, node, part.node, where)
             depth = 1 + max(depth, part.depth)
         return node, depth

@@ -15,6 +15,7 @@ import re
 from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
+from typing import cast
 
 from lark import Lark, Token
 from lark.exceptions import (
@@ -136,7 +137,7 @@ def _syntax_diagnostic(source: SourceFile, exc: UnexpectedInput, parsed: str | N
     parsed (the source with statements already reported blanked out; same offsets)."""
     text = source.text
     if isinstance(exc, UnexpectedCharacters):
-        pos = exc.pos_in_stream
+        pos = cast(int, exc.pos_in_stream)  # lark's class default is None; this subclass sets the offset
         ch = text[pos] if pos < len(text) else ""
         span = Span(source, pos, pos + 1)
         if ch == '"':
@@ -324,7 +325,9 @@ def parse_source(source: SourceFile) -> tuple[ast.Module | None, list[Diagnostic
     parser = lark_parser()
     diags: list[Diagnostic] = []
     text = source.text
-    header_at = re.search(r"\S", _without_comments(text)).start()  # `model`/`library`: checked above
+    header = re.search(r"\S", _without_comments(text))
+    assert header is not None  # `model`/`library`: checked above
+    header_at = header.start()
     for _ in range(MAX_SYNTAX_ERRORS + 1):
         # A fresh builder per attempt: an attempt that stops at a syntax error has built part of
         # the AST already, and its diagnostics must not be reported.
