@@ -595,7 +595,7 @@ def _lookup(name: str) -> _Atom:
         q1 = ureg.Quantity(1.0, unit).to_base_units()
         q2 = ureg.Quantity(2.0, unit).to_base_units()
         offset = float(q0.magnitude)
-        base_items = list(q1.unit_items())
+        base_items = cast("list[tuple[str, float]]", list(q1.unit_items()))  # pint types exponents as any number
         si1, si2 = float(q1.magnitude), float(q2.magnitude)
     except Exception as exc:
         raise UnitError(f"cannot convert unit `{name}` to SI: {exc}") from None
@@ -615,7 +615,7 @@ def _lookup(name: str) -> _Atom:
         # For an offset unit si(1) - si(0) is inexact (274.15 - 273.15); pint's root-unit scale is
         # exact and, for temperatures, already in the SI base unit kelvin.
         factor = si1 - offset
-        root_factor, _ = ureg.get_root_units(unit)
+        root_factor, _ = cast("tuple[float, object]", ureg.get_root_units(unit))  # pint: any number type
         if math.isclose(float(root_factor), factor, rel_tol=1e-9):
             factor = float(root_factor)
     if not math.isclose(si2 - offset, 2.0 * factor, rel_tol=1e-9, abs_tol=0.0):

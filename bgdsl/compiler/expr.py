@@ -34,6 +34,7 @@ import math
 from collections.abc import Callable
 from contextvars import ContextVar
 from dataclasses import dataclass
+from typing import overload
 
 from bgdsl.diagnostics import Diagnostic, Note, error
 from bgdsl.ir.callables import LoadedTable, active
@@ -177,6 +178,10 @@ def finite(value: float, inputs: list[float], span: Span, what: str) -> float:
     return value
 
 
+@overload
+def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value]) -> Value: ...
+@overload
+def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value | Unknown]) -> Value | Unknown: ...
 def evaluate(expr: ast.Expr, lookup: Callable[[ast.Ref], Value | Unknown]) -> Value | Unknown:
     """Evaluate `expr`; names go through `lookup` (which raises ExprError for unknown names).
     `UNKNOWN` is returned only where `lookup` returned it for some name."""
@@ -339,7 +344,8 @@ def check_function(fn: ast.Function) -> list[Diagnostic]:
     units of the signature, names and dimensions inside, recursion, repeated names."""
     seen: dict[str, Span] = {}
     diags: list[Diagnostic] = []
-    for item in (*fn.params, *fn.locals):
+    items: tuple[ast.FuncParam | ast.Local, ...] = (*fn.params, *fn.locals)
+    for item in items:
         if item.name in seen:
             diags.append(error("ER002", f"duplicate name `{item.name}` in function `{fn.name}`", item.name_span,
                                notes=[Note(f"`{item.name}` is first defined here", seen[item.name])],
@@ -476,10 +482,10 @@ def _call(expr: ast.Call, lookup: Callable[[ast.Ref], Value | Unknown]) -> Opera
         if user is not None:
             return user
         env = active()
-        known = [*FUNCTIONS, *env.functions, *env.tables]
+        callable_names = [*FUNCTIONS, *env.functions, *env.tables]
         raise ExprError("EU003", f"unknown function `{expr.func}`", expr.func_span,
-                        help=did_you_mean(expr.func, known) or
-                        f"the functions are {', '.join(sorted(known))}")
+                        help=did_you_mean(expr.func, callable_names) or
+                        f"the functions are {', '.join(sorted(callable_names))}")
     for arg in expr.args:
         if arg.name is not None:
             raise ExprError("EU003", f"`{expr.func}` takes no named arguments", arg.span)

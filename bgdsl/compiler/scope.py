@@ -104,11 +104,11 @@ class ParamScope:
         except RecursionError:
             if len(self._active) > 1:  # let it unwind to the outermost parameter, then report it once
                 raise
-            exc = _TooDeep("EU003", f"parameter `{name}` depends on a chain of parameters too deep to "
-                           "evaluate", self.params[name].name_span,
-                           help="shorten the chain of parameters defined in terms of each other")
-            self._errors[name] = exc
-            raise exc from None
+            too_deep = _TooDeep("EU003", f"parameter `{name}` depends on a chain of parameters too deep to "
+                                "evaluate", self.params[name].name_span,
+                                help="shorten the chain of parameters defined in terms of each other")
+            self._errors[name] = too_deep
+            raise too_deep from None
         finally:
             self._active.pop()
         self._values[name] = result

@@ -25,7 +25,7 @@ from bgdsl.ir.tables import MAX_AXES, OUTSIDE_POLICIES, TableData
 from bgdsl.paths import CONFINE_HELP, confinement, table_refusal
 from bgdsl.source import SourceFile, SourceReadError, Span, read_source
 from bgdsl.syntax import ast
-from bgdsl.units import UnitError, parse_unit
+from bgdsl.units import Dim, UnitError, parse_unit
 
 _HEADER_CELL = re.compile(r"^\s*([A-Za-z_][A-Za-z_0-9]*)\s*\[([^\]]*)\]\s*$")
 _MAX_CELL_ERRORS = 10  # after this many bad cells the rest of the file tells nothing new
@@ -67,7 +67,7 @@ def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None,
                             help=f"write `outside` {' | '.join(OUTSIDE_POLICIES)}")]
     path = base_dir / decl.path
     source = decl.path_span.source if decl.path_span is not None else None
-    root = Path(source.root) if source is not None and getattr(source, "root", "") else base_dir
+    root = Path(source.root) if source is not None and source.root else base_dir
     for code, refused, hint in (("ER052", table_refusal(decl.path), "save the table as CSV text with a .csv name"),
                                 ("ER050", confinement(decl.path, path, root), CONFINE_HELP)):
         if refused:  # refused before it is opened: nothing of it is read or quoted
@@ -96,7 +96,7 @@ def load_table(decl: ast.TableDecl, base_dir: Path) -> tuple[LoadedTable | None,
     return LoadedTable(data, tuple(h[2] for h in header[:-1]), header[-1][2], decl), []
 
 
-def _header(rows: _Rows) -> tuple[list[tuple[str, float, object, float, str]], list[Diagnostic]]:
+def _header(rows: _Rows) -> tuple[list[tuple[str, float, Dim, float, str]], list[Diagnostic]]:
     """(name, factor, dimension, offset, unit text) per column."""
     out, diags = [], []
     cells = rows.lines[0][1]
