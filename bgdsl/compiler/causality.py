@@ -30,10 +30,11 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import cast
 
 from bgdsl.compiler.userline import at_owner
 from bgdsl.diagnostics import CompileError, Diagnostic, Note, error, warning
-from bgdsl.ir.bondgraph import BondGraph, FlatBond
+from bgdsl.ir.bondgraph import BondGraph, FlatBond, FlatElement
 
 STORAGE = ("C", "I")
 EFFORT_SOURCES = ("Se", "MSe")
@@ -94,7 +95,8 @@ def assign_causality(graph: BondGraph) -> CausalGraph:
             f"(around {', '.join(f'`{n}`' for n in names[:6])})", first.span,
             help="resistors between junctions without storage close algebraic loops; "
                  "a small compliance or inertia makes the model explicit"), graph.instances, _bond_owner(graph, first)))
-    return CausalGraph(graph, tuple(state.recv), tuple(derivative), tuple(arbitrary), tuple(warns), dependent)
+    recv = cast("list[str]", state.recv)  # _arbitrary has given every bond a receiver
+    return CausalGraph(graph, tuple(recv), tuple(derivative), tuple(arbitrary), tuple(warns), dependent)
 
 
 def _fixed_causalities(state: _State) -> None:
@@ -303,7 +305,7 @@ def _junction_conflict(state: _State, name: str, culprits: list[FlatBond], what:
     el = state.g.elements[name]
     origins = [state.origin[b.index] for b in culprits]
     state.tainted.update(o for o in origins if o)
-    kinds = [state.g.elements[o].kind if o in state.g.elements else None for o in origins]
+    kinds = [state.g.elements[o].kind if o is not None and o in state.g.elements else None for o in origins]
     j = "0-junction" if el.kind == "0" else ("port" if el.kind == "port" else "1-junction")
     if not culprits:
         state.diags.append(error(
@@ -343,7 +345,7 @@ def _port_causality(state: _State, port: str) -> str | None:
 def _conflict_on_bond(state: _State, b: FlatBond, receiver: str, origin: str) -> Diagnostic:
     prev = state.origin[b.index]
     state.tainted.update(o for o in (prev, origin) if o)
-    els = state.g.elements
+    els = cast("Mapping[str | None, FlatElement]", state.g.elements)  # prev may be None: `in` tests guard it
     kind_of = {o: els[o].kind for o in (prev, origin) if o in els}
     notes = [Note(f"`{prev}` already fixed it the other way", els[prev].span)] if prev in els else []
     # two sources of the same kind meeting through a junction of the kind that shares their variable
@@ -383,6 +385,7 @@ def _derivative(state: _State, name: str, b: FlatBond) -> Diagnostic:
     kind = "inertia" if el.kind == "I" else "compliance"
     if other is not None and other.kind == "port":
         # not a dependent storage of the model: the component's declared port causality forces it
+        assert origin is not None  # `other` was looked up by it
         fixed = _port_causality(state, origin) or "fixed"
         sets = "effort" if el.kind == "C" else "flow"
         between = "a resistance or inertia" if el.kind == "C" else "a resistance or compliance"
@@ -412,6 +415,7 @@ def _derivative(state: _State, name: str, b: FlatBond) -> Diagnostic:
 
 def _inverted(state: _State, name: str, b: FlatBond) -> Diagnostic:
     el = state.g.elements[name]
+    assert el.law is not None  # only an element with a law can need it inverted
     kw, var, _ = el.law
     need = "f" if kw == "e" else "e"
     return error("EC005", f"the law of `{name}` gives {kw} from {var}, but its causality needs {need} from "

@@ -26,6 +26,7 @@ from bgdsl.compiler.dependent import resolve_dependent
 from bgdsl.compiler.userline import at_owner
 from bgdsl.diagnostics import CompileError, Diagnostic, error, warning
 from bgdsl.ir import bondgraph as bg
+from bgdsl.source import Span
 
 C = bg.FConst
 
@@ -35,7 +36,7 @@ class Assignment:
     target: str
     expr: bg.FExpr  # variables appear as FSig(<variable name>)
     element: str  # the element whose equation this is
-    span: object = None
+    span: Span | None = None
 
 
 @dataclass(frozen=True)
@@ -159,6 +160,7 @@ class _Builder:
         if k in ("TF", "MTF", "GY", "MGY"):
             b1 = next(b for b in bonds if b.dst == name)
             b2 = next(b for b in bonds if b.src == name)
+            assert el.value is not None  # a two-port always has its modulus
             m = self.sub(el.value)
             e1, f1, e2, f2 = (bg.FSig(f"e{b1.index}"), bg.FSig(f"f{b1.index}"), bg.FSig(f"e{b2.index}"),
                               bg.FSig(f"f{b2.index}"))
@@ -180,8 +182,10 @@ class _Builder:
         e, f = f"e{b.index}", f"f{b.index}"
         value = self.sub(el.value) if el.value is not None else None
         if k in ("Se", "MSe"):
+            assert value is not None  # no law: elaboration has given it its linear value
             self.put(e, value, name)
         elif k in ("Sf", "MSf"):
+            assert value is not None  # no law: elaboration has given it its linear value
             self.put(f, value, name)
         elif k in ("C", "I"):
             x = var_name("x", name)
@@ -199,6 +203,7 @@ class _Builder:
                     return
                 self.put(out_var, self.sub(expr, bg.FSig(x)), name)
             else:
+                assert value is not None  # no law: elaboration has given it its linear value
                 self.put(out_var, bg.FBin("/", bg.FSig(x), value), name)
             self.states.append(State(x, name, "q" if k == "C" else "p", el.initial, bg.FSig(state_in)))
         elif k in ("R", "MR"):
@@ -208,8 +213,10 @@ class _Builder:
                 target, given = (e, f) if kw == "e" else (f, e)
                 self.put(target, self.sub(expr, bg.FSig(given)), name)
             elif imposes_effort:
+                assert value is not None  # no law: elaboration has given it its linear value
                 self.put(e, bg.FBin("*", value, bg.FSig(f)), name)
             else:
+                assert value is not None  # no law: elaboration has given it its linear value
                 self.put(f, bg.FBin("/", bg.FSig(e), value), name)
 
     def junction(self, name: str, kind: str, bonds: list[bg.FlatBond]) -> None:
