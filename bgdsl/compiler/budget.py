@@ -16,6 +16,7 @@ import math
 import os
 from collections.abc import Mapping
 from types import SimpleNamespace
+from typing import cast
 
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import Span
@@ -48,9 +49,10 @@ def max_output_bytes() -> int:
 
 def output_points(settings: Mapping[str, object]) -> float:
     """Rows of the time series for evaluated `simulate` settings (SI), as a float (it may be huge)."""
-    t0 = float(settings.get("t_start", 0.0) or 0.0)
-    t1 = float(settings.get("t_end", 1.0) or 1.0)
-    step = settings.get("output_step")
+    # the times are numbers: the settings check has refused anything else
+    t0 = float(cast("float | None", settings.get("t_start", 0.0)) or 0.0)
+    t1 = float(cast("float | None", settings.get("t_end", 1.0)) or 1.0)
+    step = cast("float | None", settings.get("output_step"))
     if step is None or not float(step) > 0:
         return DEFAULT_OUTPUT_INTERVALS + 1.0
     return math.floor((t1 - t0) / float(step)) + 2.0  # the grid always ends at t_end: one more point

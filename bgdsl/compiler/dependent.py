@@ -198,6 +198,8 @@ def resolve_dependent(cg: CausalGraph, assigns: dict, states: list,
     derivs: dict[str, tuple[dict[str, float], bg.FExpr | None]] = {}
     for name in names:
         i = index[name]
+        gain_i = gain[name]
+        assert gain_i is not None  # the loop above refused every name without a constant gain
         try:
             for x, k in k_rows[name].items():
                 if x not in derivs:
@@ -205,8 +207,8 @@ def resolve_dependent(cg: CausalGraph, assigns: dict, states: list,
                 a, r = derivs[x]
                 for tear, coef in a.items():
                     d = next(nm for nm in names if unknown[nm] == tear)
-                    m[i, index[d]] += gain[name] * k * coef
-                rest[i] = _add(rest[i], _scale(r, gain[name] * k))
+                    m[i, index[d]] += gain_i * k * coef
+                rest[i] = _add(rest[i], _scale(r, gain_i * k))
         except (_NotRigid, ValueError, ZeroDivisionError, OverflowError):
             raise CompileError([cg.dependent[name]]) from None
     lhs = np.eye(n) - m

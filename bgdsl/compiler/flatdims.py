@@ -31,7 +31,7 @@ def bond_dims(graph: BondGraph) -> list[tuple[Dim | None, Dim | None]]:
         if el.kind in ("0", "1", "port"):
             for a, b in zip(bonds, bonds[1:]):
                 relate(a.index, b.index, one, 1)
-            if el.kind == "port" and el.owner in graph.instances:
+            if el.kind == "port" and el.owner is not None and el.owner in graph.instances:
                 domain = graph.instances[el.owner].ports[name.rsplit(".", 1)[1]][0]
                 if domain in DOMAINS and bonds:
                     obs.append(dims._Obs(bonds[0].index, DOMAINS[domain][0], name, el.span))

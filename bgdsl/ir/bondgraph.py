@@ -15,9 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from bgdsl.ir.tables import TableData
 from bgdsl.source import Span
+
+if TYPE_CHECKING:
+    from bgdsl.units import Dim
 
 # ---------------------------------------------------------------- resolved expressions
 
@@ -153,7 +157,7 @@ class FlatElement:
     value: FExpr | None = None
     law: tuple[str, str, FExpr] | None = None
     initial: float = 0.0
-    dim: object = None  # Dim of `value` when it is known before run time (units of the report)
+    dim: Dim | None = None  # Dim of `value` when it is known before run time (units of the report)
     #: the ledger role when it differs from the kind's (bgdsl.energy.terms): e.g. the effort source
     #: that carries ½·J′(θ)·ω² of a configuration-dependent inertia is part of that inertia's
     #: stored energy ("store"), not a supply — the two ports of one IC-field
