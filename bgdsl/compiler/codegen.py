@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -87,8 +88,9 @@ def py_floats(values) -> str:
     return f"({', '.join(items)}{',' if len(items) == 1 else ''})"
 
 
-def emit_expr(expr: bg.FExpr, names: Names, parent: int = 0) -> str:
-    """Python text for an expression (parenthesised only where precedence needs it)."""
+def emit_expr(expr: bg.FExpr, names: Names | Callable[[str], str], parent: int = 0) -> str:
+    """Python text for an expression (parenthesised only where precedence needs it); `names` a
+    plain function of the variable names writes FInput, FExt and FTable by their own names."""
     temps = getattr(names, "temps", None)
     if temps and expr in temps:
         return temps[expr]
@@ -297,7 +299,7 @@ def generate_source(system: EquationSystem, ledger: bool = True) -> str:
         f"_GUESS = {{{', '.join(f'{i}: [0.0] * {k}' for i, k in guesses.items())}}}",
         *_extern_lines(names),
         *_table_lines(names),
-        f"EXT_INPUTS = {tuple(sorted(names.inputs, key=names.inputs.get))!r}",
+        f"EXT_INPUTS = {tuple(sorted(names.inputs, key=names.inputs.__getitem__))!r}",
         f"_U = [0.0] * {len(names.inputs)}  # co-simulation inputs, set by the runner before each call",
         "",
         "",

@@ -121,8 +121,11 @@ def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = (),
         for var in sources:
             ex.forms[var] = ex._input(bg.FSig(var))
         for a in system.blocks:
+            assert isinstance(a, Assignment)  # checked above: no loops
             if a.target not in ex.forms:
                 ex.forms[a.target] = ex.form(a.expr)
+        rows_a: list[tuple[int, int, float]]
+        rows_b: list[tuple[int, int, float]]
         rows_a, rows_b, c = [], [], []
         for i, s in enumerate(system.states):
             coefs, const = ex.form(s.derivative)
@@ -130,6 +133,8 @@ def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = (),
                 if v != 0.0:
                     (rows_a if kind == "x" else rows_b).append((i, j, v))
             c.append(const)
+        rows_m: list[tuple[int, int, float]]
+        rows_n: list[tuple[int, int, float]]
         rows_m, rows_n, d = [], [], []
         for i, var in enumerate(outputs):
             coefs, const = ex.form(bg.FSig(var))
@@ -139,6 +144,6 @@ def extract_lti(system: EquationSystem, outputs: tuple[str, ...] = (),
             d.append(const)
     except (_NotLinear, KeyError, ZeroDivisionError, OverflowError, ValueError):
         return None
-    inputs = tuple(sorted(ex.inputs, key=ex.inputs.get))
+    inputs = tuple(sorted(ex.inputs, key=ex.inputs.__getitem__))
     return LtiForm(len(system.states), tuple(rows_a), tuple(rows_b), tuple(c), inputs,
                    tuple(rows_m), tuple(rows_n), tuple(d))
