@@ -20,6 +20,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from bgdsl.compiler import dims as dimcheck
 from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, check_function, evaluate, references
@@ -189,6 +190,7 @@ class Resolver:
             name, span = _declared_name(stmt)
             if name is None:
                 continue
+            assert span is not None  # a declared name comes with its span
             if name in seen:
                 self._duplicate(name, span, seen[name])
                 continue
@@ -248,7 +250,13 @@ class Resolver:
     # ------------------------------------------------------------ components
     def _component_type(self, decl: ast.Component, module: ast.Module, key: str) -> ComponentType:
         seen: dict[str, Span] = {}
+        params: dict[str, ast.Param]
+        ports: dict[str, ast.PortDecl]
+        inputs: dict[str, ast.SignalDecl]
+        outputs: dict[str, ast.SignalDecl]
+        fids: dict[str, ast.Fidelity]
         params, ports, inputs, outputs, fids = {}, {}, {}, {}, {}
+        target: Any  # `params` or `ports`, each paired with its own group below
         for group, target in ((decl.params, params), (decl.ports, ports)):
             for item in group:
                 if item.name in seen:
@@ -462,6 +470,7 @@ class Resolver:
     def _check_default_kind(self, ctype: ComponentType, arg: ast.Arg, value: Value) -> None:
         """A parameter declared without a unit takes the dimension (or the string kind) of its
         default: `Motor(P_rated = 4 kg)` against `P_rated = 4 kW` is refused at the argument."""
+        assert arg.name is not None  # called for named arguments only
         p = ctype.params[arg.name]
         if p.unit is not None or p.value is None:
             return
@@ -536,6 +545,7 @@ class Resolver:
                 if scope.has(head):
                     continue
                 pool = [*scope.names(), "t", *body.signals, *env.inputs] + ([law_var] if law_var else [])
+                hint: str | None
                 if head in body.elements:
                     hint = f"`{head}` is an element; use one of its variables, e.g. `{head}.f`"
                 elif law_var is not None:
@@ -584,6 +594,7 @@ class Resolver:
     # ------------------------------------------------------------ connections
     def _resolve_end(self, ref: ast.PortRef, env: BodyEnv, body: Body) -> End | None:
         head, rest = ref.parts[0], ref.parts[1:]
+        el: ast.Element | None
         if not rest:
             if head in body.elements:
                 el = body.elements[head]
