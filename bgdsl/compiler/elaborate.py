@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 from bgdsl.compiler.dims import const_dim
 from bgdsl.compiler.expr import CONSTANTS, FUNCTIONS, ExprError, Value, finite, literal, references, spec_of
@@ -250,13 +251,14 @@ class Elaborator:
                                            el.span, ctx.owner)
         values: dict[str, Value] = {}
         for arg in el.args or ():
+            assert arg.name is not None  # the front end refuses a positional argument of a component
             values[arg.name] = ctx.scope.evaluate(arg.value)
         for pname, item in self.instance_sets.get(name, {}).items():
             before = values.get(pname)
-            inner = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
-                               overrides=_fixed(values, ctype.params))
+            set_scope = ParamScope(dict(ctype.params), parent=self._module_scope(ctype),
+                                   overrides=_fixed(values, ctype.params))
             if before is None:
-                before = inner.value(pname)
+                before = set_scope.value(pname)
 
             def lookup(ref: ast.Ref, _n=pname, _b=before) -> Value:
                 return _b if ref.parts == (_n,) else self.root_scope.lookup(ref)
@@ -376,6 +378,7 @@ class Elaborator:
             getattr(self.signals.get(expr.name), "expr", None), bg.FInput) else None
         if via.kind == "lowpass":
             fc = next(ctx.scope.evaluate(a.value) for a in via.args if a.name == "fc")
+            assert isinstance(fc, Quantity)  # the front end has checked that fc is a frequency
             name = f"{dst}~lowpass"
             self.filters[name] = bg.FlatFilter(name, expr, fc.value, via.span)
             self._breaker(conn, f"first-order low-pass, fc = {fc.value:g} Hz")
@@ -398,11 +401,13 @@ class Elaborator:
             self._breaker(conn, "exact (model exchange: no macro step)")
             return expr
         source = self.signals[received].expr
+        assert isinstance(source, bg.FInput)  # `received` names a signal that is an FInput (above)
         if via.kind == "previous":
             self.holds[source.name] = "previous"
             self._breaker(conn, "previous: the value received at each macro step's start")
         else:  # extrapolate
-            order = next((ctx.scope.evaluate(a.value).value for a in via.args if a.name == "order"), 2.0)
+            order = next((cast(Quantity, ctx.scope.evaluate(a.value)).value for a in via.args
+                          if a.name == "order"), 2.0)  # a number: checked by the front end
             self.holds[source.name] = f"extrapolate:{int(order)}"
             self._breaker(conn, f"extrapolate: the master's polynomial up to order {int(order)}")
         return expr
@@ -452,6 +457,7 @@ class Elaborator:
         diags: list[Diagnostic] = []
         for name, el in self.elements.items():
             if el.kind == "port" and count.get(name, 0) != 2:
+                assert el.owner is not None  # a port belongs to its instance
                 inst = self.instances[el.owner]
                 diags.append(error(
                     "EC007", f"port `{name}` of `{inst.type_name}` instance `{inst.name}` is not bonded",
@@ -462,11 +468,12 @@ class Elaborator:
             raise CompileError(diags)
 
     # ------------------------------------------------------------ expressions
-    def _flatten(self, expr: ast.Expr, ctx: _Ctx, law_var: str | None = None,
+    def _flatten(self, expr: ast.Expr, ctx: _Ctx | None, law_var: str | None = None,
                  bound: Mapping[str, bg.FExpr] | None = None) -> bg.FExpr:
         """An AST expression → FExpr with names resolved in `ctx` and constants folded. A call of
         a user function is inlined: its body is flattened with `bound` (its parameters and locals
-        → their flat expressions), which then replaces the names of `ctx` (a body sees nothing else)."""
+        → their flat expressions), which then replaces the names of `ctx` (a body sees nothing else;
+        `ctx` is None there)."""
         def flat(e: ast.Expr) -> bg.FExpr:
             return self._flatten(e, ctx, law_var, bound)
 
@@ -523,7 +530,7 @@ class Elaborator:
             bound[local.name] = self._flatten(local.value, None, None, bound)
         return self._flatten(fn.value, None, None, bound)
 
-    def _ref(self, ref: ast.Ref, ctx: _Ctx, law_var: str | None) -> bg.FExpr:
+    def _ref(self, ref: ast.Ref, ctx: _Ctx | None, law_var: str | None) -> bg.FExpr:
         head = ref.parts[0]
         if len(ref.parts) == 1:
             if head == law_var:
@@ -532,6 +539,7 @@ class Elaborator:
                 return bg.FTime()
             if head in CONSTANTS:
                 return bg.FConst(CONSTANTS[head])
+            assert ctx is not None  # a function body (no namespace) comes here only for a constant
             if head in ctx.inputs:
                 return bg.FSig(ctx.inputs[head])
             if head in ctx.signals:
@@ -540,6 +548,7 @@ class Elaborator:
             if isinstance(value, str):
                 raise _fail("EU005", f"`{head}` is a string; a number is needed here", ref.span)
             return bg.FConst(value.value)
+        assert ctx is not None  # a function body has no dotted names (the front end refuses them)
         el = ctx.elements.get(head)
         if el is None:
             raise _fail("ER001", f"undefined name `{head}`", ref.span)
@@ -597,11 +606,12 @@ def _substitute_law(expr: bg.FExpr, value: bg.FExpr) -> bg.FExpr:
 def _call_node(func: str, args: tuple[bg.FExpr, ...], span: Span) -> bg.FExpr:
     """A call of a built-in function or an operator, folded when every argument is constant."""
     if all(isinstance(a, bg.FConst) for a in args):
+        consts = cast("tuple[bg.FConst, ...]", args)  # all constant: checked just above
         try:
-            value = float(spec_of(func).impl(*(a.value for a in args)))
+            value = float(spec_of(func).impl(*(a.value for a in consts)))
         except (ValueError, OverflowError, ZeroDivisionError) as exc:
             raise _fail("EU003", f"`{func}` is not defined here ({exc})", span) from None
-        return bg.FConst(_folded(value, [a.value for a in args], span))
+        return bg.FConst(_folded(value, [a.value for a in consts], span))
     return bg.FCall(func, args)
 
 
@@ -652,7 +662,7 @@ def merge_settings(base: dict[str, object], override: dict[str, object]) -> dict
     out = dict(base)
     for key, value in override.items():
         if SIMULATE_KEYS.get(key) == "block" and isinstance(out.get(key), dict) and isinstance(value, dict):
-            out[key] = merge_settings(out[key], value)
+            out[key] = merge_settings(cast("dict[str, object]", out[key]), value)  # a block: tested above
         else:
             out[key] = value
     return out
@@ -667,7 +677,9 @@ def evaluate_settings(settings: Sequence[ast.Setting], scope: ParamScope) -> dic
         elif isinstance(s.value, ast.Ref) and len(s.value.parts) == 1 and not scope.has(s.value.parts[0]):
             out[s.key] = s.value.parts[0]
         elif isinstance(s.value, ast.Call) and s.value.func == "adaptive":
-            out[s.key] = {"adaptive": True, **{a.name: scope.evaluate(a.value).value for a in s.value.args}}
+            # its arguments are numbers: checked by the front end
+            out[s.key] = {"adaptive": True, **{a.name: cast(Quantity, scope.evaluate(a.value)).value
+                                               for a in s.value.args}}
         else:
             v = scope.evaluate(s.value)
             out[s.key] = v if isinstance(v, str) else v.value
