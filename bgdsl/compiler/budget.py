@@ -16,11 +16,15 @@ import math
 import os
 from collections.abc import Mapping
 from types import SimpleNamespace
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+
+if TYPE_CHECKING:
+    from bgdsl.compiler.equations import EquationSystem
+    from bgdsl.ir.program import Program
 
 #: Without `output_step`, the output grid has this many intervals.
 DEFAULT_OUTPUT_INTERVALS = 1000
@@ -65,7 +69,7 @@ def _human(n: float) -> str:
     return f"{n:.0f} B"
 
 
-def setting_span(program, variant: str | None, key: str) -> Span:
+def setting_span(program: Program, variant: str | None, key: str) -> Span:
     """Where `key` of the simulate settings is decided: the nearest variant that sets it, else the
     model's `simulate` block, else the model header."""
     blocks: list[tuple[ast.Setting, ...]] = [program.simulate]
@@ -82,7 +86,7 @@ def setting_span(program, variant: str | None, key: str) -> Span:
     return program.root.name_span
 
 
-def output_columns(system) -> int:
+def output_columns(system: EquationSystem) -> int:
     """The number of time-series columns a run of `system` writes: the documented columns
     (bgdsl.compiler.columns.columns) and the ledger's cumulative `X.energy` and `X.activity` of
     every element that carries power (bgdsl.compiler.columns.energy_columns)."""
@@ -93,7 +97,7 @@ def output_columns(system) -> int:
             + 2 * len({t.element for t in power_terms(system)}))
 
 
-def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]:
+def budget_diagnostics(program: Program, variant: str | None, system: EquationSystem) -> list[Diagnostic]:
     """EX010 / EX011 for one elaborated variant (`system`: its bgdsl.compiler.equations system)."""
 
     settings = system.graph.settings
@@ -110,8 +114,8 @@ def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]
     size = points * n_cols * BYTES_PER_VALUE
     limit = max_output_bytes()
     if size > limit:
-        t0 = float(settings.get("t_start", 0.0) or 0.0)
-        t1 = float(settings.get("t_end", 1.0) or 1.0)
+        t0 = float(cast("float | None", settings.get("t_start", 0.0)) or 0.0)  # numbers, as above
+        t1 = float(cast("float | None", settings.get("t_end", 1.0)) or 1.0)
         fit = (t1 - t0) * n_cols * BYTES_PER_VALUE / limit
         out.append(error(
             "EX010", f"the time series would be about {_human(size)} ({points:.3g} output points × {n_cols} "
