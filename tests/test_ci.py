@@ -66,8 +66,8 @@ def test_every_benchmark_has_a_smoke_mode_that_ci_runs():
         assert '"--smoke"' in source, f"benchmarks/{name}.py has no --smoke option"
 
 
-@pytest.mark.parametrize("first, then", [("ruff check .", "lint-imports"), ("lint-imports", "benchmarks/"),
-                                         ("benchmarks/", "pytest ")])
+@pytest.mark.parametrize("first, then", [("ruff check .", "mypy"), ("mypy", "lint-imports"),
+                                         ("lint-imports", "benchmarks/"), ("benchmarks/", "pytest ")])
 def test_ci_order(first: str, then: str):
     cmds = _commands()
     a = next(i for i, c in enumerate(cmds) if first in c)

@@ -17,10 +17,15 @@ import math
 import os
 from collections.abc import Mapping
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any, cast
 
 from bgdsl.diagnostics import Diagnostic, error
 from bgdsl.source import Span
 from bgdsl.syntax import ast
+
+if TYPE_CHECKING:
+    from bgdsl.compiler.equations import EquationSystem
+    from bgdsl.ir.program import Program
 
 #: Without `output_step`, the output grid has this many intervals.
 DEFAULT_OUTPUT_INTERVALS = 1000
@@ -47,7 +52,7 @@ def max_output_bytes() -> int:
     return int(mb * 1024 * 1024)
 
 
-def run_end(settings: Mapping[str, object]) -> float:
+def run_end(settings: Mapping[str, Any]) -> float:
     """The latest end time a run may reach (s): `t_end`, or, running on to cyclic steady state with
     a period cycle, `t_start` + max_cycles · period when that is later (bgdsl.runner.periodic). An
     angle cycle's period is known only from the run, so its estimate stays at `t_end`."""
@@ -63,9 +68,9 @@ def run_end(settings: Mapping[str, object]) -> float:
 
 def output_points(settings: Mapping[str, object]) -> float:
     """Rows of the time series for evaluated `simulate` settings (SI), as a float (it may be huge)."""
-    t0 = float(settings.get("t_start", 0.0) or 0.0)
+    t0 = float(cast("float | None", settings.get("t_start", 0.0)) or 0.0)
     t1 = run_end(settings)
-    step = settings.get("output_step")
+    step = cast("float | None", settings.get("output_step"))
     if step is None or not float(step) > 0:
         return DEFAULT_OUTPUT_INTERVALS + 1.0
     return math.floor((t1 - t0) / float(step)) + 2.0  # the grid always ends at t_end: one more point
@@ -78,7 +83,7 @@ def _human(n: float) -> str:
     return f"{n:.0f} B"
 
 
-def setting_span(program, variant: str | None, key: str) -> Span:
+def setting_span(program: Program, variant: str | None, key: str) -> Span:
     """Where `key` of the simulate settings is decided: the nearest variant that sets it, else the
     model's `simulate` block, else the model header."""
     blocks: list[tuple[ast.Setting, ...]] = [program.simulate]
@@ -95,7 +100,7 @@ def setting_span(program, variant: str | None, key: str) -> Span:
     return program.root.name_span
 
 
-def output_columns(system) -> int:
+def output_columns(system: EquationSystem) -> int:
     """The number of time-series columns a run of `system` writes: the documented columns
     (bgdsl.compiler.columns.columns) and the ledger's cumulative `X.energy` and `X.activity` of
     every element that carries power (bgdsl.compiler.columns.energy_columns)."""
@@ -106,7 +111,7 @@ def output_columns(system) -> int:
             + 2 * len({t.element for t in power_terms(system)}))
 
 
-def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]:
+def budget_diagnostics(program: Program, variant: str | None, system: EquationSystem) -> list[Diagnostic]:
     """EX010 / EX011 for one elaborated variant (`system`: its bgdsl.compiler.equations system)."""
 
     settings = system.graph.settings
@@ -123,7 +128,7 @@ def budget_diagnostics(program, variant: str | None, system) -> list[Diagnostic]
     size = points * n_cols * BYTES_PER_VALUE
     limit = max_output_bytes()
     if size > limit:
-        t0 = float(settings.get("t_start", 0.0) or 0.0)
+        t0 = float(cast("float | None", settings.get("t_start", 0.0)) or 0.0)
         t1 = run_end(settings)
         fit = (t1 - t0) * n_cols * BYTES_PER_VALUE / limit
         out.append(error(

@@ -55,7 +55,8 @@ def cycle_diagnostics(blocks: Sequence[Sequence[ast.Setting]], graph: BondGraph,
     inner = {s.key: s for s in deciding.value} if deciding is not None and isinstance(deciding.value, tuple) else {}
     name = str(cycle["of"])
     el = graph.elements.get(name)
-    span = inner["of"].value.span if "of" in inner else None
+    of = inner["of"].value if "of" in inner else None
+    span = of.span if of is not None and not isinstance(of, tuple) else None
     if name in graph.signals:
         return []
     if el is None or el.kind not in ONE_FLOW_KINDS:
@@ -66,15 +67,16 @@ def cycle_diagnostics(blocks: Sequence[Sequence[ast.Setting]], graph: BondGraph,
                       help=(did_you_mean(name, choices) if el is None else None) or _HELP)]
     bond = graph.bonds_of()[name]
     flow = bond_dims(graph)[bond[0].index][1] if bond else None
-    if flow is None or "angle" not in inner:
+    angle_expr = inner["angle"].value if "angle" in inner else None
+    if flow is None or angle_expr is None or isinstance(angle_expr, tuple):
         return []
     try:
-        angle = scope.evaluate(inner["angle"].value)
+        angle = scope.evaluate(angle_expr)
     except ExprError:
         return []
     want = flow * TIME
     if isinstance(angle, Quantity) and angle.dim != want:
         return [error("ER090", f"the `angle` of a cycle of `{name}` should be {want.in_words()} (its flow × time), "
-                               f"this is {angle.dim.in_words()}", inner["angle"].value.span,
+                               f"this is {angle.dim.in_words()}", angle_expr.span,
                       help="a shaft's cycle is an angle (`360 deg`), a linear drive's a length (`0.2 m`)")]
     return []

@@ -83,10 +83,14 @@ def _walk(expr):
 
 
 def parse_sets(texts: Sequence[str], param_names: Sequence[str] = ()) -> tuple[list[ast.Set], list[Diagnostic]]:
-    items, diags = [], []
+    items: list[ast.Set] = []
+    diags: list[Diagnostic] = []
     for t in texts:
         got = parse_set(t, param_names)
-        (diags if isinstance(got, Diagnostic) else items).append(got)
+        if isinstance(got, Diagnostic):
+            diags.append(got)
+        else:
+            items.append(got)
     return items, diags
 
 

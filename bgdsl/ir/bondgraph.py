@@ -15,9 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from bgdsl.ir.tables import TableData
 from bgdsl.source import Span
+
+if TYPE_CHECKING:
+    from bgdsl.units import Dim
 
 # ---------------------------------------------------------------- resolved expressions
 
@@ -153,7 +157,7 @@ class FlatElement:
     value: FExpr | None = None
     law: tuple[str, str, FExpr] | None = None
     initial: float = 0.0
-    dim: object = None  # Dim of `value` when it is known before run time (units of the report)
+    dim: Dim | None = None  # Dim of `value` when it is known before run time (units of the report)
     #: the ledger role when it differs from the kind's (bgdsl.energy.terms): e.g. the effort source
     #: that carries ½·J′(θ)·ω² of a configuration-dependent inertia is part of that inertia's
     #: stored energy ("store"), not a supply — the two ports of one IC-field
@@ -240,7 +244,7 @@ class CosimSpec:
     # (label, effort port, flow port of the unit — one its input, one its output —, the 1D element
     # on the bond, sign: +1 if the bond's power e·f goes into the unit, −1 if out of it; the 1D
     # element's ledger energy is energy into the unit, so sign × it is the bond's energy)
-    bonds: tuple[tuple, ...] = ()
+    bonds: tuple[tuple[str, str, str, str, float], ...] = ()
     span: Span | None = None
 
 
@@ -257,7 +261,7 @@ class BondGraph:
     cosim: Mapping[str, CosimSpec] = field(default_factory=dict)  # co-simulated instances
     holds: Mapping[str, str] = field(default_factory=dict)  # FInput name → loop-breaker ("previous", …)
     postprocessed: Mapping[str, str] = field(default_factory=dict)  # R run lossless → its shadow loss signal
-    loop_breakers: tuple[dict, ...] = ()  # every `via` with how it was applied (run summary)
+    loop_breakers: tuple[dict[str, object], ...] = ()  # every `via` with how it was applied (run summary)
 
     def bonds_of(self) -> dict[str, list[FlatBond]]:
         out: dict[str, list[FlatBond]] = {name: [] for name in self.elements}
