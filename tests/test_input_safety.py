@@ -151,20 +151,6 @@ def test_a_fifo_as_a_table_is_a_diagnostic(tmp_path):
     assert r.returncode == EXIT_MODEL and "error[EU003]" in r.stderr and "FIFO" in r.stderr, r.stderr
 
 
-MOTOR_MODEL = '''model csv_motor
-component M
-  port shaft : rotational
-  input command : N*m = 0 N*m
-  output T_shaft : N*m
-  category motor
-  fidelity map : motor.map(file = "loss.csv", w_eps = 1 rad/s)
-end
-m : M
-spd : Sf(150 rad/s)
-signal cmd = 25 N*m
-cmd -> m.command
-m.shaft -> spd
-'''
 
 
 @pytest.mark.parametrize("content, expected", [
@@ -175,11 +161,13 @@ m.shaft -> spd
      "line 6: the speed axis is not strictly increasing"),
 ])
 def test_motor_map_tables_are_validated_with_their_line(tmp_path, content, expected):
+    from test_motor import _csv_model  # the motor.map model of the motor tests
+
+    model = _csv_model(tmp_path, "")
     (tmp_path / "loss.csv").write_bytes(content)
-    (tmp_path / "m.bg").write_text(MOTOR_MODEL, encoding="utf-8")
-    r = run("check", "--format", "concise", tmp_path / "m.bg")
+    r = run("check", "--format", "concise", model)
     assert r.returncode == EXIT_MODEL
-    assert f"{tmp_path / 'm.bg'}:7:" in r.stderr and "error[EU003]" in r.stderr
+    assert f"{model}:7:" in r.stderr and "error[EU003]" in r.stderr
     assert f"loss map `loss.csv`, {expected}" in r.stderr, r.stderr
 
 

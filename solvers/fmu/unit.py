@@ -153,6 +153,14 @@ def _float(value: Any) -> float | None:
         return None
 
 
+def _references(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
+                start_values: Mapping[str, float]) -> tuple[list[int], list[int], list[tuple[int, float]]]:
+    """The value references of the mapped inputs and outputs, and (reference, value) of the starts."""
+    refs = info.variables
+    return ([refs[v].value_reference for v in inputs.values()], [refs[v].value_reference for v in outputs.values()],
+            [(refs[k].value_reference, float(v)) for k, v in start_values.items()])
+
+
 def _feedthrough(info: FmuInterface, inputs: Mapping[str, str],
                  outputs: Mapping[str, str]) -> frozenset[tuple[str, str]]:
     pairs = set()
@@ -223,9 +231,7 @@ class FmuCsUnit(CosimUnit):
         self.outputs = tuple(outputs)
         self.feedthrough = _feedthrough(info, inputs, outputs)
         self.input_hold = "poly" if info.can_interpolate_inputs else "mid"
-        self._vr_in = [info.variables[v].value_reference for v in inputs.values()]
-        self._vr_out = [info.variables[v].value_reference for v in outputs.values()]
-        self._start = [(info.variables[k].value_reference, float(v)) for k, v in start_values.items()]
+        self._vr_in, self._vr_out, self._start = _references(info, inputs, outputs, start_values)
         self._loaded = _Loaded(info.path)
         self._fmu = FMU2Slave(guid=info.guid, unzipDirectory=self._loaded.directory,
                               modelIdentifier=info.identifiers["cs"], instanceName=name)
@@ -300,9 +306,7 @@ class FmuMeUnit(OdeUnit):
         from fmpy.fmi2 import FMU2Model
 
         self.info = info
-        self._vr_in = [info.variables[v].value_reference for v in inputs.values()]
-        self._vr_out = [info.variables[v].value_reference for v in outputs.values()]
-        self._start = [(info.variables[k].value_reference, float(v)) for k, v in start_values.items()]
+        self._vr_in, self._vr_out, self._start = _references(info, inputs, outputs, start_values)
         self._loaded = _Loaded(info.path)
         self._fmu = FMU2Model(guid=info.guid, unzipDirectory=self._loaded.directory,
                               modelIdentifier=info.identifiers["me"], instanceName=name)
