@@ -93,7 +93,16 @@ def stopped_md(summary: dict) -> str:
 
 
 def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Sequence[str] = ()) -> str:
+    """report.md of one run: one function per section, in the order a designer reads them; `extra`
+    are the analysis sections (throughput, bearings: bgdsl.report.sections) after the activity."""
     s = summary
+    out = [*_header_md(s), *_categories_md(s, figures), *_components_md(s, ledger), *_instances_md(s, ledger),
+           *_activity_md(ledger), *extra, *_balance_md(s), *_cosim_md(s), *_loops_md(s), *_figures_md(s, figures)]
+    return "\n".join(out)
+
+
+def _header_md(s: dict) -> list[str]:
+    """Title, the variant's header, a failure line, the run table and the headline power."""
     label = f"{s['model']['name']} / {s['variant']['name']}"
     tot = s["totals"]
     out: list[str] = [f"# Energy report: {label}", ""]
@@ -125,8 +134,13 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
             + (f", **{num(s['throughput']['gross_input_power_W'])} W** gross (what the sources delivered, "
                f"{num(s['throughput']['gross_supplied_J'])} J)" if s.get("throughput") else "")
             + f" ({num(tot['supplied_J'])} J supplied net over {num(tot['duration_s'])} s).", ""]
+    return out
 
-    # ---------------------------------------------------------------- shares by category
+
+def _categories_md(s: dict, figures: dict[str, str]) -> list[str]:
+    """Where the energy goes, by category (and the share figure)."""
+    tot = s["totals"]
+    out: list[str] = []
     cats = s["by_category"]
     out += ["## Where the energy goes, by category", "",
             "Dissipated energy and its share of the total dissipation; the change of stored energy and "
@@ -140,8 +154,13 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
     out += [""]
     if "energy_share" in figures:
         out += [f"![relative energy dissipation per category]({figures['energy_share']})", ""]
+    return out
 
-    # ---------------------------------------------------------------- top components
+
+def _components_md(s: dict, ledger: Ledger) -> list[str]:
+    """The top components by dissipation."""
+    tot = s["totals"]
+    out: list[str] = []
     out += ["## Top components by dissipation", "",
             "Component instances (everything inside them, nested instances included) and model-level "
             "dissipating elements.", ""]
@@ -161,8 +180,13 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
     else:
         out += ["Nothing dissipated energy in this run."]
     out += [""]
+    return out
 
-    # ---------------------------------------------------------------- per instance
+
+def _instances_md(s: dict, ledger: Ledger) -> list[str]:
+    """The instances of each component type."""
+    total_d = s["totals"]["dissipated_J"]
+    out: list[str] = []
     out += ["## Instances of each component type", ""]
     by_type: dict[str, list] = defaultdict(list)
     for c in ledger.components:
@@ -183,8 +207,12 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
         if len(insts) > TOP_INSTANCES:
             out += ["", f"… and {len(insts) - TOP_INSTANCES} more (see `energy.csv`)."]
         out += [""]
+    return out
 
-    # ---------------------------------------------------------------- activity
+
+def _activity_md(ledger: Ledger) -> list[str]:
+    """The activity index of the elements."""
+    out: list[str] = []
     out += ["## Activity index", "",
             "Activity = ∫|P| dt, the energy an element exchanges whichever way it flows (20-sim's "
             "activity, the metric of activity-based model reduction). Elements with a large share are "
@@ -199,10 +227,12 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
     if len(acts) > TOP_ACTIVITY:
         out += ["", f"… and {len(acts) - TOP_ACTIVITY} more (see `energy.csv`)."]
     out += [""]
+    return out
 
-    out += list(extra)  # the analysis sections (throughput, bearings: bgdsl.report.sections)
 
-    # ---------------------------------------------------------------- balance
+def _balance_md(s: dict) -> list[str]:
+    """The energy balance, globally and per component."""
+    out: list[str] = []
     g = s["balance"]["global"]
     tol = s["ledger"]["balance_tol"]
     judged = g.get("judged_relative", g["relative"])
@@ -243,8 +273,12 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
                     f"(max of supplied and Δ stored + dissipated: its loss figure is that uncertain): "
                     f"{', '.join(f'`{n}`' for n in own)}."]
         out += [""]
+    return out
 
-    # ---------------------------------------------------------------- co-simulation
+
+def _cosim_md(s: dict) -> list[str]:
+    """The co-simulation: bonds and units."""
+    out: list[str] = []
     co = s.get("cosim")
     if co:
         out += ["## Co-simulation", "",
@@ -265,8 +299,12 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
         out += _table(["unit", "supplied [J]", "Δ stored [J]", "dissipated [J]", "residual [J]", "relative"], rows,
                       "lrrrrr")
         out += [""]
+    return out
 
-    # ---------------------------------------------------------------- loop breakers
+
+def _loops_md(s: dict) -> list[str]:
+    """Implicit loops and the losses computed after the run."""
+    out: list[str] = []
     if s.get("loop_breakers"):
         out += ["## Implicit loops", "", "How each `via` loop-breaker was applied in this run:", ""]
         out += _table(["connection", "via", "applied", "line"],
@@ -283,8 +321,12 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
         out += _table(["element", "dissipated afterwards [J]"], [[f"`{k}`", num(v)] for k, v in
                                                                 pp["elements_J"].items()], "lr")
         out += [""]
+    return out
 
-    # ---------------------------------------------------------------- figures
+
+def _figures_md(s: dict, figures: dict[str, str]) -> list[str]:
+    """The figures and the data files."""
+    out: list[str] = []
     out += ["## Figures", ""]
     captions = {"power": "Power over time: dissipated per category, supplied, into storage",
                 "sankey": "Energy flow from the sources through the categories to losses and storage",
@@ -295,9 +337,9 @@ def report_md(summary: dict, ledger: Ledger, figures: dict[str, str], extra: Seq
             out += [f"![{caption}]({name})" if name.endswith((".png", ".svg")) else f"- {caption}: [{name}]({name})",
                     ""]
     if "graph" not in figures and "graph_dot" in figures:
-        why = _md(summary.get("drawing") or "no renderer was found")
+        why = _md(s.get("drawing") or "no renderer was found")
         out += [f"- The bond graph as Graphviz source ({why}): [{figures['graph_dot']}]({figures['graph_dot']})", ""]
     data = [f"[`{n}`]({n})" for n in (figures.get("energy"), figures.get("summary"), figures.get("timeseries")) if n]
     if data:
         out += ["Data: " + ", ".join(data) + " (see docs/outputs.md).", ""]
-    return "\n".join(out)
+    return out
