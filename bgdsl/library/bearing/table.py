@@ -58,8 +58,23 @@ def load_loss_table(path: str | Path) -> LossTable:
                      increasing and ≥ 0; T is the magnitude of the loss torque at speed |omega|
                      under loads |Fr|, |Fa| (≥ 0); no NaN or infinite value.
     """
+    lines = _table_lines(path)
+    if len(lines) < 3:
+        raise TableError("a loss table needs a header row, a unit row and at least one data row")
+    names, factors = _table_header(lines[0], lines[1])
+    rows = _table_rows(lines[2:], names, factors)
+    if len(rows) > MAP_MAX_POINTS:
+        raise TableError(f"{len(rows)} grid points; at most {MAP_MAX_POINTS} (coarsen the table)")
+    axes = _table_grid(rows)
+    return LossTable(tuple(axes["omega"]), tuple(axes["Fr"]), tuple(axes["Fa"]), tuple(r[3] for r in rows))
+
+
+_Row = tuple[float, float, float, float, int, int]  # omega, Fr, Fa, T (SI), data row, file line
+
+
+def _table_lines(path: str | Path) -> list[tuple[int, str]]:
+    """(file line, text) of the lines that are not blank or comments, read bounded and as UTF-8."""
     from bgdsl.paths import MAX_TABLE_BYTES, InputRefused, read_text
-    from bgdsl.units import UnitError, parse_unit
 
     try:
         content = read_text(path, MAX_TABLE_BYTES)  # a regular file, bounded, UTF-8
@@ -68,10 +83,14 @@ def load_loss_table(path: str | Path) -> LossTable:
     except InputRefused as exc:
         raise TableError(exc.message if exc.line else f"the file is not read: {exc.message}",
                          line=exc.line) from None
-    lines = [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if len(lines) < 3:
-        raise TableError("a loss table needs a header row, a unit row and at least one data row")
-    (hl, header), (ul, units) = lines[0], lines[1]
+    return [(i + 1, ln) for i, ln in enumerate(content.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
+
+
+def _table_header(header_line: tuple[int, str], unit_line: tuple[int, str]) -> tuple[list[str], list[float]]:
+    """The column names and the SI factor of each column's unit."""
+    from bgdsl.units import UnitError, parse_unit
+
+    (hl, header), (ul, units) = header_line, unit_line
     names = [c.strip() for c in header.split(",")]
     unknown = [c for c in names if c not in _TABLE_COLUMNS]
     if unknown or len(set(names)) != len(names) or "omega" not in names or "T" not in names:
@@ -91,9 +110,14 @@ def load_loss_table(path: str | Path) -> LossTable:
             raise TableError(f"column {name} is in `{unit}` ({dim}); it needs a unit of {want} "
                              f"(e.g. {_TABLE_COLUMNS[name]})", line=ul)
         factors.append(factor)
+    return names, factors
+
+
+def _table_rows(lines: list[tuple[int, str]], names: list[str], factors: list[float]) -> list[_Row]:
+    """The data rows in SI, each cell a finite number ≥ 0."""
     col = {n: i for i, n in enumerate(names)}
-    rows: list[tuple[float, float, float, float, int, int]] = []
-    for r, (ln, raw) in enumerate(lines[2:], start=1):
+    rows: list[_Row] = []
+    for r, (ln, raw) in enumerate(lines, start=1):
         cells = [c.strip() for c in raw.split(",")]
         if len(cells) != len(names):
             raise TableError(f"{len(cells)} cells for {len(names)} columns", r, ln)
@@ -111,8 +135,11 @@ def load_loss_table(path: str | Path) -> LossTable:
             vals.append(v * factor)
         w, fr, fa = (vals[col[n]] if n in col else 0.0 for n in ("omega", "Fr", "Fa"))
         rows.append((w, fr, fa, vals[col["T"]], r, ln))
-    if len(rows) > MAP_MAX_POINTS:
-        raise TableError(f"{len(rows)} grid points; at most {MAP_MAX_POINTS} (coarsen the table)")
+    return rows
+
+
+def _table_grid(rows: list[_Row]) -> dict[str, list[float]]:
+    """The axes of the full grid the rows must run through (Fa fastest, then Fr, then omega)."""
     # axis sizes from the leading runs: Fa fastest, then Fr, then omega
     na = next((i for i, row in enumerate(rows) if row[:2] != rows[0][:2]), len(rows))
     nra = next((i for i, row in enumerate(rows) if row[0] != rows[0][0]), len(rows))
@@ -142,7 +169,7 @@ def load_loss_table(path: str | Path) -> LossTable:
                          last[4], last[5])
     if nw < 2:
         raise TableError("the omega axis needs at least two speeds")
-    return LossTable(tuple(axes["omega"]), tuple(axes["Fr"]), tuple(axes["Fa"]), tuple(r[3] for r in rows))
+    return axes
 
 
 def write_loss_table(path: str | Path, omega: Sequence[float], Fr: Sequence[float], Fa: Sequence[float],
