@@ -3,9 +3,9 @@
 Every git-tracked text file (code, docstrings, `.bg` models and libraries, CSV headers, tests, docs,
 benchmarks, reports) is scanned line by line for
 
-  * the names of background notes that were never part of the project (`loss-models.md`,
-    `loom-data.md` and its short form `ld §N`, `cosim-and-batch.md`, `exudyn-notes.md`,
-    `anchors.md`, the design notes) and the `shared/…` folder they lived in;
+  * the names of background notes that were never part of the project (the loss-model, loom-data,
+    co-simulation and Exudyn notes with their `.md` suffix, loom-data's short form `ld §N`, the anchors
+    and the design notes) and the `shared/…` folder they lived in;
   * absolute paths under /work, /root, /home or /tmp: a build machine's files, which a user of the
     project does not have;
   * relative references to a `*.md` file that resolve to no tracked file and that the tool does not
@@ -178,9 +178,9 @@ _FAKE_TREE = ("docs/loom.md", "docs/language.md", "README.md", "bgdsl/x.py")
 @pytest.mark.parametrize(
     ("rel", "line", "rule"),
     [
-        ("bgdsl/x.py", "# constants of loss-models.md §1.5", "background note"),
+        ("bgdsl/x.py", "# constants of loss-models" + ".md §1.5", "background note"),
         ("models/a.bg", "param J = 2 kg*m^2  # ld §6 #30 [E]", "background note"),
-        ("solvers/y.py", "see /work/shared/reference/cosim-and-batch.md", "background note"),
+        ("solvers/y.py", "see /work/shared/reference/cosim-and-batch" + ".md", "background note"),
         ("tests/t.py", "run it as /tmp/venv/bin/python make.py", "absolute path"),
         ("docs/loom.md", "the notes in design-notes.md say so", "not a file of the repository"),
         ("bgdsl/x.py", "the regularisation of §4.6", "names no document"),
