@@ -68,6 +68,17 @@ def _apply_lib_path(args: argparse.Namespace) -> None:
     prepend_user_dirs(dirs)
 
 
+def _add_use(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
+                   help="choose a fidelity for instances or a component type (repeatable)")
+
+
+def _add_variant_and_use(p: argparse.ArgumentParser, verb: str) -> None:
+    """`--variant` (the one to `verb`) and `--use`, as every command that compiles one variant has them."""
+    p.add_argument("--variant", help=f"the variant to {verb} (default: the model as written)")
+    _add_use(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="bgdsl", description="Causal bond-graph models in text: check, compile, "
                      "simulate and analyse where the energy goes.")
@@ -86,9 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Compile a model variant and print its causality assignment and its "
                        "sorted equations in readable math; `--emit py` prints the generated Python instead.")
     p.add_argument("model", metavar="MODEL.bg")
-    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_variant_and_use(p, "compile")
     p.add_argument("--emit", choices=("math", "py"), default="math", help="what to print")
     p.add_argument("--form", choices=("equations", "state-space"), default="equations",
                    help="`state-space`: the matrices A, B, C, D of a linear time-invariant model")
@@ -102,9 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "the modes: eigenvalues, natural and damped frequencies, damping ratios, time "
                        "constants and the states that take part most.")
     p.add_argument("model", metavar="MODEL.bg")
-    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_variant_and_use(p, "compile")
     p.add_argument("--at", type=float, default=None, metavar="SECONDS",
                    help="time of the operating point (default: t_start, the initial state)")
     p.add_argument("--matrix", action="store_true", help="also print the Jacobian A")
@@ -118,9 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "right-hand side (`c`). Exit 1 when the model does not get through that stage.")
     p.add_argument("model", metavar="MODEL.bg")
     p.add_argument("--stage", required=True, choices=DUMP_STAGES, help="the stage to print")
-    p.add_argument("--variant", help="the variant to compile (default: the model as written)")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_variant_and_use(p, "compile")
     _add_format(p)
     p.set_defaults(func=cmd_dump)
 
@@ -136,8 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a variant to run (repeatable; default: the model as written, named `default`)")
     p.add_argument("--all-variants", action="store_true",
                    help="run the model as written (`default`) and every variant it declares")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_use(p)
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a model parameter or inst.param for every variant run (repeatable; "
                         "units as in the language: --set n_op=650 rpm, --set motor.ie_class=IE4)")
@@ -169,9 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "Exit 0 ok, 1 when the model cannot be exported (co-simulated units, no native code, "
                        "no C compiler).")
     p.add_argument("model", metavar="MODEL.bg")
-    p.add_argument("--variant", help="the variant to export (default: the model as written)")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_variant_and_use(p, "export")
     p.add_argument("-o", "--output", required=True, metavar="NAME.fmu",
                    help="the FMU to write; NAME is its model identifier")
     _add_format(p)
@@ -184,9 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "fidelity. Renders with `dot` if on PATH, else `graphviz-pure`; without either, writes "
                        "the .dot source. The output format follows the file suffix (.svg, .png, .pdf, .dot).")
     p.add_argument("model", metavar="MODEL.bg")
-    p.add_argument("--variant", help="the variant to draw (default: the model as written)")
-    p.add_argument("--use", action="append", default=[], metavar="PATTERN=FIDELITY",
-                   help="choose a fidelity for instances or a component type (repeatable)")
+    _add_variant_and_use(p, "draw")
     p.add_argument("-o", "--output", default="graph.svg", metavar="FILE", help="output file (default: graph.svg)")
     p.add_argument("--messages", choices=("full", "concise", "json"), default="full",
                    help="diagnostics: full (source and carets), concise (one line each), json (JSON lines)")

@@ -153,6 +153,21 @@ def _float(value: Any) -> float | None:
         return None
 
 
+def _initialise(fmu: Any, reset: bool, t0: float, start: Sequence[tuple[int, float]], vr_in: Sequence[int],
+                u: Sequence[float]) -> None:
+    """FMI 2.0 initialisation (either interface): reset when used before, the experiment at t0, the
+    start values, the inputs u, then out of initialisation mode."""
+    if reset:
+        fmu.reset()
+    fmu.setupExperiment(startTime=float(t0))
+    if start:
+        fmu.setReal([vr for vr, _ in start], [v for _, v in start])
+    fmu.enterInitializationMode()
+    if vr_in:
+        fmu.setReal(list(vr_in), [float(v) for v in u])
+    fmu.exitInitializationMode()
+
+
 def _references(info: FmuInterface, inputs: Mapping[str, str], outputs: Mapping[str, str],
                 start_values: Mapping[str, float]) -> tuple[list[int], list[int], list[tuple[int, float]]]:
     """The value references of the mapped inputs and outputs, and (reference, value) of the starts."""
@@ -248,15 +263,8 @@ class FmuCsUnit(CosimUnit):
             self._fmu.setReal(self._vr_in, [float(v) for v in values])
 
     def initialize(self, t0: float, inputs: Mapping[str, float]) -> dict[str, float]:
-        if not self._fresh:
-            self._fmu.reset()
+        _initialise(self._fmu, not self._fresh, t0, self._start, self._vr_in, [inputs[i] for i in self.inputs])
         self._fresh = False
-        self._fmu.setupExperiment(startTime=float(t0))
-        if self._start:
-            self._fmu.setReal([vr for vr, _ in self._start], [v for _, v in self._start])
-        self._fmu.enterInitializationMode()
-        self._set_inputs([inputs[i] for i in self.inputs])
-        self._fmu.exitInitializationMode()
         self._t = float(t0)
         return self.get_outputs()
 
@@ -324,16 +332,8 @@ class FmuMeUnit(OdeUnit):
         """(Re)initialise the FMU at t0 with inputs u; its initial continuous states."""
         from ctypes import POINTER, c_double, cast
 
-        if not self._fresh:
-            self._fmu.reset()
+        _initialise(self._fmu, not self._fresh, t0, self._start, self._vr_in, u)
         self._fresh = False
-        self._fmu.setupExperiment(startTime=float(t0))
-        if self._start:
-            self._fmu.setReal([vr for vr, _ in self._start], [v for _, v in self._start])
-        self._fmu.enterInitializationMode()
-        if self._vr_in:
-            self._fmu.setReal(self._vr_in, [float(v) for v in u])
-        self._fmu.exitInitializationMode()
         for _ in range(100):  # the event iteration after initialisation that FMI 2.0 model exchange asks for; bounded
             needed, terminate, *_rest = self._fmu.newDiscreteStates()
             if terminate:
